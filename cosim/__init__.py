@@ -1,0 +1,1 @@
+"""Co-simulation master on fmpy, fault injection, metrics, campaigns and the CLI."""

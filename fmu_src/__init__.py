@@ -1,0 +1,1 @@
+"""Thin pythonfmu adapters (one script per FMU, each with a unique module name) and the build."""
