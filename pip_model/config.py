@@ -1,0 +1,206 @@
+"""PIP configuration: channels and roles (required) plus documented defaults for the rest."""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+from pip_model.alignment import AlignmentConfig
+from pip_model.cycles import CycleConfig
+from pip_model.errors import PIPFileError, PIPValueError
+from pip_model.phase import PhaseTrackerConfig
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Online filter settings.
+
+    Parameters
+    ----------
+    forgetting_tau_s : float
+        Time constant (s) with which the weight posterior relaxes toward the prior between
+        updates (an Ornstein-Uhlenbeck process noise whose stationary law is the prior); 0 turns
+        forgetting off. Chosen by measurement, see README "Carrying the posterior across cycles".
+    forgetting_interval_s : float
+        How often the relaxation is applied (it is exact for any interval).
+    distance_inflation : float
+        Observation noise is multiplied by ``1 + distance_inflation * d**2``, ``d`` the lookup's
+        distance (training SDs) to the nearest training sample.
+    gate_sigma : float
+        An observed value whose innovation exceeds this many predicted SDs is treated as missing
+        (0 turns gating off).
+    """
+
+    forgetting_tau_s: float = 1.0
+    forgetting_interval_s: float = 0.01
+    distance_inflation: float = 25.0
+    gate_sigma: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("forgetting_tau_s", "distance_inflation", "gate_sigma"):
+            if getattr(self, name) < 0:
+                raise PIPValueError(f"{name}: expected >= 0, got {getattr(self, name)!r}")
+        if self.forgetting_interval_s <= 0:
+            raise PIPValueError(
+                f"forgetting_interval_s: expected > 0, got {self.forgetting_interval_s!r}"
+            )
+
+
+@dataclass(frozen=True)
+class PIPConfig:
+    """Everything that defines a PIP before it sees data.
+
+    Parameters
+    ----------
+    observed : tuple of str
+        Sensor channels (inputs at run time).
+    latent : tuple of str
+        Channels never observed at run time (biomechanics); inferred.
+    control : tuple of str
+        Channels (among ``latent``) that become the prosthesis command.
+    phase : tuple of str
+        Two observed channels, an angle and its angular velocity, that drive the phase lookup.
+    n_basis : int
+        Von Mises functions per channel (paper: 10-15).
+    kappa : float or None
+        Basis concentration; None gives the documented default of :mod:`pip_model.basis`.
+    ridge : float
+        Ridge penalty of the per-cycle weight fit (relative to the Gram diagonal).
+    lookup_shape : tuple of int
+        The E x F phase lookup grid.
+    """
+
+    observed: tuple[str, ...]
+    latent: tuple[str, ...]
+    control: tuple[str, ...]
+    phase: tuple[str, str]
+    n_basis: int = 12
+    kappa: float | None = None
+    ridge: float = 1e-6
+    lookup_shape: tuple[int, int] = (100, 100)
+    cycles: CycleConfig = field(default_factory=CycleConfig)
+    alignment: AlignmentConfig = field(default_factory=AlignmentConfig)
+    tracker: PhaseTrackerConfig = field(default_factory=PhaseTrackerConfig)
+    filter: FilterConfig = field(default_factory=FilterConfig)
+
+    def __post_init__(self) -> None:
+        for name in ("observed", "latent", "control", "phase"):
+            value = getattr(self, name)
+            if isinstance(value, str) or not all(isinstance(v, str) for v in value):
+                raise PIPValueError(f"channels.{name}: expected a list of names, got {value!r}")
+            object.__setattr__(self, name, tuple(value))
+        if not self.observed:
+            raise PIPValueError("channels.observed: expected at least one channel, got none")
+        both = set(self.observed) & set(self.latent)
+        if both:
+            raise PIPValueError(f"channels: {sorted(both)} are both observed and latent")
+        for group in ("observed", "latent"):
+            names = getattr(self, group)
+            if len(set(names)) != len(names):
+                raise PIPValueError(f"channels.{group}: duplicate names in {names}")
+        missing = [c for c in self.control if c not in self.latent]
+        if missing:
+            raise PIPValueError(
+                f"channels.control: {missing} must be latent channels; latent is {self.latent}"
+            )
+        if len(self.phase) != 2 or any(p not in self.observed for p in self.phase):
+            raise PIPValueError(
+                f"channels.phase: expected two observed channels (angle, angular velocity), "
+                f"got {self.phase}"
+            )
+        if len(self.lookup_shape) != 2 or min(self.lookup_shape) < 2:
+            raise PIPValueError(f"lookup_shape: expected two sizes >= 2, got {self.lookup_shape}")
+        object.__setattr__(self, "lookup_shape", tuple(int(s) for s in self.lookup_shape))
+        if self.ridge < 0:
+            raise PIPValueError(f"ridge: expected >= 0, got {self.ridge!r}")
+
+    @property
+    def channel_names(self) -> tuple[str, ...]:
+        """All channels, observed first, then latent."""
+        return self.observed + self.latent
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> PIPConfig:
+        """Read a TOML config; only ``[channels]`` is required."""
+        path = Path(path)
+        if not path.is_file():
+            raise PIPFileError(f"config not found: {path}")
+        try:
+            doc = tomllib.loads(path.read_text())
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            raise PIPFileError(f"{path}: not valid TOML: {exc}") from None
+        try:
+            return cls.from_dict(doc)
+        except PIPValueError as exc:
+            raise PIPValueError(f"{path}: {exc}") from None
+
+    @classmethod
+    def from_dict(cls, doc: dict) -> PIPConfig:
+        """Build from a parsed TOML document (sections as in the README)."""
+        known = {"channels", "model", "cycles", "alignment", "tracker", "filter"}
+        unknown = set(doc) - known
+        if unknown:
+            raise PIPValueError(f"unknown sections {sorted(unknown)}; known: {sorted(known)}")
+        ch = doc.get("channels")
+        if not isinstance(ch, dict):
+            raise PIPValueError("missing [channels] section")
+        for key in ("observed", "phase"):
+            if key not in ch:
+                raise PIPValueError(f"[channels]: missing {key!r}")
+        model = dict(doc.get("model", {}))
+        model_keys = {"n_basis", "kappa", "ridge", "lookup_shape"}
+        bad = set(model) - model_keys
+        if bad:
+            raise PIPValueError(f"[model]: unknown keys {sorted(bad)}; known: {sorted(model_keys)}")
+        sub = {}
+        for section, klass in (
+            ("cycles", CycleConfig),
+            ("alignment", AlignmentConfig),
+            ("tracker", PhaseTrackerConfig),
+            ("filter", FilterConfig),
+        ):
+            values = dict(doc.get(section, {}))
+            names = {f.name for f in fields(klass)}
+            bad = set(values) - names
+            if bad:
+                raise PIPValueError(
+                    f"[{section}]: unknown keys {sorted(bad)}; known: {sorted(names)}"
+                )
+            if "feature_weights" in values:
+                values["feature_weights"] = tuple(values["feature_weights"])
+            sub[section] = klass(**values)
+        if "lookup_shape" in model:
+            model["lookup_shape"] = tuple(model["lookup_shape"])
+        return cls(
+            observed=tuple(ch["observed"]),
+            latent=tuple(ch.get("latent", ())),
+            control=tuple(ch.get("control", ())),
+            phase=tuple(ch["phase"]),
+            **model,
+            **sub,
+        )
+
+    def to_dict(self) -> dict:
+        """JSON/TOML-ready representation (the inverse of :meth:`from_dict`)."""
+        from dataclasses import asdict
+
+        d = asdict(self)
+        out = {
+            "channels": {k: list(d.pop(k)) for k in ("observed", "latent", "control", "phase")},
+            "model": {k: d.pop(k) for k in ("n_basis", "kappa", "ridge", "lookup_shape")},
+        }
+        out["model"]["lookup_shape"] = list(out["model"]["lookup_shape"])
+        if out["model"]["kappa"] is None:
+            del out["model"]["kappa"]
+        for section in ("cycles", "alignment", "tracker", "filter"):
+            values = d.pop(section)
+            if "feature_weights" in values:
+                values["feature_weights"] = list(values["feature_weights"])
+            out[section] = values
+        return out

@@ -1,0 +1,358 @@
+"""The online estimator: phase from the lookup, Kalman conditioning of the weights, predictions.
+
+Per sample: (1) the phase tracker turns the lookup of (angle, angular velocity) into a smooth
+phase and phase rate; (2) the weight posterior relaxes toward the prior (forgetting) at a fixed
+interval; (3) the finite observed channels condition the weights (Joseph form, block structured,
+no dense ``H``, no inverse); (4) every channel is predicted at the current phase and at the
+lookahead phase with its SD.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from pip_model.basis import PHASE_PERIOD_PCT, VonMisesBasis
+from pip_model.errors import PIPValueError
+from pip_model.phase import PhaseTrackerConfig
+
+if TYPE_CHECKING:  # pragma: no cover
+    from pip_model.primitive import PeriodicInteractionPrimitive
+
+
+class Status(enum.IntFlag):
+    """Bits of the estimator's status word."""
+
+    OK = 0
+    PHASE_EXTRAPOLATED = 1
+    """The phase sensors were missing or implausible: phase advanced at the last rate."""
+    PHASE_FAR = 2
+    """The lookup point is far from every training sample (observation noise inflated)."""
+    MISSING_INPUT = 4
+    """At least one observed channel was missing (NaN/Inf) this sample."""
+    NO_UPDATE = 8
+    """No observation was usable: the posterior was not updated."""
+    GATED = 16
+    """At least one observation was rejected by innovation gating."""
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """One estimator step.
+
+    Attributes
+    ----------
+    phase_pct : float
+    phase_rate_pct_per_s : float
+    mean, sd : ndarray, shape (n_channels,)
+        Prediction of every channel at the current phase (SD includes observation noise).
+    lookahead_mean, lookahead_sd : ndarray, shape (n_channels,)
+        The same at ``phase + rate * lookahead_s``.
+    status : int
+        :class:`Status` bits.
+    """
+
+    phase_pct: float
+    phase_rate_pct_per_s: float
+    mean: np.ndarray
+    sd: np.ndarray
+    lookahead_mean: np.ndarray
+    lookahead_sd: np.ndarray
+    status: int
+
+
+def trajectory_bands(
+    basis: VonMisesBasis,
+    weight_mean: np.ndarray,
+    weight_cov: np.ndarray,
+    noise_var: np.ndarray,
+    n_points: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and SD of every channel over the whole cycle from a weight distribution.
+
+    Parameters
+    ----------
+    weight_mean : ndarray, shape (n_channels * n_basis,)
+    weight_cov : ndarray, shape (n_channels * n_basis, n_channels * n_basis)
+    noise_var : ndarray, shape (n_channels,)
+    n_points : int
+
+    Returns
+    -------
+    mean, sd : ndarray, shape (n_points, n_channels)
+    """
+    b = basis.n_basis
+    c = weight_mean.shape[0] // b
+    phi = basis.values(np.linspace(0.0, PHASE_PERIOD_PCT, n_points, endpoint=False))  # (P, B)
+    mean = phi @ weight_mean.reshape(c, b).T
+    blocks = weight_cov.reshape(c, b, c, b)[np.arange(c), :, np.arange(c), :]  # (C, B, B)
+    var = np.einsum("pb,cbd,pd->pc", phi, blocks, phi) + noise_var
+    return mean, np.sqrt(np.maximum(var, 0.0))
+
+
+class OnlineEstimator:
+    """Sample-by-sample phase estimation and Kalman conditioning of a fitted PIP.
+
+    Parameters
+    ----------
+    model : PeriodicInteractionPrimitive
+        A fitted model (not modified).
+    sample_period_s : float
+        Time between calls to :meth:`step`.
+    lookahead_s : float
+        Prediction horizon for ``lookahead_mean`` / ``lookahead_sd`` (>= 0).
+    noise_scale : float
+        Multiplies the model's observation noise (> 0).
+    tracker : PhaseTrackerConfig, optional
+        Defaults to the model's configuration. ``phase_gain=1`` gives the paper's raw lookup.
+    forgetting_tau_s, distance_inflation, gate_sigma : float, optional
+        Override the model's filter configuration.
+    """
+
+    def __init__(
+        self,
+        model: PeriodicInteractionPrimitive,
+        sample_period_s: float = 0.01,
+        lookahead_s: float = 0.0,
+        noise_scale: float = 1.0,
+        tracker: PhaseTrackerConfig | None = None,
+        forgetting_tau_s: float | None = None,
+        distance_inflation: float | None = None,
+        gate_sigma: float | None = None,
+        phase_time_constant_s: float | None = None,
+    ):
+        for name, value, ok in (
+            ("sample_period_s", sample_period_s, sample_period_s > 0),
+            ("lookahead_s", lookahead_s, lookahead_s >= 0),
+            ("noise_scale", noise_scale, noise_scale > 0),
+        ):
+            if not (np.isfinite(value) and ok):
+                raise PIPValueError(f"{name}: expected a finite value in range, got {value!r}")
+        cfg = model.config
+        fcfg = cfg.filter
+        self.model = model
+        self.sample_period_s = float(sample_period_s)
+        self.lookahead_s = float(lookahead_s)
+        self.noise_scale = float(noise_scale)
+        self.tracker = tracker or cfg.tracker
+        self.forgetting_tau_s = fcfg.forgetting_tau_s if forgetting_tau_s is None else forgetting_tau_s
+        self.distance_inflation = (
+            fcfg.distance_inflation if distance_inflation is None else distance_inflation
+        )
+        self.gate_sigma = fcfg.gate_sigma if gate_sigma is None else gate_sigma
+        self._basis = model.basis_
+        self._b = cfg.n_basis
+        self._c = model.n_channels
+        self._n_obs = len(cfg.observed)
+        self._n_w = self._c * self._b
+        self._ia = cfg.observed.index(cfg.phase[0])
+        self._iv = cfg.observed.index(cfg.phase[1])
+        self._lookup = model.lookup_
+        self._prior_mean = model.weight_mean_.copy()
+        self._prior_cov = model.weight_cov_.copy()
+        self._noise_var = model.noise_var_ * self.noise_scale
+        self._obs_noise = self._noise_var[: self._n_obs].copy()
+        self._rate_lo, self._rate_hi = (
+            0.5 * model.phase_rate_range_pct_per_s_[0],
+            2.0 * model.phase_rate_range_pct_per_s_[1],
+        )
+        # Alpha-beta gains from per-time constants, so behaviour does not depend on the rate.
+        alpha = self.tracker.phase_gain
+        if phase_time_constant_s is not None:
+            alpha = 1.0 - math.exp(-self.sample_period_s / phase_time_constant_s)
+        self._alpha = alpha
+        self._beta = self.tracker.rate_gain * alpha * alpha / (2.0 - alpha) if alpha < 1 else 0.0
+        # Forgetting applied every `_forget_every` samples with the exact OU factor.
+        self._forget_every = max(1, round(fcfg.forgetting_interval_s / self.sample_period_s))
+        if self.forgetting_tau_s > 0:
+            lam = math.exp(-self._forget_every * self.sample_period_s / self.forgetting_tau_s)
+            self._forget_mean = lam
+            self._forget_cov = lam * lam
+            self._prior_cov_term = (1.0 - lam * lam) * self._prior_cov
+            self._prior_mean_term = (1.0 - lam) * self._prior_mean
+        else:
+            self._forget_mean = None
+        self._psi = np.empty(self._b)
+        self._psi_la = np.empty(self._b)
+        self._psi2 = np.empty((self._b, 2))
+        diag = np.arange(self._c)
+        self._diag_idx = (
+            (diag[:, None, None] * self._b + np.arange(self._b)[None, :, None]) * self._n_w
+            + diag[:, None, None] * self._b
+            + np.arange(self._b)[None, None, :]
+        ).ravel()
+        self._all_obs = np.arange(self._n_obs)
+        self.reset()
+
+    # -- state ----------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Back to the prior; phase unknown until the first usable lookup."""
+        self.mean = self._prior_mean.copy()
+        self.cov = self._prior_cov.copy()
+        self.phase_pct = 0.0
+        self.rate_pct_per_s = 100.0 / self.model.mean_cycle_duration_s_
+        self._initialised = False
+        self._k = 0
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        """Everything that determines future outputs, as arrays (for FMU state)."""
+        return {
+            "mean": self.mean.copy(),
+            "cov": self.cov.copy(),
+            "scalars": np.array(
+                [self.phase_pct, self.rate_pct_per_s, float(self._initialised), float(self._k)]
+            ),
+        }
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        """Restore a state from :meth:`get_state` exactly."""
+        try:
+            mean = np.asarray(state["mean"], dtype=float)
+            cov = np.asarray(state["cov"], dtype=float)
+            scalars = np.asarray(state["scalars"], dtype=float)
+        except KeyError as exc:
+            raise PIPValueError(f"set_state: missing key {exc}") from None
+        if mean.shape != (self._n_w,) or cov.shape != (self._n_w, self._n_w) or scalars.shape != (4,):
+            raise PIPValueError("set_state: arrays have the wrong shapes for this model")
+        self.mean = mean.copy()
+        self.cov = cov.copy()
+        self.phase_pct, self.rate_pct_per_s = float(scalars[0]), float(scalars[1])
+        self._initialised = bool(scalars[2])
+        self._k = int(scalars[3])
+
+    # -- phase ----------------------------------------------------------------------------
+    def _advance_phase(self, angle: float, velocity: float) -> tuple[int, float]:
+        """Update phase and rate; returns (status bits, lookup distance)."""
+        status = 0
+        dt = self.sample_period_s
+        if math.isfinite(angle) and math.isfinite(velocity):
+            lookup_phase, dist = self._lookup.lookup(angle, velocity)
+            usable = dist <= self.tracker.max_distance
+        else:
+            lookup_phase, dist, usable = 0.0, math.inf, False
+        if not self._initialised:
+            if usable:
+                self.phase_pct = lookup_phase
+                self._initialised = True
+                return status, dist
+            status |= Status.PHASE_EXTRAPOLATED
+            return status, dist
+        predicted = self.phase_pct + self.rate_pct_per_s * dt
+        if usable:
+            innovation = (lookup_phase - predicted + 50.0) % 100.0 - 50.0
+            self.phase_pct = (predicted + self._alpha * innovation) % 100.0
+            if self._beta:
+                rate = self.rate_pct_per_s + self._beta * innovation / dt
+                self.rate_pct_per_s = min(max(rate, self._rate_lo), self._rate_hi)
+        else:
+            self.phase_pct = predicted % 100.0
+            status |= Status.PHASE_EXTRAPOLATED
+        return status, dist
+
+    # -- filter ---------------------------------------------------------------------------
+    def _forget(self) -> None:
+        """Relax toward the prior: exact OU step over ``_forget_every`` samples."""
+        self.mean *= self._forget_mean
+        self.mean += self._prior_mean_term
+        self.cov *= self._forget_cov
+        self.cov += self._prior_cov_term
+        # Symmetrise here (amortised) rather than on every update.
+        self.cov += self.cov.T
+        self.cov *= 0.5
+
+    def _update(self, psi: np.ndarray, obs: np.ndarray, y: np.ndarray, r: np.ndarray) -> int:
+        """In-place Joseph-form update on the observed rows ``obs`` (see filtering.py)."""
+        b, c, n_w = self._b, self._c, self._n_w
+        u = (self.cov.reshape(-1, b) @ psi).reshape(n_w, c)[:, obs]  # P H^T, (n_w, o)
+        hph = psi @ u.reshape(c, b, -1)[obs]  # (o, o)
+        hm = self.mean.reshape(c, b)[obs] @ psi
+        innovation = y - hm
+        status = 0
+        if self.gate_sigma > 0:
+            z = np.abs(innovation) / np.sqrt(np.diagonal(hph) + r)
+            keep = z <= self.gate_sigma
+            if not keep.all():
+                status |= Status.GATED
+                if not keep.any():
+                    return status | Status.NO_UPDATE
+                u, hph = u[:, keep], hph[np.ix_(keep, keep)]
+                innovation, r = innovation[keep], r[keep]
+        s = hph + np.diag(r)
+        gain = np.linalg.solve(s, u.T).T  # K = P H^T S^-1, (n_w, o)
+        self.mean += gain @ innovation
+        # Joseph: P' = P - K U^T - U K^T + K S K^T, as one rank-2o product.
+        o = len(innovation)
+        g = np.hstack([gain, u])
+        m = np.zeros((2 * o, 2 * o))
+        m[:o, :o] = s
+        m[:o, o:] = -np.eye(o)
+        m[o:, :o] = -np.eye(o)
+        self.cov += (g @ m) @ g.T
+        return status
+
+    # -- the step -------------------------------------------------------------------------
+    def step(self, sample: np.ndarray) -> StepResult:
+        """Process one sample of the observed channels.
+
+        Parameters
+        ----------
+        sample : array_like, shape (n_observed,)
+            Observed channels in ``model.observed_names`` order; NaN/Inf = missing.
+            Not modified.
+        """
+        x = np.asarray(sample, dtype=float)
+        if x.shape != (self._n_obs,):
+            raise PIPValueError(f"sample: expected shape ({self._n_obs},), got {x.shape}")
+        status, dist = self._advance_phase(float(x[self._ia]), float(x[self._iv]))
+        self._k += 1
+        if self._forget_mean is not None and self._k % self._forget_every == 0:
+            self._forget()
+        finite = np.isfinite(x)
+        all_finite = bool(finite.all())
+        if not all_finite:
+            status |= Status.MISSING_INPUT
+        psi = self._basis.scalar_values(self.phase_pct, self._psi)
+        if self._initialised and (all_finite or finite.any()):
+            r = self._obs_noise
+            if math.isfinite(dist) and dist > 0:
+                r = r * (1.0 + self.distance_inflation * dist * dist)
+                if dist > 0.5 * self.tracker.max_distance:
+                    status |= Status.PHASE_FAR
+            if all_finite:
+                status |= self._update(psi, self._all_obs, x, r)
+            else:
+                status |= self._update(psi, self._all_obs[finite], x[finite], r[finite])
+        else:
+            status |= Status.NO_UPDATE
+        la_phase = self.phase_pct + self.rate_pct_per_s * self.lookahead_s
+        psi2 = self._psi2
+        psi2[:, 0] = psi
+        psi2[:, 1] = self._basis.scalar_values(la_phase, self._psi_la)
+        means = self.mean.reshape(self._c, self._b) @ psi2  # (C, 2)
+        blocks = self.cov.ravel()[self._diag_idx].reshape(self._c, self._b, self._b)
+        var = np.sum((blocks @ psi2) * psi2, axis=1) + self._noise_var[:, None]  # (C, 2)
+        sd = np.sqrt(np.maximum(var, 0.0))
+        return StepResult(
+            phase_pct=self.phase_pct,
+            phase_rate_pct_per_s=self.rate_pct_per_s,
+            mean=means[:, 0],
+            sd=sd[:, 0],
+            lookahead_mean=means[:, 1],
+            lookahead_sd=sd[:, 1],
+            status=int(status),
+        )
+
+    def predict_trajectory(self, n_points: int = 100) -> tuple[np.ndarray, np.ndarray]:
+        """Posterior mean and SD of every channel over the whole cycle.
+
+        Returns
+        -------
+        mean, sd : ndarray, shape (n_points, n_channels)
+        """
+        if n_points < 1:
+            raise PIPValueError(f"n_points: expected >= 1, got {n_points!r}")
+        return trajectory_bands(self._basis, self.mean, self.cov, self._noise_var, n_points)

@@ -1,0 +1,153 @@
+"""Phase estimators: the paper's lookup table over (angle, angular velocity), and a tracker."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from pip_model.basis import PHASE_PERIOD_PCT
+from pip_model.errors import NotFittedError, PIPValueError
+
+
+def wrap_phase(phase_pct: np.ndarray | float) -> np.ndarray | float:
+    """Wrap phase into [0, 100) with modulo (never clip)."""
+    return np.mod(phase_pct, PHASE_PERIOD_PCT)
+
+
+def phase_difference(a_pct: np.ndarray | float, b_pct: np.ndarray | float) -> np.ndarray | float:
+    """Signed circular difference ``a - b`` in [-50, 50)."""
+    half = PHASE_PERIOD_PCT / 2
+    return np.mod(np.asarray(a_pct) - b_pct + half, PHASE_PERIOD_PCT) - half
+
+
+class PhaseLookupTable:
+    """The paper's E x F table: phase of the nearest aligned training sample for each cell.
+
+    Parameters
+    ----------
+    n_angle, n_velocity : int
+        Grid size E x F over the angle and velocity ranges seen in training.
+    margin_fraction : float
+        The grid extends this fraction of each range beyond the training data.
+    """
+
+    def __init__(self, n_angle: int = 100, n_velocity: int = 100, margin_fraction: float = 0.05):
+        if n_angle < 2 or n_velocity < 2:
+            raise PIPValueError(
+                f"n_angle/n_velocity: expected >= 2, got {n_angle!r}, {n_velocity!r}"
+            )
+        self.n_angle = int(n_angle)
+        self.n_velocity = int(n_velocity)
+        self.margin_fraction = float(margin_fraction)
+
+    def fit(self, angle: np.ndarray, velocity: np.ndarray, phase_pct: np.ndarray):
+        """Build the table from aligned training samples.
+
+        Parameters
+        ----------
+        angle, velocity, phase_pct : ndarray, shape (n_samples,)
+            Finite samples only are used.
+        """
+        a = np.asarray(angle, dtype=float)
+        v = np.asarray(velocity, dtype=float)
+        p = np.asarray(phase_pct, dtype=float)
+        m = np.isfinite(a) & np.isfinite(v) & np.isfinite(p)
+        if m.sum() < 10:
+            raise PIPValueError(f"phase lookup: need >= 10 finite samples, got {int(m.sum())}")
+        a, v, p = a[m], v[m], p[m]
+        scale = np.array([a.std(), v.std()])
+        if np.any(scale <= 0):
+            raise PIPValueError("phase lookup: angle or velocity is constant in the training data")
+        lo = np.array([a.min(), v.min()])
+        hi = np.array([a.max(), v.max()])
+        span = hi - lo
+        lo = lo - self.margin_fraction * span
+        hi = hi + self.margin_fraction * span
+        ca = lo[0] + (np.arange(self.n_angle) + 0.5) * (hi[0] - lo[0]) / self.n_angle
+        cv = lo[1] + (np.arange(self.n_velocity) + 0.5) * (hi[1] - lo[1]) / self.n_velocity
+        grid = np.stack(np.meshgrid(ca, cv, indexing="ij"), axis=-1).reshape(-1, 2)
+        tree = cKDTree(np.column_stack([a, v]) / scale)
+        dist, idx = tree.query(grid / scale)
+        self.set_table(
+            lo, hi, scale, p[idx].reshape(self.n_angle, self.n_velocity),
+            dist.reshape(self.n_angle, self.n_velocity),
+        )
+        return self
+
+    def set_table(self, lo, hi, scale, table_pct, distance) -> None:
+        """Install a table (used by ``fit`` and by model loading)."""
+        self.lower_ = np.asarray(lo, dtype=float)
+        self.upper_ = np.asarray(hi, dtype=float)
+        self.scale_ = np.asarray(scale, dtype=float)
+        self.table_pct_ = np.asarray(table_pct, dtype=float)
+        self.distance_ = np.asarray(distance, dtype=float)
+        self.n_angle, self.n_velocity = self.table_pct_.shape
+        self._inv_cell = np.array([self.n_angle, self.n_velocity]) / (self.upper_ - self.lower_)
+        self._lo_a, self._lo_v = float(self.lower_[0]), float(self.lower_[1])
+        self._hi_a, self._hi_v = float(self.upper_[0]), float(self.upper_[1])
+        self._k_a, self._k_v = float(self._inv_cell[0]), float(self._inv_cell[1])
+        self._sa, self._sv = float(self.scale_[0]), float(self.scale_[1])
+        self._table_list = self.table_pct_.tolist()
+        self._dist_list = self.distance_.tolist()
+
+    def _check(self) -> None:
+        if not hasattr(self, "table_pct_"):
+            raise NotFittedError("PhaseLookupTable: call fit() first")
+
+    def lookup(self, angle: float, velocity: float) -> tuple[float, float]:
+        """Phase (%) and distance (in training SDs) of one sample; O(1), pure Python floats.
+
+        Outside the grid the edge cell is used and the distance grows by how far out it is.
+        """
+        ia = int((angle - self._lo_a) * self._k_a)
+        iv = int((velocity - self._lo_v) * self._k_v)
+        extra = 0.0
+        if ia < 0 or ia >= self.n_angle:
+            out = (self._lo_a - angle) if ia < 0 else (angle - self._hi_a)
+            extra += (max(out, 0.0) / self._sa) ** 2
+            ia = 0 if ia < 0 else self.n_angle - 1
+        if iv < 0 or iv >= self.n_velocity:
+            out = (self._lo_v - velocity) if iv < 0 else (velocity - self._hi_v)
+            extra += (max(out, 0.0) / self._sv) ** 2
+            iv = 0 if iv < 0 else self.n_velocity - 1
+        dist = self._dist_list[ia][iv]
+        if extra:
+            dist = float(np.sqrt(dist * dist + extra))
+        return self._table_list[ia][iv], dist
+
+    def lookup_many(self, angle: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        """Vectorised lookup of phases, shape (n,) -> (n,)."""
+        self._check()
+        ia = np.clip(((angle - self._lo_a) * self._k_a).astype(int), 0, self.n_angle - 1)
+        iv = np.clip(((velocity - self._lo_v) * self._k_v).astype(int), 0, self.n_velocity - 1)
+        return self.table_pct_[ia, iv]
+
+
+@dataclass(frozen=True)
+class PhaseTrackerConfig:
+    """Alpha-beta tracking of phase and phase rate on top of the lookup.
+
+    Parameters
+    ----------
+    phase_gain : float
+        Fraction of the lookup innovation taken into the phase each sample, in (0, 1].
+        1 reproduces the paper's raw lookup.
+    rate_gain : float
+        Gain of the innovation into the phase rate, per second of sample period.
+    max_distance : float
+        Lookups farther than this (training SDs) from any training sample are ignored.
+    """
+
+    phase_gain: float = 0.2
+    rate_gain: float = 2.0
+    max_distance: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not 0 < self.phase_gain <= 1:
+            raise PIPValueError(f"phase_gain: expected a value in (0, 1], got {self.phase_gain!r}")
+        if self.rate_gain < 0:
+            raise PIPValueError(f"rate_gain: expected >= 0, got {self.rate_gain!r}")
+        if self.max_distance <= 0:
+            raise PIPValueError(f"max_distance: expected > 0, got {self.max_distance!r}")

@@ -1,0 +1,277 @@
+"""PeriodicInteractionPrimitive: fit on recordings, save / load, start an online estimator."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pip_model.alignment import align_cycles
+from pip_model.basis import PHASE_PERIOD_PCT, VonMisesBasis
+from pip_model.config import PIPConfig
+from pip_model.cycles import Cycle, CycleSet, segment_recordings
+from pip_model.errors import NotFittedError, PIPValueError
+from pip_model.io import Recording
+from pip_model.online import OnlineEstimator, Status
+from pip_model.phase import PhaseLookupTable
+from pip_model.weights import fit_weights, shrunk_covariance
+
+__all__ = ["PeriodicInteractionPrimitive", "TrainingReport", "Status"]
+
+NOISE_FLOOR_FRACTION = 1e-4
+"""Observation noise variance floor, as a fraction of the channel's variance over the data."""
+
+
+@dataclass
+class TrainingReport:
+    """What ``fit`` did: counts, residuals, timing."""
+
+    n_recordings: int = 0
+    n_cycles_used: int = 0
+    n_cycles_rejected: int = 0
+    rejected_by_reason: dict[str, int] = field(default_factory=dict)
+    residual_rms: dict[str, float] = field(default_factory=dict)
+    shrinkage: float = 0.0
+    mean_cycle_duration_s: float = 0.0
+    fit_time_s: float = 0.0
+    alignment_time_s: float = 0.0
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict."""
+        return dict(self.__dict__)
+
+    def format(self) -> str:
+        """Short human-readable report."""
+        lines = [
+            f"recordings: {self.n_recordings}",
+            f"cycles used: {self.n_cycles_used}, rejected: {self.n_cycles_rejected}"
+            + (f" ({self.rejected_by_reason})" if self.rejected_by_reason else ""),
+            f"mean cycle duration: {self.mean_cycle_duration_s:.3f} s",
+            f"covariance shrinkage: {self.shrinkage:.3f}",
+            "fit residual (RMS) per channel:",
+        ]
+        lines += [f"  {k:28s} {v:10.4g}" for k, v in self.residual_rms.items()]
+        lines.append(
+            f"time: {self.fit_time_s:.2f} s (of which DTW alignment {self.alignment_time_s:.2f} s)"
+        )
+        return "\n".join(lines)
+
+
+class PeriodicInteractionPrimitive:
+    """A probabilistic model of one gait cycle over all channels (observed + latent).
+
+    Parameters
+    ----------
+    config : PIPConfig
+
+    Attributes (after ``fit`` or ``load``)
+    ---------------------------------------
+    basis_ : VonMisesBasis
+    weight_mean_ : ndarray, shape (n_channels * n_basis,)
+    weight_cov_ : ndarray, shape (n_channels * n_basis, n_channels * n_basis)
+    noise_var_ : ndarray, shape (n_channels,)
+        Per-channel observation noise variance (from the fit residual).
+    lookup_ : PhaseLookupTable
+    mean_cycle_duration_s_ : float
+    phase_rate_range_pct_per_s_ : ndarray, shape (2,)
+    report_ : TrainingReport
+    """
+
+    def __init__(self, config: PIPConfig):
+        if not isinstance(config, PIPConfig):
+            raise PIPValueError(f"config: expected a PIPConfig, got {type(config).__name__}")
+        self.config = config
+
+    # -- names -----------------------------------------------------------------------------
+    @property
+    def channel_names(self) -> tuple[str, ...]:
+        """All channels, observed first then latent."""
+        return self.config.channel_names
+
+    @property
+    def observed_names(self) -> tuple[str, ...]:
+        """Sensor channels, in the order ``step`` expects them."""
+        return self.config.observed
+
+    @property
+    def latent_names(self) -> tuple[str, ...]:
+        """Inferred channels."""
+        return self.config.latent
+
+    @property
+    def control_names(self) -> tuple[str, ...]:
+        """Command channels (among the latent ones)."""
+        return self.config.control
+
+    @property
+    def n_channels(self) -> int:
+        """Number of channels."""
+        return len(self.channel_names)
+
+    @property
+    def is_fitted(self) -> bool:
+        """Whether the model has been fitted or loaded."""
+        return hasattr(self, "weight_mean_")
+
+    def _check_fitted(self) -> None:
+        if not self.is_fitted:
+            raise NotFittedError(
+                "PeriodicInteractionPrimitive: not fitted; call fit() or load() first"
+            )
+
+    @property
+    def mean_stride_duration_s(self) -> float:
+        """Mean duration of a training cycle."""
+        self._check_fitted()
+        return self.mean_cycle_duration_s_
+
+    # -- fitting ---------------------------------------------------------------------------
+    def fit(self, recordings: list[Recording]) -> PeriodicInteractionPrimitive:
+        """Learn the weight distribution, noise and phase lookup from recordings.
+
+        Parameters
+        ----------
+        recordings : list of Recording
+            Each must contain every configured channel.
+        """
+        t0 = time.perf_counter()
+        cfg = self.config
+        if not recordings:
+            raise PIPValueError("fit: no recordings given")
+        for rec in recordings:
+            missing = [c for c in cfg.channel_names if c not in rec.channel_names]
+            if missing:
+                raise PIPValueError(
+                    f"recording {rec.source or '?'} lacks channels {missing}; "
+                    f"it has {list(rec.channel_names)}"
+                )
+        cycle_set = segment_recordings(list(recordings), cfg.channel_names, cfg.cycles)
+        self._fit_cycles(cycle_set, t0, n_recordings=len(recordings))
+        return self
+
+    def fit_cycles(self, cycle_set: CycleSet) -> PeriodicInteractionPrimitive:
+        """Fit on already segmented cycles (channels in ``channel_names`` order)."""
+        self._fit_cycles(cycle_set, time.perf_counter(), n_recordings=0)
+        return self
+
+    def _fit_cycles(self, cycle_set: CycleSet, t0: float, n_recordings: int) -> None:
+        cfg = self.config
+        cycles: list[Cycle] = cycle_set.cycles
+        n_w = self.n_channels * cfg.n_basis
+        if len(cycles) < 3:
+            raise PIPValueError(
+                f"fit: only {len(cycles)} usable gait cycles (rejected: "
+                f"{dict(cycle_set.rejected)}); need at least 3"
+            )
+        basis = VonMisesBasis(cfg.n_basis, cfg.kappa)
+        ia, iv = (self.channel_names.index(c) for c in cfg.phase)
+        t_align = time.perf_counter()
+        phases, _ = align_cycles(
+            [c.values[:, ia] for c in cycles],
+            [c.values[:, iv] for c in cycles],
+            [c.duration_s for c in cycles],
+            basis,
+            cfg.alignment,
+        )
+        alignment_time = time.perf_counter() - t_align
+        weights = np.empty((len(cycles), n_w))
+        res_sum = np.zeros(self.n_channels)
+        res_count = np.zeros(self.n_channels)
+        for k, (cyc, ph) in enumerate(zip(cycles, phases, strict=True)):
+            w, r = fit_weights(basis, ph, cyc.values, cfg.ridge)
+            weights[k] = w.ravel()
+            res_sum += r
+            res_count += np.isfinite(cyc.values).sum(axis=0)
+        mean, cov, lam = shrunk_covariance(weights)
+        all_values = np.vstack([c.values for c in cycles])
+        channel_var = np.nanvar(all_values, axis=0)
+        noise_var = np.maximum(res_sum / np.maximum(res_count, 1), NOISE_FLOOR_FRACTION * channel_var)
+        noise_var = np.maximum(noise_var, 1e-12)
+        all_phase = np.concatenate(phases)
+        lookup = PhaseLookupTable(*cfg.lookup_shape).fit(
+            all_values[:, ia], all_values[:, iv], all_phase
+        )
+        durations = np.array([c.duration_s for c in cycles])
+        self.basis_ = basis
+        self.weight_mean_ = mean
+        self.weight_cov_ = cov
+        self.noise_var_ = noise_var
+        self.lookup_ = lookup
+        self.mean_cycle_duration_s_ = float(durations.mean())
+        self.phase_rate_range_pct_per_s_ = PHASE_PERIOD_PCT / np.array(
+            [durations.max(), durations.min()]
+        )
+        self.report_ = TrainingReport(
+            n_recordings=n_recordings,
+            n_cycles_used=len(cycles),
+            n_cycles_rejected=cycle_set.n_rejected,
+            rejected_by_reason=dict(cycle_set.rejected),
+            residual_rms={
+                n: float(np.sqrt(res_sum[i] / max(res_count[i], 1)))
+                for i, n in enumerate(self.channel_names)
+            },
+            shrinkage=lam,
+            mean_cycle_duration_s=self.mean_cycle_duration_s_,
+            fit_time_s=time.perf_counter() - t0,
+            alignment_time_s=alignment_time,
+        )
+        self.training_phases_ = phases
+
+    # -- prediction ------------------------------------------------------------------------
+    def predict_mean_trajectory(self, channel: str, n_points: int = 100) -> np.ndarray:
+        """Prior mean of one channel over 0..100 % (endpoint excluded), shape (n_points,)."""
+        self._check_fitted()
+        c = self.channel_names.index(channel) if channel in self.channel_names else None
+        if c is None:
+            raise PIPValueError(f"channel {channel!r} not in model; channels: {self.channel_names}")
+        phase = np.linspace(0.0, PHASE_PERIOD_PCT, n_points, endpoint=False)
+        b = self.config.n_basis
+        return self.basis_.values(phase) @ self.weight_mean_[c * b : (c + 1) * b]
+
+    def predict_prior(self, n_points: int = 100) -> tuple[np.ndarray, np.ndarray]:
+        """Prior mean and SD of every channel over the cycle.
+
+        Returns
+        -------
+        mean, sd : ndarray, shape (n_points, n_channels)
+        """
+        self._check_fitted()
+        from pip_model.online import trajectory_bands
+
+        return trajectory_bands(
+            self.basis_, self.weight_mean_, self.weight_cov_, self.noise_var_, n_points
+        )
+
+    def start_estimator(
+        self,
+        sample_period_s: float = 0.01,
+        lookahead_s: float = 0.0,
+        noise_scale: float = 1.0,
+        **options,
+    ) -> OnlineEstimator:
+        """A fresh online estimator (see :class:`pip_model.online.OnlineEstimator`)."""
+        self._check_fitted()
+        return OnlineEstimator(
+            self,
+            sample_period_s=sample_period_s,
+            lookahead_s=lookahead_s,
+            noise_scale=noise_scale,
+            **options,
+        )
+
+    # -- files -----------------------------------------------------------------------------
+    def save(self, path: str | Path) -> Path:
+        """Write the versioned ``.npz`` model file (no pickle)."""
+        self._check_fitted()
+        from pip_model.model_file import save_model
+
+        return save_model(self, path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> PeriodicInteractionPrimitive:
+        """Read a model file written by :meth:`save`; never unpickles."""
+        from pip_model.model_file import load_model
+
+        return load_model(path)

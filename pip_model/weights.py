@@ -1,0 +1,104 @@
+"""Basis-weight regression and regularised weight distributions."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import cho_factor, cho_solve
+
+from pip_model.basis import VonMisesBasis
+from pip_model.errors import PIPValueError
+
+
+def fit_weights(
+    basis: VonMisesBasis, phase_pct: np.ndarray, values: np.ndarray, ridge: float = 1e-6
+) -> tuple[np.ndarray, np.ndarray]:
+    """Fit basis weights to one cycle of every channel by ridge regression.
+
+    Parameters
+    ----------
+    basis : VonMisesBasis
+    phase_pct : ndarray, shape (n_samples,)
+        Phase of each sample (aligned).
+    values : ndarray, shape (n_samples, n_channels)
+        Channel values; NaN samples are left out of that channel's fit.
+    ridge : float
+        Ridge penalty, relative to the mean diagonal of the Gram matrix.
+
+    Returns
+    -------
+    weights : ndarray, shape (n_channels, n_basis)
+    residual_sq_sum : ndarray, shape (n_channels,)
+        Sum of squared fit residuals, and (second column implied) the count is the number of
+        finite samples of each channel.
+    """
+    phase = np.asarray(phase_pct, dtype=float)
+    y = np.asarray(values, dtype=float)
+    if y.ndim != 2 or y.shape[0] != phase.shape[0]:
+        raise PIPValueError(f"values: expected shape ({phase.shape[0]}, n_channels), got {y.shape}")
+    phi = basis.values(phase)  # (n, B)
+    n_basis = basis.n_basis
+    weights = np.empty((y.shape[1], n_basis))
+    residual = np.empty(y.shape[1])
+    finite = np.isfinite(y)
+    if finite.all():
+        gram = phi.T @ phi
+        gram[np.diag_indices(n_basis)] += ridge * np.trace(gram) / n_basis
+        factor = cho_factor(gram)
+        weights[:] = cho_solve(factor, phi.T @ y).T
+        residual[:] = np.sum((y - phi @ weights.T) ** 2, axis=0)
+        return weights, residual
+    for c in range(y.shape[1]):
+        m = finite[:, c]
+        if m.sum() < n_basis:
+            raise PIPValueError(f"channel {c}: only {int(m.sum())} finite samples in the cycle")
+        p = phi[m]
+        gram = p.T @ p
+        gram[np.diag_indices(n_basis)] += ridge * np.trace(gram) / n_basis
+        weights[c] = cho_solve(cho_factor(gram), p.T @ y[m, c])
+        residual[c] = np.sum((y[m, c] - p @ weights[c]) ** 2)
+    return weights, residual
+
+
+def shrunk_covariance(samples: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Mean and covariance with Schaefer-Strimmer shrinkage of correlations toward zero.
+
+    The target keeps every variance and shrinks the correlations by the analytic optimal
+    intensity (Schaefer & Strimmer 2005, target "D"), which is needed when there are more weights
+    than cycles and helps well beyond that. A tiny diagonal jitter keeps the result positive
+    definite when some weight has (near) zero variance.
+
+    Parameters
+    ----------
+    samples : ndarray, shape (n_samples, n_dims)
+
+    Returns
+    -------
+    mean : ndarray, shape (n_dims,)
+    cov : ndarray, shape (n_dims, n_dims)
+    shrinkage : float
+        The intensity used, in [0, 1].
+    """
+    x = np.asarray(samples, dtype=float)
+    n, d = x.shape
+    if n < 2:
+        raise PIPValueError(f"samples: need at least 2 samples for a covariance, got {n}")
+    mean = x.mean(axis=0)
+    xc = x - mean
+    sd = xc.std(axis=0, ddof=1)
+    sd_safe = np.where(sd > 0, sd, 1.0)
+    z = xc / sd_safe
+    # r_ij and the variance of its estimate, via matrix products (no n x d x d tensor).
+    w_mean = (z.T @ z) / n
+    w_sq = ((z * z).T @ (z * z)) / n
+    r = w_mean * n / (n - 1)
+    var_r = (w_sq - w_mean**2) * n / (n - 1) ** 3 * n
+    off = ~np.eye(d, dtype=bool)
+    denom = np.sum(r[off] ** 2)
+    lam = 1.0 if denom <= 0 else float(np.clip(np.sum(var_r[off]) / denom, 0.0, 1.0))
+    corr = r * (1.0 - lam)
+    corr[np.diag_indices(d)] = 1.0
+    cov = corr * np.outer(sd, sd)
+    cov = 0.5 * (cov + cov.T)
+    jitter = 1e-9 * max(float(np.mean(np.diag(cov))), 1e-12)
+    cov[np.diag_indices(d)] += jitter
+    return mean, cov, lam
