@@ -1,0 +1,829 @@
+"""The co-simulation master: any FMI 2.0 co-simulation FMUs, run on ``fmpy.fmi2.FMU2Slave``.
+
+Stepping semantics (tested in ``tests/cosim/test_master_timing.py``)
+--------------------------------------------------------------------
+* Integer step counter ``k``; the communication point is ``t_k = k * step_ns`` nanoseconds,
+  passed to the FMUs as ``(k * step_ns) / 1e9`` (never accumulated, so no drift).
+* A component with step multiple ``m`` is stepped when ``k % m == 0`` with
+  ``doStep(t_k, m * step)`` (the last step is shortened to end at the stop time).
+* Gauss-Seidel (default): components are stepped in a topological order of the connection
+  graph (ties in file order). Before its doStep a component's inputs are set from the newest
+  outputs of its sources; so a connection from an earlier to a later component adds **zero**
+  communication steps (the consumer stepping ``t_k -> t_k+1`` sees the producer's value at
+  ``t_k+1``). Connections that close a cycle are "broken" at the edge pointing backwards in the
+  order (reported in :attr:`Plan.notes`): along them the consumer sees the value of the previous
+  communication point, i.e. **one** step.
+* Jacobi (``[simulation] algorithm = "jacobi"``): at each communication point all due inputs are
+  set from the outputs at ``t_k``, then all due components step; every connection adds one
+  communication step. This is what libcosim's fixed-step algorithm does.
+* Row ``k`` of the results holds every recorded variable as read after all doSteps that end at
+  ``t_k`` (row 0: after initialisation).
+
+Fault hook
+----------
+Each connection carries a tuple of transforms ``transform(k: int, t_s: float, value: float) ->
+float`` applied in order between the get and the set. They come from two places:
+
+* the ``transforms`` argument of :func:`run_system`, keyed by a source signal
+  ``"comp.var"`` (every connection from it) or by ``"comp.var->comp2.var2"`` (one connection);
+* the system's ``[[faults]]``, handed to the fault-injection module ``cosim.faults``, which
+  must provide ``build_transforms(faults, system) -> Mapping[str, Sequence[Transform]]`` (same
+  keys) and may provide ``build_start_overrides(faults, system) -> Mapping[str, Mapping[str,
+  value]]`` (component -> start values/parameters merged over the file's; this is the hook for
+  faults on the actuator's CAN link such as ``can_latency``, which map to FMU parameters).
+  Without that module, a system with faults is refused.
+"""
+
+from __future__ import annotations
+
+import array
+import ctypes
+import difflib
+import shutil
+import sys
+import tempfile
+import time
+from collections import deque
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cosim.errors import CosimRuntimeError, CosimValueError
+from cosim.metrics import configured_metrics, timing_stats_us
+from cosim.results import write_json_atomic, write_results_csv
+from cosim.system import SystemConfig, load_system
+
+Transform = Callable[[int, float, float], float]
+TYPES = ("Real", "Integer", "Boolean")
+_STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
+_N_LOG = 10
+
+
+# --------------------------------------------------------------------------- descriptions
+
+
+@dataclass(frozen=True)
+class VariableInfo:
+    """What the master needs to know of one model variable."""
+
+    name: str
+    value_reference: int
+    type: str
+    causality: str
+    variability: str
+
+
+@dataclass(frozen=True)
+class FmuInfo:
+    """Model description of one component's FMU (read once per run)."""
+
+    path: Path
+    guid: str
+    model_identifier: str
+    variables: Mapping[str, VariableInfo]
+
+    def outputs(self) -> list[str]:
+        """Names of the output variables, in model-description order."""
+        return [v.name for v in self.variables.values() if v.causality == "output"]
+
+
+def read_fmu_info(path: Path) -> FmuInfo:
+    """Read an FMU's model description (no validation: pythonfmu 0.7 FMUs fail it)."""
+    import fmpy
+
+    if not Path(path).is_file():
+        raise FileNotFoundError(f"FMU not found: {path}")
+    try:
+        md = fmpy.read_model_description(str(path), validate=False)
+    except Exception as exc:  # fmpy raises plain Exception subclasses of many kinds
+        raise CosimValueError(f"{path}: cannot read the model description: {exc}") from exc
+    if md.fmiVersion != "2.0" or md.coSimulation is None:
+        raise CosimValueError(
+            f"{path}: expected an FMI 2.0 co-simulation FMU, got FMI {md.fmiVersion} "
+            f"({'co-simulation' if md.coSimulation else 'model exchange only'})"
+        )
+    variables = {}
+    for v in md.modelVariables:
+        vtype = "Integer" if v.type == "Enumeration" else v.type
+        variables[v.name] = VariableInfo(v.name, int(v.valueReference), vtype,
+                                         v.causality or "local", v.variability or "continuous")
+    return FmuInfo(Path(path), md.guid, md.coSimulation.modelIdentifier, variables)
+
+
+def _unknown_name(name: str, valid: Sequence[str], what: str) -> CosimValueError:
+    close = difflib.get_close_matches(name, valid, n=5, cutoff=0.5)
+    rest = [v for v in valid if v not in close]
+    hint = f"; did you mean {close}?" if close else ""
+    return CosimValueError(f"{what}: unknown variable {name!r}{hint} valid names: "
+                           f"{close + rest}")
+
+
+def _lookup(infos: Mapping[str, FmuInfo], signal: str, what: str,
+            causalities: Sequence[str] | None = None) -> VariableInfo:
+    comp, var = signal.split(".", 1)
+    info = infos[comp]
+    valid = [v.name for v in info.variables.values()
+             if causalities is None or v.causality in causalities]
+    v = info.variables.get(var)
+    if v is None or (causalities is not None and v.causality not in causalities):
+        kind = f" ({'/'.join(causalities)})" if causalities else ""
+        if v is not None:
+            raise CosimValueError(f"{what}: {signal!r} has causality {v.causality!r}, expected "
+                                  f"{'/'.join(causalities or ())}; valid names{kind}: {valid}")
+        raise _unknown_name(var, valid, f"{what} ({comp}{kind})")
+    if v.type not in TYPES and v.type != "String":
+        raise CosimValueError(f"{what}: {signal!r} has unsupported type {v.type}")
+    return v
+
+
+def _coerce_start(value: Any, v: VariableInfo, what: str) -> Any:
+    if v.type == "Real":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise CosimValueError(f"{what}: Real variable expects a number, got {value!r}")
+        return float(value)
+    if v.type == "Integer":
+        if isinstance(value, bool) or not (isinstance(value, int) or
+                                           (isinstance(value, float) and value.is_integer())):
+            raise CosimValueError(f"{what}: Integer variable expects an integer, got {value!r}")
+        return int(value)
+    if v.type == "Boolean":
+        if not isinstance(value, bool):
+            raise CosimValueError(f"{what}: Boolean variable expects true/false, got {value!r}")
+        return value
+    if not isinstance(value, str):
+        raise CosimValueError(f"{what}: String variable expects a string, got {value!r}")
+    return value
+
+
+# --------------------------------------------------------------------------- plan
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Everything decided before the run, from the system file and the model descriptions.
+
+    Attributes
+    ----------
+    order : tuple of str
+        Component stepping order (Gauss-Seidel topological order, or file order for Jacobi).
+    broken_connections : tuple of str
+        Connections ``"a.x->b.y"`` that close a cycle and so see the previous value.
+    signals : tuple of str
+        Recorded signals (columns of the results).
+    start_values : mapping component -> {variable: value}
+        Start values after fault overrides, coerced to the variable types.
+    notes : tuple of str
+        Human-readable remarks (cycles broken, ...).
+    """
+
+    order: tuple[str, ...]
+    broken_connections: tuple[str, ...]
+    signals: tuple[str, ...]
+    start_values: Mapping[str, Mapping[str, Any]]
+    notes: tuple[str, ...] = ()
+
+
+def gauss_seidel_order(names: Sequence[str], edges: Sequence[tuple[str, str]]
+                       ) -> tuple[list[str], list[tuple[str, str]]]:
+    """Topological order of components; cycles broken deterministically.
+
+    Kahn's algorithm, always taking the ready component that comes first in ``names``. When
+    no component is ready (a cycle), the first remaining component in ``names`` is taken and
+    its incoming edges from remaining components are reported as broken.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Components in file order.
+    edges : sequence of (source, target)
+        Component-level connections (self-loops allowed: they are always "broken").
+
+    Returns
+    -------
+    order : list of str
+    broken : list of (source, target)
+        Edges along which the consumer is stepped before the producer.
+    """
+    remaining = list(names)
+    preds = {n: {s for s, t in edges if t == n and s != n} for n in names}
+    order: list[str] = []
+    broken: list[tuple[str, str]] = []
+    while remaining:
+        ready = [n for n in remaining if not (preds[n] & set(remaining))]
+        pick = ready[0] if ready else remaining[0]
+        if not ready:
+            broken.extend((s, pick) for s in sorted(preds[pick] & set(remaining),
+                                                     key=list(names).index))
+        order.append(pick)
+        remaining.remove(pick)
+    broken.extend((s, t) for s, t in edges if s == t)
+    return order, broken
+
+
+def _fault_plan(system: SystemConfig) -> tuple[dict[str, list[Transform]],
+                                               dict[str, dict[str, Any]]]:
+    if not system.faults:
+        return {}, {}
+    try:
+        import cosim.faults as faults_mod  # the fault-injection extension point (issue 6)
+    except ModuleNotFoundError as exc:
+        if exc.name != "cosim.faults":
+            raise
+        raise CosimValueError(
+            f"fault injection not available yet: the system has {len(system.faults)} "
+            "[[faults]] entries but the module cosim.faults does not exist"
+        ) from exc
+    if not hasattr(faults_mod, "build_transforms"):
+        raise CosimValueError("fault injection not available yet: cosim.faults has no "
+                              "build_transforms(faults, system)")
+    transforms = {k: list(v) for k, v in
+                  dict(faults_mod.build_transforms(system.faults, system)).items()}
+    overrides: dict[str, dict[str, Any]] = {}
+    if hasattr(faults_mod, "build_start_overrides"):
+        overrides = {k: dict(v) for k, v in
+                     dict(faults_mod.build_start_overrides(system.faults, system)).items()}
+    return transforms, overrides
+
+
+def check_system(system: SystemConfig, infos: Mapping[str, FmuInfo],
+                 start_overrides: Mapping[str, Mapping[str, Any]] | None = None) -> Plan:
+    """Check every variable name and type against the FMUs; decide order and recorded signals.
+
+    Raises
+    ------
+    CosimValueError
+        Unknown variable (the message lists the valid names, close matches first), type
+        mismatch in a connection, start value of the wrong type or on an output.
+    """
+    start_values: dict[str, dict[str, Any]] = {}
+    overrides = dict(start_overrides or {})
+    for comp in system.components:
+        merged = {**dict(comp.start), **dict(overrides.pop(comp.name, {}))}
+        coerced = {}
+        for name, value in merged.items():
+            what = f"components.{comp.name}.start.{name}"
+            v = _lookup(infos, f"{comp.name}.{name}", what)
+            if v.causality not in ("parameter", "input") or v.variability == "constant":
+                raise CosimValueError(
+                    f"{what}: only parameters and inputs take start values; {name!r} is a "
+                    f"{v.variability} {v.causality}"
+                )
+            coerced[name] = _coerce_start(value, v, what)
+        start_values[comp.name] = coerced
+    if overrides:
+        raise CosimValueError(f"fault start overrides name unknown components {sorted(overrides)}")
+
+    for c in system.connections:
+        src = _lookup(infos, c.source, "connections.from", ("output",))
+        dst = _lookup(infos, c.target, "connections.to", ("input",))
+        if src.type != dst.type or src.type == "String":
+            raise CosimValueError(
+                f"connection {c.source} -> {c.target}: types differ or unsupported "
+                f"({src.type} -> {dst.type}); Real, Integer and Boolean must match"
+            )
+
+    if system.record.signals is None:
+        signals = [f"{c.name}.{v}" for c in system.components for v in infos[c.name].outputs()]
+    else:
+        signals = list(system.record.signals)
+    for m in system.metrics:
+        signals.extend(s for s in m.signals if s not in signals)
+    for s in signals:
+        v = _lookup(infos, s, "record.signals")
+        if v.type == "String":
+            raise CosimValueError(f"record.signals: cannot record String variable {s!r}")
+
+    names = [c.name for c in system.components]
+    edges = [(c.source_component, c.target_component) for c in system.connections]
+    notes: list[str] = []
+    if system.simulation.algorithm == "jacobi":
+        order, broken_edges = names, []
+    else:
+        order, broken_edges = gauss_seidel_order(names, edges)
+    broken = tuple(f"{c.source}->{c.target}" for c in system.connections
+                   if (c.source_component, c.target_component) in broken_edges)
+    if broken:
+        notes.append("cycle in the connections broken (these inputs see the value of the "
+                     f"previous communication point): {', '.join(broken)}")
+    return Plan(order=tuple(order), broken_connections=broken, signals=tuple(signals),
+                start_values=start_values, notes=tuple(notes))
+
+
+# --------------------------------------------------------------------------- instances
+
+
+class _Logs:
+    """fmpy logger callback that keeps the last messages of every instance."""
+
+    def __init__(self) -> None:
+        from fmpy.fmi1 import calloc, free
+        from fmpy.fmi2 import (
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
+
+        self.messages: dict[str, deque[str]] = {}
+        self.callbacks = fmi2CallbackFunctions()
+        self._logger = fmi2CallbackLoggerTYPE(self._log)
+        self.callbacks.logger = self._logger
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(ctypes.byref(self.callbacks))
+        except Exception:  # pragma: no cover - the proxy only formats printf arguments
+            pass
+
+    def _log(self, env, instance_name, status, category, message) -> None:
+        name = (instance_name or b"?").decode("utf-8", "replace")
+        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+        text = (message or b"").decode("utf-8", "replace")
+        self.messages.setdefault(name, deque(maxlen=_N_LOG)).append(f"[{label}] {text}")
+
+    def last(self, name: str) -> list[str]:
+        return list(self.messages.get(name, ()))
+
+
+class _Instance:
+    """One instantiated FMU with preallocated value-reference and value arrays per type."""
+
+    _CTYPES = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int}
+
+    def __init__(self, name: str, info: FmuInfo, multiple: int, unzip_dir: Path,
+                 logs: _Logs) -> None:
+        self.name = name
+        self.info = info
+        self.multiple = multiple
+        self.logs = logs
+        self.fmu = None
+        self.instantiated = False
+        self.initialized = False
+        self.unzip_dir = unzip_dir
+        # filled by _prepare_io: per type (vr array, value array, n, raw function)
+        self.get_io: list[tuple[Any, Any, int, Any, str]] = []
+        self.set_io: list[tuple[Any, Any, int, Any, str]] = []
+        self.get_index: dict[str, tuple[str, int]] = {}
+        self.get_arrays: dict[str, Any] = {}
+        self.set_arrays: dict[str, Any] = {}
+        self.dostep_ns = array.array("q")
+        self.get_ns = 0
+        self.set_ns = 0
+        self.n_get = 0
+        self.n_set = 0
+
+    # FMI calls -----------------------------------------------------------------
+    def fail(self, function: str, t_s: float | None, detail: str = "") -> CosimRuntimeError:
+        when = f" at t={t_s!r} s" if t_s is not None else ""
+        logs = self.logs.last(self.name)
+        log_txt = ("; last FMU log messages: " + " | ".join(logs)) if logs else ""
+        return CosimRuntimeError(
+            f"component {self.name!r}: {function} failed{when}{detail}{log_txt}"
+        )
+
+    def call(self, function: str, t_s: float | None, fn: Callable[[], Any]) -> Any:
+        try:
+            return fn()
+        except CosimRuntimeError:
+            raise
+        except Exception as exc:
+            raise self.fail(function, t_s, f" ({exc})") from exc
+
+    def load(self, start_time_s: float, stop_time_s: float, callbacks: Any) -> None:
+        from fmpy import extract
+        from fmpy.fmi2 import FMU2Slave
+
+        self.call("extract", None, lambda: extract(str(self.info.path),
+                                                   unzipdir=str(self.unzip_dir)))
+        self.fmu = self.call("load", None, lambda: FMU2Slave(
+            guid=self.info.guid, unzipDirectory=str(self.unzip_dir),
+            modelIdentifier=self.info.model_identifier, instanceName=self.name))
+        self.call("fmi2Instantiate", None,
+                  lambda: self.fmu.instantiate(callbacks=callbacks, loggingOn=False))
+        self.instantiated = True
+        self.call("fmi2SetupExperiment", start_time_s,
+                  lambda: self.fmu.setupExperiment(startTime=start_time_s,
+                                                   stopTime=stop_time_s))
+
+    def set_start(self, values: Mapping[str, Any]) -> None:
+        setters = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
+                   "Boolean": self.fmu.setBoolean, "String": self.fmu.setString}
+        for name, value in values.items():
+            v = self.info.variables[name]
+            if v.type == "String":
+                value = value.encode("utf-8")
+            self.call(f"fmi2Set{v.type} (start value of {name!r})", 0.0,
+                      lambda v=v, value=value: setters[v.type]([v.value_reference], [value]))
+
+    def close(self) -> list[str]:
+        """Terminate (if initialised) and free; returns problems instead of raising."""
+        problems = []
+        if self.fmu is None:
+            return problems
+        if self.instantiated:
+            if self.initialized:
+                try:
+                    self.fmu.terminate()
+                except Exception as exc:
+                    problems.append(f"{self.name}: fmi2Terminate failed ({exc})")
+            try:
+                self.fmu.freeInstance()  # also unloads the shared library
+            except Exception as exc:
+                problems.append(f"{self.name}: fmi2FreeInstance failed ({exc})")
+        else:
+            try:
+                self.fmu.freeLibrary()
+            except Exception as exc:
+                problems.append(f"{self.name}: unloading the library failed ({exc})")
+        self.fmu = None
+        return problems
+
+    # preallocated I/O ------------------------------------------------------------
+    def prepare_io(self, get_names: Sequence[str], set_names: Sequence[str]) -> None:
+        funcs = self.fmu._functions
+        for direction, names in (("get", get_names), ("set", set_names)):
+            io = []
+            for vtype in TYPES:
+                vs = [self.info.variables[n] for n in names if self.info.variables[n].type == vtype]
+                if not vs:
+                    continue
+                vrs = (ctypes.c_uint * len(vs))(*[v.value_reference for v in vs])
+                vals = (self._CTYPES[vtype] * len(vs))()
+                fn = funcs[f"fmi2{direction.capitalize()}{vtype}"]
+                io.append((vrs, vals, len(vs), fn, f"fmi2{direction.capitalize()}{vtype}"))
+                for i, v in enumerate(vs):
+                    if direction == "get":
+                        self.get_index[v.name] = (vtype, i)
+                    else:
+                        self.set_arrays.setdefault(v.name, (vals, i))
+                if direction == "get":
+                    self.get_arrays[vtype] = vals
+            if direction == "get":
+                self.get_io = io
+            else:
+                self.set_io = io
+
+
+# --------------------------------------------------------------------------- result
+
+
+@dataclass
+class RunResult:
+    """What a run produced.
+
+    Attributes
+    ----------
+    step_index : ndarray of int64, shape (n_rows,)
+        Integer step counter of each row.
+    time_s : ndarray, shape (n_rows,)
+        ``step_index * step_ns / 1e9``.
+    signals : tuple of str, length n_signals
+    values : ndarray, shape (n_rows, n_signals)
+    metrics : dict
+        The content of ``metrics.json``.
+    plan : Plan
+    out_dir : Path or None
+    """
+
+    step_index: np.ndarray
+    time_s: np.ndarray
+    signals: tuple[str, ...]
+    values: np.ndarray
+    metrics: dict[str, Any]
+    plan: Plan
+    out_dir: Path | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def __getitem__(self, signal: str) -> np.ndarray:
+        """Column of one recorded signal, shape (n_rows,)."""
+        try:
+            return self.values[:, self.signals.index(signal)]
+        except ValueError:
+            raise CosimValueError(f"signal {signal!r} was not recorded; recorded: "
+                                  f"{list(self.signals)}") from None
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        """``{"time_s": ..., signal: column, ...}``."""
+        return {"time_s": self.time_s, **{s: self[s] for s in self.signals}}
+
+
+# --------------------------------------------------------------------------- run
+
+
+def _progress(total: int, enabled: bool):
+    if not enabled or not sys.stderr.isatty():
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover
+        return None
+    return tqdm(total=total, unit="step", unit_scale=True, desc="cosim", leave=False)
+
+
+def run_system(system: SystemConfig | Path | str, out_dir: Path | str | None = None,
+               stop_time_s: float | None = None, progress: bool = True,
+               transforms: Mapping[str, Sequence[Transform]] | None = None,
+               algorithm: str | None = None) -> RunResult:
+    """Run a system and (optionally) write ``results.csv`` and ``metrics.json``.
+
+    Parameters
+    ----------
+    system : SystemConfig or path of a system file
+    out_dir : Path, str or None
+        Where to write ``results.csv`` and ``metrics.json``; nothing is written when None.
+    stop_time_s : float or None
+        Overrides ``[simulation] stop_time_s``.
+    progress : bool
+        Show a tqdm bar (only on a terminal).
+    transforms : mapping or None
+        Extra connection transforms ``f(k, t_s, value) -> value``, keyed by source signal
+        ``"comp.var"`` or by connection ``"comp.var->comp2.var2"``; applied after the fault
+        module's transforms.
+    algorithm : str or None
+        Overrides ``[simulation] algorithm`` (``"gauss-seidel"`` or ``"jacobi"``).
+
+    Returns
+    -------
+    RunResult
+
+    Raises
+    ------
+    CosimValueError
+        Invalid system or variable names (before any FMU is instantiated).
+    CosimRuntimeError
+        An FMU call failed (the message names component, FMI function and time).
+    """
+    if not isinstance(system, SystemConfig):
+        system = load_system(system)
+    if stop_time_s is not None:
+        system = system.with_stop_time(stop_time_s)
+    if algorithm is not None:
+        system = system.with_algorithm(algorithm)
+    infos = {c.name: read_fmu_info(c.fmu_path) for c in system.components}
+    fault_transforms, overrides = _fault_plan(system)
+    plan = check_system(system, infos, overrides)
+
+    all_transforms: dict[str, list[Transform]] = {k: list(v) for k, v in fault_transforms.items()}
+    for key, fs in dict(transforms or {}).items():
+        all_transforms.setdefault(key, []).extend(fs)
+    conn_keys = {c.source for c in system.connections} | {
+        f"{c.source}->{c.target}" for c in system.connections}
+    stray = sorted(set(all_transforms) - conn_keys)
+    if stray:
+        raise CosimValueError(f"transforms for signals that feed no connection: {stray}; "
+                              f"connections: {sorted(conn_keys)}")
+
+    logs = _Logs()
+    tmp = Path(tempfile.mkdtemp(prefix="pipcosim_"))
+    instances: dict[str, _Instance] = {}
+    try:
+        for comp in system.components:
+            instances[comp.name] = _Instance(comp.name, infos[comp.name], comp.step_multiple,
+                                             tmp / comp.name, logs)
+        return _run(system, plan, instances, logs, all_transforms, out_dir, progress)
+    finally:
+        problems = []
+        for inst in instances.values():
+            problems.extend(inst.close())
+        shutil.rmtree(tmp, ignore_errors=True)
+        if problems and sys.exc_info()[0] is None:
+            raise CosimRuntimeError("cleaning up the FMUs failed: " + "; ".join(problems))
+
+
+def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs: _Logs,
+         transforms: Mapping[str, Sequence[Transform]], out_dir: Path | str | None,
+         progress: bool) -> RunResult:
+    sim = system.simulation
+    step_ns, n_steps = sim.step_ns, sim.n_steps
+    stop_s = n_steps * step_ns / 1e9
+    t_setup0 = time.perf_counter_ns()
+
+    # what each instance reads (connection sources + recorded) and writes (connection targets)
+    get_names: dict[str, list[str]] = {n: [] for n in instances}
+    set_names: dict[str, list[str]] = {n: [] for n in instances}
+    for c in system.connections:
+        if c.source_variable not in get_names[c.source_component]:
+            get_names[c.source_component].append(c.source_variable)
+        set_names[c.target_component].append(c.target_variable)
+    for s in plan.signals:
+        comp, var = s.split(".", 1)
+        if var not in get_names[comp]:
+            get_names[comp].append(var)
+
+    for name in plan.order:
+        inst = instances[name]
+        inst.load(0.0, stop_s, logs.callbacks)
+        inst.prepare_io(get_names[name], set_names[name])
+        inst.set_start(plan.start_values[name])
+
+    # connection copy lists per target: (src values, src index, dst values, dst index, transforms)
+    copies: dict[str, list[tuple[Any, int, Any, int, tuple[Transform, ...]]]] = {
+        n: [] for n in instances}
+    for c in system.connections:
+        src = instances[c.source_component]
+        dst = instances[c.target_component]
+        vtype, si = src.get_index[c.source_variable]
+        dvals, di = dst.set_arrays[c.target_variable]
+        tr = tuple(transforms.get(c.source, ())) + tuple(
+            transforms.get(f"{c.source}->{c.target}", ()))
+        copies[c.target_component].append((src.get_arrays[vtype], si, dvals, di, tr))
+
+    # initialisation: one pass of connection values in stepping order inside init mode
+    for name in plan.order:
+        inst = instances[name]
+        inst.call("fmi2EnterInitializationMode", 0.0, inst.fmu.enterInitializationMode)
+        inst.initialized = True
+    for name in plan.order:
+        inst = instances[name]
+        _copy_inputs(copies[name], 0, 0.0)
+        _set_all(inst, 0.0)
+        _get_all(inst, 0.0)
+    for name in plan.order:
+        inst = instances[name]
+        inst.call("fmi2ExitInitializationMode", 0.0, inst.fmu.exitInitializationMode)
+    for name in plan.order:
+        _get_all(instances[name], 0.0)
+    for inst in instances.values():
+        inst.get_ns = inst.set_ns = inst.n_get = inst.n_set = 0
+
+    # recording layout: per instance, per type: (value array as numpy view, src idx, columns)
+    rec_m = system.record.interval_multiple
+    n_rows = n_steps // rec_m + 1
+    values = np.full((n_rows, len(plan.signals)), np.nan)
+    rec_plan = []
+    for name in plan.order:
+        inst = instances[name]
+        for vtype, arr in inst.get_arrays.items():
+            idx, cols = [], []
+            for j, s in enumerate(plan.signals):
+                comp, var = s.split(".", 1)
+                if comp == name and inst.get_index[var][0] == vtype:
+                    idx.append(inst.get_index[var][1])
+                    cols.append(j)
+            if cols:
+                dtype = np.float64 if vtype == "Real" else np.intc
+                view = np.frombuffer(arr, dtype=dtype)
+                rec_plan.append((view, np.asarray(idx), np.asarray(cols)))
+    _record(values, 0, rec_plan)
+    setup_ns = time.perf_counter_ns() - t_setup0
+
+    order = [instances[n] for n in plan.order]
+    bar = _progress(n_steps, progress)
+    loop_ns = 0
+    try:
+        chunk = max(1, min(n_steps, 1000 * rec_m))
+        k = 0
+        t_loop0 = time.perf_counter_ns()
+        while k < n_steps:
+            k_end = min(n_steps, k + chunk)
+            if sim.algorithm == "jacobi":
+                _loop_jacobi(order, copies, k, k_end, n_steps, step_ns, rec_m, values, rec_plan)
+            else:
+                _loop_gauss_seidel(order, copies, k, k_end, n_steps, step_ns, rec_m, values,
+                                   rec_plan)
+            if bar is not None:
+                bar.update(k_end - k)
+            k = k_end
+        loop_ns = time.perf_counter_ns() - t_loop0
+    finally:
+        if bar is not None:
+            bar.close()
+
+    step_index = np.arange(n_rows, dtype=np.int64) * rec_m
+    time_s = step_index * step_ns / 1e9
+    metrics = _metrics(system, plan, instances, loop_ns, setup_ns, stop_s, time_s, values)
+    result = RunResult(step_index=step_index, time_s=time_s, signals=plan.signals, values=values,
+                       metrics=metrics, plan=plan,
+                       out_dir=Path(out_dir) if out_dir is not None else None)
+    if out_dir is not None:
+        out = Path(out_dir)
+        write_results_csv(out / "results.csv", step_index, step_ns, plan.signals, values)
+        write_json_atomic(out / "metrics.json", metrics)
+    return result
+
+
+def _copy_inputs(copies, k: int, t_s: float) -> None:
+    for src, si, dst, di, tr in copies:
+        v = src[si]
+        for f in tr:
+            v = f(k, t_s, v)
+        dst[di] = v
+
+
+def _set_all(inst: _Instance, t_s: float) -> None:
+    comp = inst.fmu.component
+    for vrs, vals, n, fn, fname in inst.set_io:
+        t0 = time.perf_counter_ns()
+        status = fn(comp, vrs, n, vals)
+        inst.set_ns += time.perf_counter_ns() - t0
+        inst.n_set += 1
+        if status > 1:
+            raise inst.fail(fname, t_s, f" with status {status} ({_STATUS[min(status, 5)]})")
+
+
+def _get_all(inst: _Instance, t_s: float) -> None:
+    comp = inst.fmu.component
+    for vrs, vals, n, fn, fname in inst.get_io:
+        t0 = time.perf_counter_ns()
+        status = fn(comp, vrs, n, vals)
+        inst.get_ns += time.perf_counter_ns() - t0
+        inst.n_get += 1
+        if status > 1:
+            raise inst.fail(fname, t_s, f" with status {status} ({_STATUS[min(status, 5)]})")
+
+
+def _do_step(inst: _Instance, k: int, n_steps: int, step_ns: int) -> None:
+    m = inst.multiple
+    t_s = k * step_ns / 1e9
+    h_s = (min(m, n_steps - k) * step_ns) / 1e9
+    fn = inst.fmu._functions["fmi2DoStep"]
+    t0 = time.perf_counter_ns()
+    status = fn(inst.fmu.component, t_s, h_s, 1)
+    inst.dostep_ns.append(time.perf_counter_ns() - t0)
+    if status > 1:
+        raise inst.fail("fmi2DoStep", t_s, f" (step {h_s!r} s) with status {status} "
+                        f"({_STATUS[min(status, 5)]})")
+
+
+def _record(values: np.ndarray, row: int, rec_plan) -> None:
+    for view, idx, cols in rec_plan:
+        values[row, cols] = view[idx]
+
+
+def _loop_gauss_seidel(order, copies, k0, k1, n_steps, step_ns, rec_m, values, rec_plan):
+    for k in range(k0, k1):
+        t_s = k * step_ns / 1e9
+        for inst in order:
+            if k % inst.multiple:
+                continue
+            cps = copies[inst.name]
+            if cps:
+                _copy_inputs(cps, k, t_s)
+                _set_all(inst, t_s)
+            _do_step(inst, k, n_steps, step_ns)
+            _get_all(inst, t_s)
+        if (k + 1) % rec_m == 0:
+            _record(values, (k + 1) // rec_m, rec_plan)
+
+
+def _loop_jacobi(order, copies, k0, k1, n_steps, step_ns, rec_m, values, rec_plan):
+    for k in range(k0, k1):
+        t_s = k * step_ns / 1e9
+        due = [inst for inst in order if k % inst.multiple == 0]
+        for inst in due:
+            cps = copies[inst.name]
+            if cps:
+                _copy_inputs(cps, k, t_s)
+        for inst in due:
+            if copies[inst.name]:
+                _set_all(inst, t_s)
+        for inst in due:
+            _do_step(inst, k, n_steps, step_ns)
+        for inst in due:
+            _get_all(inst, t_s)
+        if (k + 1) % rec_m == 0:
+            _record(values, (k + 1) // rec_m, rec_plan)
+
+
+def _metrics(system: SystemConfig, plan: Plan, instances: Mapping[str, _Instance],
+             loop_ns: int, setup_ns: int, stop_s: float, time_s: np.ndarray,
+             values: np.ndarray) -> dict[str, Any]:
+    components = {}
+    fmu_ns = 0
+    for name in plan.order:
+        inst = instances[name]
+        d = np.frombuffer(inst.dostep_ns, dtype=np.int64) if len(inst.dostep_ns) else np.zeros(0)
+        fmu_ns += int(d.sum()) + inst.get_ns + inst.set_ns
+        components[name] = {
+            "step_multiple": inst.multiple,
+            "do_step": timing_stats_us(d),
+            "get_total_us": inst.get_ns / 1e3,
+            "set_total_us": inst.set_ns / 1e3,
+            "n_get_calls": inst.n_get,
+            "n_set_calls": inst.n_set,
+            "get_mean_us": inst.get_ns / 1e3 / inst.n_get if inst.n_get else None,
+            "set_mean_us": inst.set_ns / 1e3 / inst.n_set if inst.n_set else None,
+        }
+    columns = {s: values[:, j] for j, s in enumerate(plan.signals)}
+    return {
+        "system": str(system.path) if system.path else None,
+        "algorithm": system.simulation.algorithm,
+        "order": list(plan.order),
+        "broken_connections": list(plan.broken_connections),
+        "notes": list(plan.notes),
+        "step_size_s": system.simulation.step_size_s,
+        "stop_time_s": stop_s,
+        "n_steps": system.simulation.n_steps,
+        "wall_time_s": loop_ns / 1e9,
+        "setup_time_s": setup_ns / 1e9,
+        "real_time_factor": stop_s / (loop_ns / 1e9) if loop_ns else None,
+        "fmu_call_time_s": fmu_ns / 1e9,
+        "master_overhead": loop_ns / fmu_ns if fmu_ns else None,
+        "components": components,
+        "metrics": configured_metrics(system.metrics, time_s, columns),
+    }

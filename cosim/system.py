@@ -1,0 +1,575 @@
+"""The TOML system file of ``pipcosim run``: parse and validate into frozen dataclasses.
+
+The format is described in ARCHITECTURE.md ("System file"). Everything that can be checked
+without opening an FMU is checked here (step sizes, stop time, names of the form
+``component.variable``, known components, metric settings); variable names are checked against
+the FMUs' model descriptions by :func:`cosim.master.check_system` before any FMU is
+instantiated.
+
+Times are kept as integer nanoseconds as well as seconds: the base step must be a whole number
+of nanoseconds, every component step an integer multiple of the base step, and the stop time a
+whole number of base steps. The master's time is then ``k * step_ns`` exactly.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+from cosim.errors import CosimValueError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+ALGORITHMS = ("gauss-seidel", "jacobi")
+METRIC_KINDS = ("tracking", "latency")
+StartValue = float | int | bool | str
+
+
+def seconds_to_ns(value_s: float, what: str) -> int:
+    """Convert seconds to integer nanoseconds, refusing values that are not whole nanoseconds.
+
+    Parameters
+    ----------
+    value_s : float
+        Time in seconds.
+    what : str
+        Name of the setting, for the error message.
+
+    Returns
+    -------
+    int
+        The time in nanoseconds.
+    """
+    if isinstance(value_s, bool) or not isinstance(value_s, (int, float)):
+        raise CosimValueError(f"{what}: expected a number of seconds, got {value_s!r}")
+    if not math.isfinite(value_s):
+        raise CosimValueError(f"{what}: expected a finite number of seconds, got {value_s!r}")
+    exact = value_s * 1e9
+    ns = round(exact)
+    if abs(ns - exact) > 1e-3 + 1e-12 * abs(exact):
+        raise CosimValueError(f"{what}: {value_s!r} s is not a whole number of nanoseconds")
+    return int(ns)
+
+
+def split_signal(signal: str, what: str) -> tuple[str, str]:
+    """Split ``"component.variable"`` at the first dot (variable names may contain dots)."""
+    if not isinstance(signal, str) or "." not in signal:
+        raise CosimValueError(f"{what}: expected 'component.variable', got {signal!r}")
+    component, variable = signal.split(".", 1)
+    if not component or not variable:
+        raise CosimValueError(f"{what}: expected 'component.variable', got {signal!r}")
+    return component, variable
+
+
+def _frozen_mapping(value: Mapping[str, Any] | None) -> Mapping[str, Any]:
+    return MappingProxyType(dict(value or {}))
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """The ``[simulation]`` table.
+
+    Attributes
+    ----------
+    step_size_s : float
+        Base communication step.
+    stop_time_s : float
+        End of the run (the run starts at 0).
+    algorithm : str
+        ``"gauss-seidel"`` (default; order from the connections) or ``"jacobi"``.
+    """
+
+    step_size_s: float
+    stop_time_s: float
+    algorithm: str = "gauss-seidel"
+
+    def __post_init__(self) -> None:
+        step_ns = seconds_to_ns(self.step_size_s, "simulation.step_size_s")
+        if step_ns <= 0:
+            raise CosimValueError(
+                f"simulation.step_size_s: expected > 0, got {self.step_size_s!r}"
+            )
+        stop_ns = seconds_to_ns(self.stop_time_s, "simulation.stop_time_s")
+        if stop_ns <= 0:
+            raise CosimValueError(
+                f"simulation.stop_time_s: expected > 0, got {self.stop_time_s!r}"
+            )
+        if stop_ns % step_ns:
+            raise CosimValueError(
+                f"simulation.stop_time_s: {self.stop_time_s!r} s is not a whole number of "
+                f"base steps ({self.step_size_s!r} s)"
+            )
+        if self.algorithm not in ALGORITHMS:
+            raise CosimValueError(
+                f"simulation.algorithm: expected one of {ALGORITHMS}, got {self.algorithm!r}"
+            )
+
+    @property
+    def step_ns(self) -> int:
+        """Base step in integer nanoseconds."""
+        return seconds_to_ns(self.step_size_s, "simulation.step_size_s")
+
+    @property
+    def n_steps(self) -> int:
+        """Number of base steps from 0 to the stop time."""
+        return seconds_to_ns(self.stop_time_s, "simulation.stop_time_s") // self.step_ns
+
+
+@dataclass(frozen=True)
+class ComponentConfig:
+    """One ``[components.NAME]`` table.
+
+    Attributes
+    ----------
+    name : str
+        Instance name (no dots).
+    fmu_path : Path
+        Absolute path of the ``.fmu`` file.
+    step_multiple : int
+        Communication step of this component as a multiple of the base step (>= 1).
+    start : Mapping[str, float | int | bool | str]
+        Start values and parameters by variable name.
+    """
+
+    name: str
+    fmu_path: Path
+    step_multiple: int = 1
+    start: Mapping[str, StartValue] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not self.name or "." in self.name:
+            raise CosimValueError(f"components: invalid component name {self.name!r} (no dots)")
+        if isinstance(self.step_multiple, bool) or not isinstance(self.step_multiple, int):
+            raise CosimValueError(
+                f"components.{self.name}.step_multiple: expected an int, got "
+                f"{self.step_multiple!r}"
+            )
+        if self.step_multiple < 1:
+            raise CosimValueError(
+                f"components.{self.name}: step multiple must be >= 1, got {self.step_multiple}"
+            )
+        for key, value in dict(self.start).items():
+            if not isinstance(value, (bool, int, float, str)):
+                raise CosimValueError(
+                    f"components.{self.name}.start.{key}: expected a number, bool or string, "
+                    f"got {value!r}"
+                )
+        object.__setattr__(self, "start", _frozen_mapping(self.start))
+        object.__setattr__(self, "fmu_path", Path(self.fmu_path))
+
+
+@dataclass(frozen=True)
+class ConnectionConfig:
+    """One ``[[connections]]`` entry: ``source`` output feeds ``target`` input."""
+
+    source: str
+    target: str
+
+    def __post_init__(self) -> None:
+        split_signal(self.source, "connections.from")
+        split_signal(self.target, "connections.to")
+
+    @property
+    def source_component(self) -> str:
+        return split_signal(self.source, "connections.from")[0]
+
+    @property
+    def source_variable(self) -> str:
+        return split_signal(self.source, "connections.from")[1]
+
+    @property
+    def target_component(self) -> str:
+        return split_signal(self.target, "connections.to")[0]
+
+    @property
+    def target_variable(self) -> str:
+        return split_signal(self.target, "connections.to")[1]
+
+
+@dataclass(frozen=True)
+class RecordConfig:
+    """The ``[record]`` table.
+
+    Attributes
+    ----------
+    signals : tuple of str or None
+        Signals ``component.variable`` to record; ``None`` records every output of every
+        component.
+    interval_multiple : int
+        Record every this many base steps (``interval_s`` in the file; default every step).
+    """
+
+    signals: tuple[str, ...] | None = None
+    interval_multiple: int = 1
+
+    def __post_init__(self) -> None:
+        if self.signals is not None:
+            object.__setattr__(self, "signals", tuple(self.signals))
+            for s in self.signals:
+                split_signal(s, "record.signals")
+            if len(set(self.signals)) != len(self.signals):
+                raise CosimValueError("record.signals: a signal is listed twice")
+        if self.interval_multiple < 1:
+            raise CosimValueError(
+                f"record.interval_s: expected >= one base step, got multiple "
+                f"{self.interval_multiple}"
+            )
+
+
+@dataclass(frozen=True)
+class TrackingMetric:
+    """``kind = "tracking"``: RMSE, MAE and max |actual - reference| from ``start_s`` on."""
+
+    name: str
+    actual: str
+    reference: str
+    start_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        split_signal(self.actual, f"metrics.{self.name}.actual")
+        split_signal(self.reference, f"metrics.{self.name}.reference")
+        if not (isinstance(self.start_s, (int, float)) and self.start_s >= 0):
+            raise CosimValueError(f"metrics.{self.name}.start_s: expected >= 0, got "
+                                  f"{self.start_s!r}")
+
+    @property
+    def signals(self) -> tuple[str, ...]:
+        return (self.actual, self.reference)
+
+
+@dataclass(frozen=True)
+class LatencyMetric:
+    """``kind = "latency"``: time from the first step change of ``input`` to the first response
+    of ``output``; both are changes by more than ``threshold`` from the value at ``start_s``."""
+
+    name: str
+    input: str
+    output: str
+    threshold: float = 1e-9
+    start_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        split_signal(self.input, f"metrics.{self.name}.input")
+        split_signal(self.output, f"metrics.{self.name}.output")
+        if not (isinstance(self.threshold, (int, float)) and self.threshold > 0):
+            raise CosimValueError(f"metrics.{self.name}.threshold: expected > 0, got "
+                                  f"{self.threshold!r}")
+        if not (isinstance(self.start_s, (int, float)) and self.start_s >= 0):
+            raise CosimValueError(f"metrics.{self.name}.start_s: expected >= 0, got "
+                                  f"{self.start_s!r}")
+
+    @property
+    def signals(self) -> tuple[str, ...]:
+        return (self.input, self.output)
+
+
+MetricConfig = TrackingMetric | LatencyMetric
+
+
+@dataclass(frozen=True)
+class FaultConfig:
+    """One ``[[faults]]`` entry, kept generic: the fault-injection module interprets ``kind``
+    and ``settings`` (see :mod:`cosim.master` for the extension point).
+
+    Attributes
+    ----------
+    signal : str
+        ``component.variable`` of an output, or a bare component name for CAN-link faults.
+    kind : str
+        Fault kind (``dropout``, ``bias``, ..., ``can_latency``, ...).
+    start_s, end_s : float
+        Active window; ``end_s = inf`` when not given.
+    settings : Mapping[str, Any]
+        Every other key of the entry (``mode``, ``offset``, ``seed``, ...).
+    """
+
+    signal: str
+    kind: str
+    start_s: float = 0.0
+    end_s: float = math.inf
+    settings: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.signal, str) or not self.signal:
+            raise CosimValueError(f"faults.signal: expected a signal name, got {self.signal!r}")
+        if not isinstance(self.kind, str) or not self.kind:
+            raise CosimValueError(f"faults.kind: expected a fault kind, got {self.kind!r}")
+        if not self.start_s <= self.end_s:
+            raise CosimValueError(
+                f"faults ({self.signal}): start_s {self.start_s} is after end_s {self.end_s}"
+            )
+        object.__setattr__(self, "settings", _frozen_mapping(self.settings))
+
+
+@dataclass(frozen=True)
+class SystemConfig:
+    """A whole system file.
+
+    Attributes
+    ----------
+    simulation : SimulationConfig
+    components : tuple of ComponentConfig
+        In file order.
+    connections : tuple of ConnectionConfig
+    record : RecordConfig
+    metrics : tuple of TrackingMetric | LatencyMetric
+    faults : tuple of FaultConfig
+    path : Path or None
+        The file it came from.
+    """
+
+    simulation: SimulationConfig
+    components: tuple[ComponentConfig, ...]
+    connections: tuple[ConnectionConfig, ...] = ()
+    record: RecordConfig = field(default_factory=RecordConfig)
+    metrics: tuple[MetricConfig, ...] = ()
+    faults: tuple[FaultConfig, ...] = ()
+    path: Path | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("components", "connections", "metrics", "faults"):
+            object.__setattr__(self, name, tuple(getattr(self, name)))
+        if not self.components:
+            raise CosimValueError("components: the system has no components")
+        names = [c.name for c in self.components]
+        dupes = sorted({n for n in names if names.count(n) > 1})
+        if dupes:
+            raise CosimValueError(f"components: duplicate component names {dupes}")
+        known = set(names)
+
+        def check(signal: str, what: str) -> None:
+            comp = split_signal(signal, what)[0]
+            if comp not in known:
+                raise CosimValueError(
+                    f"{what}: unknown component {comp!r} in {signal!r}; components are "
+                    f"{sorted(known)}"
+                )
+
+        targets: dict[str, str] = {}
+        for c in self.connections:
+            check(c.source, "connections.from")
+            check(c.target, "connections.to")
+            if c.target in targets:
+                raise CosimValueError(
+                    f"connections: input {c.target!r} is fed twice (from {targets[c.target]!r} "
+                    f"and {c.source!r})"
+                )
+            targets[c.target] = c.source
+        for s in self.record.signals or ():
+            check(s, "record.signals")
+        for m in self.metrics:
+            for s in m.signals:
+                check(s, f"metrics.{m.name}")
+
+    def component(self, name: str) -> ComponentConfig:
+        """The component called ``name`` (CosimValueError listing the names otherwise)."""
+        for c in self.components:
+            if c.name == name:
+                return c
+        raise CosimValueError(
+            f"unknown component {name!r}; components are {[c.name for c in self.components]}"
+        )
+
+    def with_stop_time(self, stop_time_s: float) -> SystemConfig:
+        """A copy with another stop time (validated like the file's)."""
+        sim = SimulationConfig(
+            step_size_s=self.simulation.step_size_s,
+            stop_time_s=stop_time_s,
+            algorithm=self.simulation.algorithm,
+        )
+        return _replace(self, simulation=sim)
+
+    def with_algorithm(self, algorithm: str) -> SystemConfig:
+        """A copy run with another master algorithm (``gauss-seidel`` or ``jacobi``)."""
+        sim = SimulationConfig(
+            step_size_s=self.simulation.step_size_s,
+            stop_time_s=self.simulation.stop_time_s,
+            algorithm=algorithm,
+        )
+        return _replace(self, simulation=sim)
+
+
+def _replace(system: SystemConfig, **changes: Any) -> SystemConfig:
+    from dataclasses import replace
+
+    return replace(system, **changes)
+
+
+# --------------------------------------------------------------------------- parsing
+
+_TOP_KEYS = {"simulation", "components", "connections", "record", "metrics", "faults"}
+
+
+def _table(value: Any, what: str) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise CosimValueError(f"{what}: expected a table, got {type(value).__name__}")
+    return value
+
+
+def _reject_unknown(table: Mapping[str, Any], allowed: set[str], what: str) -> None:
+    unknown = sorted(set(table) - allowed)
+    if unknown:
+        raise CosimValueError(f"{what}: unknown keys {unknown}; allowed are {sorted(allowed)}")
+
+
+def _number(table: Mapping[str, Any], key: str, what: str, default: Any = None) -> Any:
+    if key not in table:
+        if default is None:
+            raise CosimValueError(f"{what}.{key}: missing")
+        return default
+    value = table[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise CosimValueError(f"{what}.{key}: expected a number, got {value!r}")
+    return float(value)
+
+
+def _multiple(value_s: float, step_ns: int, what: str) -> int:
+    ns = seconds_to_ns(value_s, what)
+    if ns <= 0 or ns % step_ns:
+        raise CosimValueError(
+            f"{what}: {value_s!r} s is not a positive integer multiple of the base step "
+            f"({step_ns / 1e9!r} s)"
+        )
+    return ns // step_ns
+
+
+def parse_system(data: Mapping[str, Any], base_dir: Path | str = ".",
+                 path: Path | None = None) -> SystemConfig:
+    """Build a :class:`SystemConfig` from an already-parsed TOML document.
+
+    Parameters
+    ----------
+    data : Mapping
+        The TOML document.
+    base_dir : Path or str
+        Directory that relative FMU paths are relative to.
+    path : Path or None
+        Recorded as :attr:`SystemConfig.path`.
+    """
+    base_dir = Path(base_dir)
+    _reject_unknown(data, _TOP_KEYS, "system file")
+    sim_t = _table(data.get("simulation", None) or {}, "simulation")
+    if not sim_t:
+        raise CosimValueError("simulation: missing table [simulation]")
+    _reject_unknown(sim_t, {"step_size_s", "stop_time_s", "algorithm"}, "simulation")
+    sim = SimulationConfig(
+        step_size_s=_number(sim_t, "step_size_s", "simulation"),
+        stop_time_s=_number(sim_t, "stop_time_s", "simulation"),
+        algorithm=str(sim_t.get("algorithm", "gauss-seidel")).lower().replace("_", "-"),
+    )
+    step_ns = sim.step_ns
+
+    comps = []
+    for name, ct in _table(data.get("components", {}), "components").items():
+        what = f"components.{name}"
+        ct = _table(ct, what)
+        _reject_unknown(ct, {"fmu", "step_size_s", "start"}, what)
+        if not isinstance(ct.get("fmu"), str):
+            raise CosimValueError(f"{what}.fmu: expected the path of an .fmu file")
+        fmu_path = Path(ct["fmu"])
+        if not fmu_path.is_absolute():
+            fmu_path = (base_dir / fmu_path).resolve()
+        multiple = 1
+        if "step_size_s" in ct:
+            multiple = _multiple(_number(ct, "step_size_s", what), step_ns, f"{what}.step_size_s")
+        comps.append(ComponentConfig(name=name, fmu_path=fmu_path, step_multiple=multiple,
+                                     start=_table(ct.get("start", {}), f"{what}.start")))
+
+    conns = []
+    raw_conns = data.get("connections", [])
+    if not isinstance(raw_conns, list):
+        raise CosimValueError("connections: expected an array of tables [[connections]]")
+    for i, c in enumerate(raw_conns):
+        c = _table(c, f"connections[{i}]")
+        _reject_unknown(c, {"from", "to"}, f"connections[{i}]")
+        if "from" not in c or "to" not in c:
+            raise CosimValueError(f"connections[{i}]: needs both 'from' and 'to'")
+        conns.append(ConnectionConfig(source=c["from"], target=c["to"]))
+
+    rec_t = _table(data.get("record", {}), "record")
+    _reject_unknown(rec_t, {"signals", "interval_s"}, "record")
+    signals = rec_t.get("signals")
+    if signals is not None and not (isinstance(signals, list)
+                                    and all(isinstance(s, str) for s in signals)):
+        raise CosimValueError("record.signals: expected a list of 'component.variable' strings")
+    rec_multiple = 1
+    if "interval_s" in rec_t:
+        rec_multiple = _multiple(_number(rec_t, "interval_s", "record"), step_ns,
+                                 "record.interval_s")
+    record = RecordConfig(signals=tuple(signals) if signals is not None else None,
+                          interval_multiple=rec_multiple)
+
+    metrics: list[MetricConfig] = []
+    for name, mt in _table(data.get("metrics", {}), "metrics").items():
+        what = f"metrics.{name}"
+        mt = _table(mt, what)
+        kind = mt.get("kind")
+        if kind == "tracking":
+            _reject_unknown(mt, {"kind", "actual", "reference", "start_s"}, what)
+            for key in ("actual", "reference"):
+                if key not in mt:
+                    raise CosimValueError(f"{what}.{key}: missing")
+            metrics.append(TrackingMetric(name=name, actual=mt["actual"],
+                                          reference=mt["reference"],
+                                          start_s=_number(mt, "start_s", what, 0.0)))
+        elif kind == "latency":
+            _reject_unknown(mt, {"kind", "input", "output", "threshold", "start_s"}, what)
+            for key in ("input", "output"):
+                if key not in mt:
+                    raise CosimValueError(f"{what}.{key}: missing")
+            metrics.append(LatencyMetric(name=name, input=mt["input"], output=mt["output"],
+                                         threshold=_number(mt, "threshold", what, 1e-9),
+                                         start_s=_number(mt, "start_s", what, 0.0)))
+        else:
+            raise CosimValueError(f"{what}.kind: expected one of {METRIC_KINDS}, got {kind!r}")
+
+    faults = []
+    raw_faults = data.get("faults", [])
+    if not isinstance(raw_faults, list):
+        raise CosimValueError("faults: expected an array of tables [[faults]]")
+    for i, f in enumerate(raw_faults):
+        f = dict(_table(f, f"faults[{i}]"))
+        for key in ("signal", "kind"):
+            if key not in f:
+                raise CosimValueError(f"faults[{i}].{key}: missing")
+        signal, kind = f.pop("signal"), f.pop("kind")
+        start_s = _number(f, "start_s", f"faults[{i}]", 0.0)
+        end_s = _number(f, "end_s", f"faults[{i}]", math.inf)
+        f.pop("start_s", None)
+        f.pop("end_s", None)
+        faults.append(FaultConfig(signal=signal, kind=kind, start_s=start_s, end_s=end_s,
+                                  settings=f))
+
+    return SystemConfig(simulation=sim, components=tuple(comps), connections=tuple(conns),
+                        record=record, metrics=tuple(metrics), faults=tuple(faults), path=path)
+
+
+def load_system(path: Path | str) -> SystemConfig:
+    """Read and validate a system file; relative FMU paths are relative to the file.
+
+    Raises
+    ------
+    FileNotFoundError
+        The file does not exist.
+    CosimValueError
+        The file is not valid TOML or not a valid system.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"system file not found: {path}")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise CosimValueError(f"{path}: not valid TOML: {exc}") from exc
+    try:
+        return parse_system(data, base_dir=path.resolve().parent, path=path.resolve())
+    except CosimValueError as exc:
+        raise CosimValueError(f"{path}: {exc}") from exc
