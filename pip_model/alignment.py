@@ -167,5 +167,7 @@ def _mean_aligned(scaled: list[np.ndarray], phases: list[np.ndarray], n_ref: int
         ph_s = ph + np.arange(len(ph)) * 1e-9
         closed_ph = np.append(ph_s, PHASE_PERIOD_PCT)
         closed_f = np.vstack([f, f[:1]])
-        acc += np.column_stack([np.interp(grid, closed_ph, closed_f[:, j]) for j in range(f.shape[1])])
+        acc += np.column_stack(
+            [np.interp(grid, closed_ph, closed_f[:, j]) for j in range(f.shape[1])]
+        )
     return acc / len(scaled)

@@ -50,7 +50,8 @@ class CycleConfig:
             )
         if not 0 <= self.max_missing_fraction < 1:
             raise PIPValueError(
-                f"max_missing_fraction: expected a value in [0, 1), got {self.max_missing_fraction!r}"
+                "max_missing_fraction: expected a value in [0, 1), "
+                f"got {self.max_missing_fraction!r}"
             )
         if self.max_gap_factor <= 1:
             raise PIPValueError(f"max_gap_factor: expected > 1, got {self.max_gap_factor!r}")

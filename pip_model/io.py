@@ -61,9 +61,7 @@ class Recording:
                 f"data: expected shape ({time_s.shape[0]}, n_channels), got {data.shape}"
             )
         if data.shape[1] != len(names):
-            raise PIPValueError(
-                f"channel_names: expected {data.shape[1]} names, got {len(names)}"
-            )
+            raise PIPValueError(f"channel_names: expected {data.shape[1]} names, got {len(names)}")
         if len(set(names)) != len(names):
             raise PIPValueError(f"channel_names: duplicate names in {names}")
         if not np.all(np.isfinite(time_s)):
@@ -81,9 +79,7 @@ class Recording:
                 continue
             arr = np.asarray(value, dtype=np.int8 if attr == "gait_event" else float)
             if arr.shape != time_s.shape:
-                raise PIPValueError(
-                    f"{attr}: expected shape {time_s.shape}, got {arr.shape}"
-                )
+                raise PIPValueError(f"{attr}: expected shape {time_s.shape}, got {arr.shape}")
             object.__setattr__(self, attr, arr)
 
     @property
@@ -150,9 +146,7 @@ def _parse_float_table(rows: list[list[str]], header: list[str], source: str) ->
     table = np.full((len(rows), n_cols), np.nan)
     for i, row in enumerate(rows):
         if len(row) != n_cols:
-            raise PIPFileError(
-                f"{source}: line {i + 2} has {len(row)} cells, header has {n_cols}"
-            )
+            raise PIPFileError(f"{source}: line {i + 2} has {len(row)} cells, header has {n_cols}")
         for j, cell in enumerate(row):
             cell = cell.strip()
             if cell == "" or cell.lower() == "nan":

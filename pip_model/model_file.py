@@ -60,7 +60,9 @@ def save_model(model, path: str | Path) -> Path:
     }
     tmp = path.with_name(path.name + ".tmp.npz")
     header_bytes = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
-    np.savez(tmp, header_json=header_bytes, **{k: np.asarray(v, dtype=float) for k, v in arrays.items()})
+    np.savez(
+        tmp, header_json=header_bytes, **{k: np.asarray(v, dtype=float) for k, v in arrays.items()}
+    )
     tmp.replace(path)
     return path
 
@@ -96,10 +98,13 @@ def load_model(path: str | Path):
         header = json.loads(header_raw.tobytes().decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise _fail(path, f"header is not JSON ({exc})") from None
-    if not isinstance(header, dict) or header.get("format") != FORMAT_NAME:
-        raise _fail(path, f"header format is {header.get('format') if isinstance(header, dict) else None!r}, expected {FORMAT_NAME!r}")
+    found_format = header.get("format") if isinstance(header, dict) else None
+    if found_format != FORMAT_NAME:
+        raise _fail(path, f"header format is {found_format!r}, expected {FORMAT_NAME!r}")
     if header.get("version") != FORMAT_VERSION:
-        raise _fail(path, f"format version {header.get('version')!r}; this build reads {FORMAT_VERSION}")
+        raise _fail(
+            path, f"format version {header.get('version')!r}; this build reads {FORMAT_VERSION}"
+        )
     try:
         config = PIPConfig.from_dict(header["config"])
         basis = VonMisesBasis(int(header["basis"]["n_basis"]), float(header["basis"]["kappa"]))
@@ -137,7 +142,9 @@ def load_model(path: str | Path):
         raise _fail(path, "weight_cov is not positive definite") from None
     if np.any(arrays["noise_var"] <= 0) or mean_duration <= 0:
         raise _fail(path, "noise variances and cycle duration must be positive")
-    if np.any(arrays["lookup_upper"] <= arrays["lookup_lower"]) or np.any(arrays["lookup_scale"] <= 0):
+    if np.any(arrays["lookup_upper"] <= arrays["lookup_lower"]) or np.any(
+        arrays["lookup_scale"] <= 0
+    ):
         raise _fail(path, "lookup grid bounds or scale are invalid")
     model = PeriodicInteractionPrimitive(config)
     model.basis_ = basis
@@ -146,8 +153,11 @@ def load_model(path: str | Path):
     model.noise_var_ = arrays["noise_var"]
     lookup = PhaseLookupTable(e, f)
     lookup.set_table(
-        arrays["lookup_lower"], arrays["lookup_upper"], arrays["lookup_scale"],
-        arrays["lookup_table_pct"], arrays["lookup_distance"],
+        arrays["lookup_lower"],
+        arrays["lookup_upper"],
+        arrays["lookup_scale"],
+        arrays["lookup_table_pct"],
+        arrays["lookup_distance"],
     )
     model.lookup_ = lookup
     model.mean_cycle_duration_s_ = mean_duration

@@ -139,7 +139,9 @@ class OnlineEstimator:
         self.lookahead_s = float(lookahead_s)
         self.noise_scale = float(noise_scale)
         self.tracker = tracker or cfg.tracker
-        self.forgetting_tau_s = fcfg.forgetting_tau_s if forgetting_tau_s is None else forgetting_tau_s
+        self.forgetting_tau_s = (
+            fcfg.forgetting_tau_s if forgetting_tau_s is None else forgetting_tau_s
+        )
         self.distance_inflation = (
             fcfg.distance_inflation if distance_inflation is None else distance_inflation
         )
@@ -216,7 +218,11 @@ class OnlineEstimator:
             scalars = np.asarray(state["scalars"], dtype=float)
         except KeyError as exc:
             raise PIPValueError(f"set_state: missing key {exc}") from None
-        if mean.shape != (self._n_w,) or cov.shape != (self._n_w, self._n_w) or scalars.shape != (4,):
+        if (
+            mean.shape != (self._n_w,)
+            or cov.shape != (self._n_w, self._n_w)
+            or scalars.shape != (4,)
+        ):
             raise PIPValueError("set_state: arrays have the wrong shapes for this model")
         self.mean = mean.copy()
         self.cov = cov.copy()

@@ -71,7 +71,10 @@ class PhaseLookupTable:
         tree = cKDTree(np.column_stack([a, v]) / scale)
         dist, idx = tree.query(grid / scale)
         self.set_table(
-            lo, hi, scale, p[idx].reshape(self.n_angle, self.n_velocity),
+            lo,
+            hi,
+            scale,
+            p[idx].reshape(self.n_angle, self.n_velocity),
             dist.reshape(self.n_angle, self.n_velocity),
         )
         return self

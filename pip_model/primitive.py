@@ -187,7 +187,9 @@ class PeriodicInteractionPrimitive:
         mean, cov, lam = shrunk_covariance(weights)
         all_values = np.vstack([c.values for c in cycles])
         channel_var = np.nanvar(all_values, axis=0)
-        noise_var = np.maximum(res_sum / np.maximum(res_count, 1), NOISE_FLOOR_FRACTION * channel_var)
+        noise_var = np.maximum(
+            res_sum / np.maximum(res_count, 1), NOISE_FLOOR_FRACTION * channel_var
+        )
         noise_var = np.maximum(noise_var, 1e-12)
         all_phase = np.concatenate(phases)
         lookup = PhaseLookupTable(*cfg.lookup_shape).fit(
