@@ -1,0 +1,248 @@
+"""Build one pythonfmu FMU and make its model description complete and valid.
+
+pythonfmu 0.7 writes a model description that ``fmpy validate`` rejects (no
+``ModelStructure/InitialUnknowns``) and that has no units. :func:`build_fmu` runs pythonfmu's
+builder on a staged copy of the script, then rewrites ``modelDescription.xml`` inside the zip:
+
+- ``<UnitDefinitions>`` and ``unit=`` on every Real whose name ends in a unit suffix
+  (:mod:`fmu_src.units`);
+- ``<ModelStructure><InitialUnknowns>`` listing every output that is not ``initial="exact"``;
+- ``canGetAndSetFMUstate`` from the model class attribute ``FMU_STATE_SUPPORTED`` (default
+  False: pythonfmu's own state covers registered variables only, so a class must implement
+  its hidden state explicitly before it may claim support); ``canSerializeFMUstate`` is
+  always false (the state is a live Python object).
+
+The result is validated with :func:`fmpy.validation.validate_fmu`; problems raise
+:class:`FmuBuildError`.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import shutil
+import sys
+import tempfile
+import xml.etree.ElementTree as ET
+import zipfile
+from collections.abc import Iterable
+from pathlib import Path
+
+from fmu_src.errors import FmuBuildError
+from fmu_src.units import UnitSpec, unit_for_name
+
+_XSD_SPECIAL = {"nan": "NaN", "inf": "INF", "-inf": "-INF"}
+
+
+def _check_module_name(stem: str) -> None:
+    """Refuse a script module name that a host module could shadow (or that shadows one)."""
+    if not stem.isidentifier():
+        raise FmuBuildError(f"FMU script module name must be a Python identifier, got {stem!r}")
+    if stem in sys.modules:
+        raise FmuBuildError(
+            f"FMU script module name {stem!r} is already imported in this process; pythonfmu "
+            "would run that module instead of the FMU's copy (never import FMU scripts)"
+        )
+    try:
+        spec = importlib.util.find_spec(stem)
+    except (ImportError, ValueError):
+        spec = None
+    if spec is not None:
+        raise FmuBuildError(
+            f"FMU script module name {stem!r} is importable on the host path ({spec.origin}); "
+            "give the script a unique name"
+        )
+
+
+def _run_pythonfmu(script: Path, dest: Path, project_files: list[Path]) -> tuple[Path, object]:
+    """Run pythonfmu's builder; return the FMU path and the model class it found."""
+    from pythonfmu.builder import FmuBuilder, get_model_class
+
+    stem = script.stem
+    added = str(script.parent)
+    had_path = added in sys.path
+    try:
+        model_class = _import_model_class(get_model_class, script)
+        fmu_path = FmuBuilder.build_FMU(script, dest=dest, project_files=project_files)
+    except FmuBuildError:
+        raise
+    except Exception as exc:  # pythonfmu raises bare Exception / AssertionError types
+        raise FmuBuildError(f"pythonfmu could not build {script.name}: {exc!r}") from exc
+    finally:
+        # pythonfmu imports the script by module name in the host process; never leave it
+        # behind, or a later FMU instance in this process would run the stale module.
+        sys.modules.pop(stem, None)
+        if not had_path:
+            while added in sys.path:
+                sys.path.remove(added)
+    return Path(fmu_path), model_class
+
+
+def _import_model_class(get_model_class, script: Path):
+    """Import the script through pythonfmu (its own rules) and return the Fmi2Slave class."""
+    if str(script.parent) not in sys.path:
+        sys.path.insert(0, str(script.parent))
+    return get_model_class(script)
+
+
+def _unit_element(spec: UnitSpec) -> ET.Element:
+    unit = ET.Element("Unit", {"name": spec.name})
+    attrib = {k: str(v) for k, v in spec.exponents.items() if v}
+    if spec.factor != 1.0:
+        attrib["factor"] = repr(spec.factor)
+    if spec.offset != 0.0:
+        attrib["offset"] = repr(spec.offset)
+    ET.SubElement(unit, "BaseUnit", attrib)
+    return unit
+
+
+def patch_model_description(xml_bytes: bytes, fmu_state_supported: bool) -> bytes:
+    """Add units, initial unknowns and honest state flags to a pythonfmu model description.
+
+    Parameters
+    ----------
+    xml_bytes : bytes
+        ``modelDescription.xml`` as written by pythonfmu.
+    fmu_state_supported : bool
+        Whether the model implements FMU state get/set for all of its state.
+
+    Returns
+    -------
+    bytes
+        The patched XML (UTF-8, with declaration).
+    """
+    root = ET.fromstring(xml_bytes)
+    cs = root.find("CoSimulation")
+    if cs is None:
+        raise FmuBuildError("modelDescription.xml has no <CoSimulation> element")
+    cs.set("canGetAndSetFMUstate", "true" if fmu_state_supported else "false")
+    cs.set("canSerializeFMUstate", "false")
+
+    variables = root.find("ModelVariables")
+    if variables is None:
+        raise FmuBuildError("modelDescription.xml has no <ModelVariables> element")
+    used: dict[str, UnitSpec] = {}
+    svs = list(variables.findall("ScalarVariable"))
+    for sv in svs:
+        real = sv.find("Real")
+        if real is None:
+            continue
+        start = real.get("start")
+        if start is not None and start.lower() in _XSD_SPECIAL:
+            real.set("start", _XSD_SPECIAL[start.lower()])  # pythonfmu writes Python's 'nan'
+        spec = unit_for_name(sv.get("name", ""))
+        if spec is not None:
+            real.set("unit", spec.name)
+            used.setdefault(spec.name, spec)
+
+    for old in root.findall("UnitDefinitions"):
+        root.remove(old)
+    if used:
+        unit_defs = ET.Element("UnitDefinitions")
+        for name in sorted(used):
+            unit_defs.append(_unit_element(used[name]))
+        root.insert(list(root).index(cs) + 1, unit_defs)
+
+    structure = root.find("ModelStructure")
+    if structure is None:
+        structure = ET.SubElement(root, "ModelStructure")
+    for old in structure.findall("InitialUnknowns"):
+        structure.remove(old)
+    outputs = structure.find("Outputs")
+    if outputs is not None:
+        structure.remove(outputs)
+    outputs = ET.Element("Outputs")
+    initial = ET.Element("InitialUnknowns")
+    for index, sv in enumerate(svs, start=1):
+        if sv.get("causality") != "output":
+            continue
+        ET.SubElement(outputs, "Unknown", {"index": str(index)})
+        if sv.get("initial") not in ("exact",):
+            ET.SubElement(initial, "Unknown", {"index": str(index)})
+    position = 0
+    if len(outputs):
+        structure.insert(position, outputs)
+        position += 1
+    if len(initial):
+        structure.append(initial)
+
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def _rewrite_zip(fmu_path: Path, new_xml: bytes) -> None:
+    tmp = fmu_path.with_suffix(".fmu.tmp")
+    with zipfile.ZipFile(fmu_path) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
+        for item in src.infolist():
+            if item.filename == "modelDescription.xml":
+                continue
+            dst.writestr(item, src.read(item.filename))
+        dst.writestr("modelDescription.xml", new_xml)
+    tmp.replace(fmu_path)
+
+
+def validate(fmu_path: Path) -> list[str]:
+    """Return the problems ``fmpy validate`` finds in an FMU (empty list when valid)."""
+    from fmpy.validation import validate_fmu
+
+    return list(validate_fmu(str(fmu_path)))
+
+
+def build_fmu(
+    script_path: Path | str, out_dir: Path | str, resources: Iterable[Path | str] = ()
+) -> Path:
+    """Build one FMU from a pythonfmu script and make it validate.
+
+    Parameters
+    ----------
+    script_path : Path
+        The FMU script (its file stem is the module name inside the FMU and must be unique).
+    out_dir : Path
+        Directory the ``<ModelName>.fmu`` is written to (created if missing).
+    resources : iterable of Path
+        Files copied into the FMU's ``resources/`` folder under their own names.
+
+    Returns
+    -------
+    Path
+        The validated FMU.
+
+    Raises
+    ------
+    FmuBuildError
+        If the script or a resource is missing, pythonfmu fails, or the FMU does not validate.
+    """
+    script_path = Path(script_path)
+    out_dir = Path(out_dir)
+    if not script_path.is_file():
+        raise FmuBuildError(f"FMU script not found: expected a .py file, got {script_path}")
+    resource_paths = [Path(r) for r in resources]
+    for r in resource_paths:
+        if not r.is_file():
+            raise FmuBuildError(f"FMU resource not found: expected a file, got {r}")
+        if r.name == script_path.name or r.suffix == ".py":
+            raise FmuBuildError(f"FMU resource {r} must not be a Python module")
+    _check_module_name(script_path.stem)
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    with tempfile.TemporaryDirectory(prefix="pipcosim_fmu_") as tmp:
+        stage = Path(tmp) / "script"
+        stage.mkdir()
+        staged = stage / script_path.name
+        shutil.copy2(script_path, staged)
+        # Resources are placed next to the staged script too, so that pythonfmu's build-time
+        # instantiation (resources = script folder) sees the same files as the real FMU.
+        staged_resources = []
+        for r in resource_paths:
+            shutil.copy2(r, stage / r.name)
+            staged_resources.append(stage / r.name)
+        fmu_path, model_class = _run_pythonfmu(staged, out_dir, staged_resources)
+
+    supported = bool(getattr(model_class, "FMU_STATE_SUPPORTED", False))
+    with zipfile.ZipFile(fmu_path) as zf:
+        xml_bytes = zf.read("modelDescription.xml")
+    _rewrite_zip(fmu_path, patch_model_description(xml_bytes, supported))
+
+    problems = validate(fmu_path)
+    if problems:
+        raise FmuBuildError(f"{fmu_path.name} does not pass fmpy validate", problems)
+    return fmu_path

@@ -1,0 +1,132 @@
+"""FMU script: the ankle actuator plant (pythonfmu; copied into the FMU, never imported).
+
+Wraps :class:`plant_models.actuator.AnkleActuator` (motor, gearbox, series spring, drive
+controller, CAN link). Each ``doStep`` integrates with internal steps of ``internal_step_s``
+(finer than the communication step); the CAN link delays, jitters and drops commands.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+
+from fmu_src.runtime import require
+
+_FMU = "AnkleActuator"
+_OUTPUTS = (
+    ("ankle_angle_deg", "Ankle joint angle (deg), positive dorsiflexion"),
+    ("spring_torque_Nm", "Series-spring torque at the ankle (N.m), positive dorsiflexion"),
+    ("motor_current_A", "Motor (q-axis) current (A)"),
+    ("motor_temperature_C", "Winding temperature (degC)"),
+)
+
+
+class AnkleActuator(Fmi2Slave):
+    """Series-elastic ankle actuator behind a CAN link."""
+
+    author = "pipcosim"
+    description = ("Powered ankle actuator: motor, gearbox, series elastic spring, drive "
+                   "controller and CAN command link (latency, jitter, loss)")
+    FMU_STATE_SUPPORTED = True
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.ankle_angle_cmd_deg = 0.0
+        self.load_torque_Nm = 0.0
+        self.can_latency_s = 0.002
+        self.can_jitter_s = 0.0
+        self.can_loss_probability = 0.0
+        self.spring_stiffness_Nm_per_rad = 600.0
+        self.internal_step_s = 1e-4
+        self.seed = 0
+        self._out = np.zeros(len(_OUTPUTS))
+        self._act = None
+
+        self.register_variable(Real(
+            "ankle_angle_cmd_deg", causality=Fmi2Causality.input,
+            description="Ankle-angle command (deg), sent over the CAN link; NaN/Inf = lost"))
+        self.register_variable(Real(
+            "load_torque_Nm", causality=Fmi2Causality.input,
+            description="External load torque on the ankle (N.m), positive dorsiflexion; "
+            "NaN/Inf = 0"))
+        par = dict(causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed)
+        self.register_variable(Real(
+            "can_latency_s", description="CAN command latency (s), >= 0", **par))
+        self.register_variable(Real(
+            "can_jitter_s", description="CAN latency jitter (s), >= 0", **par))
+        self.register_variable(Real(
+            "can_loss_probability", description="Probability that a CAN command frame is "
+            "lost, in [0, 1)", **par))
+        self.register_variable(Real(
+            "spring_stiffness_Nm_per_rad", description="Series spring stiffness (N.m/rad), "
+            "> 0", **par))
+        self.register_variable(Real(
+            "internal_step_s", description="Internal integration step (s), > 0 and <= the "
+            "communication step", **par))
+        self.register_variable(Integer(
+            "seed", description="Seed of the CAN jitter / loss randomness (>= 0)", **par))
+        for i, (name, what) in enumerate(_OUTPUTS):
+            self.register_variable(Real(name, causality=Fmi2Causality.output, description=what,
+                                        getter=lambda i=i: self._out[i]))
+
+    def exit_initialization_mode(self):
+        from plant_models.actuator import AnkleActuator as Plant
+        from plant_models.actuator_params import ActuatorParameters
+
+        require(math.isfinite(self.can_latency_s) and self.can_latency_s >= 0, _FMU,
+                "can_latency_s", "finite and >= 0 s", self.can_latency_s)
+        require(math.isfinite(self.can_jitter_s) and self.can_jitter_s >= 0, _FMU,
+                "can_jitter_s", "finite and >= 0 s", self.can_jitter_s)
+        require(0.0 <= self.can_loss_probability < 1.0, _FMU, "can_loss_probability",
+                "in [0, 1)", self.can_loss_probability)
+        require(math.isfinite(self.spring_stiffness_Nm_per_rad)
+                and self.spring_stiffness_Nm_per_rad > 0, _FMU, "spring_stiffness_Nm_per_rad",
+                "finite and > 0 N.m/rad", self.spring_stiffness_Nm_per_rad)
+        require(math.isfinite(self.internal_step_s) and self.internal_step_s > 0, _FMU,
+                "internal_step_s", "finite and > 0 s", self.internal_step_s)
+        require(int(self.seed) >= 0, _FMU, "seed", ">= 0", self.seed)
+        try:
+            params = ActuatorParameters(
+                spring_stiffness_Nm_per_rad=float(self.spring_stiffness_Nm_per_rad))
+            self._act = Plant(params=params, can_latency_s=float(self.can_latency_s),
+                              can_jitter_s=float(self.can_jitter_s),
+                              can_loss_probability=float(self.can_loss_probability),
+                              seed=int(self.seed), internal_step_s=float(self.internal_step_s))
+        except ValueError as exc:
+            raise ValueError(f"{_FMU}: invalid actuator parameters: {exc}") from exc
+        self._take(self._act.outputs() if hasattr(self._act, "outputs") else
+                   {"ankle_angle_deg": 0.0, "spring_torque_Nm": 0.0, "motor_current_A": 0.0,
+                    "motor_temperature_C": params.ambient_C})
+
+    def _take(self, result) -> None:
+        out = self._out
+        for i, (name, _) in enumerate(_OUTPUTS):
+            out[i] = result[name]
+
+    def do_step(self, current_time, step_size):
+        if step_size < self.internal_step_s * (1.0 - 1e-9):
+            raise ValueError(f"{_FMU}: communication step {step_size!r} s is shorter than "
+                             f"internal_step_s={self.internal_step_s!r} s")
+        cmd = self.ankle_angle_cmd_deg
+        load = self.load_torque_Nm
+        if not math.isfinite(load):
+            load = 0.0
+        if not math.isfinite(cmd):
+            cmd = math.nan  # the link treats a non-finite command as a lost frame
+        self._take(self._act.step(step_size, cmd, load))
+        return True
+
+    def _get_fmu_state(self):
+        state = super()._get_fmu_state()
+        state["_aa"] = (copy.deepcopy(self._act), self._out.copy())
+        return state
+
+    def _set_fmu_state(self, state):
+        state = dict(state)
+        act, out = state.pop("_aa")
+        super()._set_fmu_state(state)
+        self._act = copy.deepcopy(act)
+        self._out[:] = out

@@ -1,0 +1,200 @@
+"""FMU script: the baseline ("commercial") ankle controller (pythonfmu; never imported).
+
+Heel-strike-triggered, time-indexed playback of the mean ankle trajectory: a heel strike is a
+rising edge of ``heel_pressure_mbar`` through ``heel_strike_threshold_mbar`` (re-armed below
+``threshold - hysteresis``, at most one per ``min_stride_s``); from it, the phase advances at
+``100 % / stride duration``, where the stride duration is the previous measured stride (when
+``adapt_stride_duration``) clamped to [0.5, 2] x the nominal one, else the nominal one. Past
+100 % the playback holds its end. The trajectory (``resources/baseline_trajectory.npz``:
+``ankle_angle_deg`` over evenly spaced phase 0..100 %, ``mean_stride_duration_s``) is written by
+the build from the PIP model's prior mean. The command passes the same safety stage as the PIP
+controller (finite, clipped, slew-rate limited).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+
+from fmu_src.runtime import (
+    CONTROLLER_STATUS_BITS,
+    STATUS_INPUT_MISSING,
+    CommandLimiter,
+    require,
+)
+
+TRAJECTORY_RESOURCE = "baseline_trajectory.npz"
+_FMU = "BaselineController"
+STATUS_WAITING_FOR_HEEL_STRIKE = 1 << 21
+"""No heel strike seen yet: the command holds the trajectory's start (heel-strike posture)."""
+STATUS_PLAYBACK_ENDED = 1 << 22
+"""The stride lasted longer than the playback: the command holds the trajectory's end."""
+
+
+def _load_trajectory(resources: str | None) -> tuple[np.ndarray, float]:
+    if resources is None:
+        raise FileNotFoundError(f"{_FMU}: no resources folder was given to the FMU instance")
+    path = Path(resources) / TRAJECTORY_RESOURCE
+    if not path.is_file():
+        raise FileNotFoundError(f"{_FMU}: trajectory resource missing: expected {path}, got "
+                                "no such file")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            traj = np.array(data["ankle_angle_deg"], dtype=float)
+            stride = float(data["mean_stride_duration_s"])
+    except Exception as exc:  # report any corrupt file readably
+        raise ValueError(f"{_FMU}: {path.name} is not a valid trajectory file: {exc}") from exc
+    if traj.ndim != 1 or traj.size < 2 or not np.all(np.isfinite(traj)):
+        raise ValueError(f"{_FMU}: {path.name}: ankle_angle_deg must be a finite 1-D array of "
+                         f">= 2 points, got shape {traj.shape}")
+    if not (math.isfinite(stride) and stride > 0):
+        raise ValueError(f"{_FMU}: {path.name}: mean_stride_duration_s must be > 0, "
+                         f"got {stride!r}")
+    return traj, stride
+
+
+class BaselineController(Fmi2Slave):
+    """Heel-strike-triggered playback of the mean ankle trajectory."""
+
+    author = "pipcosim"
+    description = ("Baseline ankle controller: heel-strike-triggered, time-indexed playback of "
+                   "the mean ankle trajectory, with the PIP controller's command limits")
+    FMU_STATE_SUPPORTED = True
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._traj, nominal = _load_trajectory(self.resources)
+        self.stride_duration_s = nominal
+        self.adapt_stride_duration = True
+        self.heel_strike_threshold_mbar = 150.0
+        self.heel_strike_hysteresis_mbar = 50.0
+        self.min_stride_s = 0.4
+        self.cmd_min_deg = -30.0
+        self.cmd_max_deg = 30.0
+        self.cmd_max_rate_dps = 400.0
+        self.heel_pressure_mbar = math.nan
+        self._out = [0.0, 0.0]  # command (deg), phase (%)
+        self._status = STATUS_WAITING_FOR_HEEL_STRIKE
+        self._limiter = None
+        self._t_hs = math.nan  # time of the last heel strike (s)
+        self._duration = nominal
+        self._armed = True
+
+        par = dict(causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed)
+        self.register_variable(Real(
+            "stride_duration_s", description="Nominal stride duration (s), > 0; default: the "
+            "training mean", **par))
+        self.register_variable(Boolean(
+            "adapt_stride_duration", description="Use the previous measured stride duration "
+            "(clamped to 0.5..2 x nominal)", **par))
+        self.register_variable(Real(
+            "heel_strike_threshold_mbar", description="Heel pressure rising through this "
+            "(mbar) is a heel strike", **par))
+        self.register_variable(Real(
+            "heel_strike_hysteresis_mbar", description="Re-arm below threshold minus this "
+            "(mbar), >= 0", **par))
+        self.register_variable(Real(
+            "min_stride_s", description="Refractory time between heel strikes (s), > 0", **par))
+        self.register_variable(Real(
+            "cmd_min_deg", description="Lower command limit (deg), < cmd_max_deg", **par))
+        self.register_variable(Real("cmd_max_deg", description="Upper command limit (deg)",
+                                    **par))
+        self.register_variable(Real(
+            "cmd_max_rate_dps", description="Command slew-rate limit (deg/s), > 0", **par))
+        self.register_variable(Real(
+            "heel_pressure_mbar", causality=Fmi2Causality.input,
+            description="Heel insole pressure (mbar); NaN/Inf = missing"))
+        out = dict(causality=Fmi2Causality.output)
+        self.register_variable(Real(
+            "ankle_angle_cmd_deg", description="Ankle-angle command (deg), finite and within "
+            "limits", getter=lambda: self._out[0], **out))
+        self.register_variable(Real(
+            "phase_pct", description="Playback phase (%), 0..100",
+            getter=lambda: self._out[1], **out))
+        bits = dict(CONTROLLER_STATUS_BITS)
+        bits.pop("ESTIMATOR_ERROR")
+        bits["WAITING_FOR_HEEL_STRIKE"] = STATUS_WAITING_FOR_HEEL_STRIKE
+        bits["PLAYBACK_ENDED"] = STATUS_PLAYBACK_ENDED
+        self.register_variable(Integer(
+            "status", description="Status bit field (0 = nominal): "
+            + ", ".join(f"{v}={k}" for k, v in bits.items()),
+            variability=Fmi2Variability.discrete, getter=lambda: self._status, **out))
+
+    def exit_initialization_mode(self):
+        require(math.isfinite(self.stride_duration_s) and self.stride_duration_s > 0, _FMU,
+                "stride_duration_s", "finite and > 0 s", self.stride_duration_s)
+        require(math.isfinite(self.heel_strike_threshold_mbar), _FMU,
+                "heel_strike_threshold_mbar", "finite", self.heel_strike_threshold_mbar)
+        require(math.isfinite(self.heel_strike_hysteresis_mbar)
+                and self.heel_strike_hysteresis_mbar >= 0, _FMU, "heel_strike_hysteresis_mbar",
+                "finite and >= 0 mbar", self.heel_strike_hysteresis_mbar)
+        require(math.isfinite(self.min_stride_s) and self.min_stride_s > 0, _FMU,
+                "min_stride_s", "finite and > 0 s", self.min_stride_s)
+        require(math.isfinite(self.cmd_min_deg) and math.isfinite(self.cmd_max_deg)
+                and self.cmd_min_deg < self.cmd_max_deg, _FMU, "cmd_min_deg",
+                f"finite and < cmd_max_deg={self.cmd_max_deg!r}", self.cmd_min_deg)
+        require(math.isfinite(self.cmd_max_rate_dps) and self.cmd_max_rate_dps > 0.0, _FMU,
+                "cmd_max_rate_dps", "finite and > 0 deg/s", self.cmd_max_rate_dps)
+        self._duration = float(self.stride_duration_s)
+        self._limiter = CommandLimiter(float(self.cmd_min_deg), float(self.cmd_max_deg),
+                                       float(self.cmd_max_rate_dps), self._at(0.0))
+        self._out[0] = self._limiter.last_deg
+
+    def _at(self, phase_pct: float) -> float:
+        """Trajectory value at a phase in [0, 100] (linear interpolation, periodic grid)."""
+        traj = self._traj
+        n = traj.size
+        x = phase_pct / 100.0 * n
+        i = int(x)
+        frac = x - i
+        i %= n
+        return float(traj[i] + frac * (traj[(i + 1) % n] - traj[i]))
+
+    def do_step(self, current_time, step_size):
+        p = self.heel_pressure_mbar
+        status = 0
+        if not math.isfinite(p):
+            status |= STATUS_INPUT_MISSING
+        else:
+            if p < self.heel_strike_threshold_mbar - self.heel_strike_hysteresis_mbar:
+                self._armed = True
+            elif (p >= self.heel_strike_threshold_mbar and self._armed
+                  and not (current_time - self._t_hs < self.min_stride_s)):
+                self._armed = False
+                if math.isfinite(self._t_hs) and self.adapt_stride_duration:
+                    nominal = float(self.stride_duration_s)
+                    measured = current_time - self._t_hs
+                    self._duration = min(max(measured, 0.5 * nominal), 2.0 * nominal)
+                self._t_hs = current_time
+        t = current_time + step_size
+        if math.isfinite(self._t_hs):
+            phase = 100.0 * (t - self._t_hs) / self._duration
+            if phase >= 100.0:
+                phase = 100.0
+                status |= STATUS_PLAYBACK_ENDED
+        else:
+            phase = 0.0
+            status |= STATUS_WAITING_FOR_HEEL_STRIKE
+        status |= self._limiter.apply(self._at(phase), step_size)
+        self._out[0] = self._limiter.last_deg
+        self._out[1] = phase
+        self._status = status
+        return True
+
+    def _get_fmu_state(self):
+        state = super()._get_fmu_state()
+        state["_bc"] = (list(self._out), self._status, self._t_hs, self._duration, self._armed,
+                        self._limiter.last_deg if self._limiter is not None else None)
+        return state
+
+    def _set_fmu_state(self, state):
+        state = dict(state)
+        out, status, t_hs, duration, armed, last = state.pop("_bc")
+        super()._set_fmu_state(state)
+        self._out[:] = out
+        self._status, self._t_hs, self._duration, self._armed = status, t_hs, duration, armed
+        if last is not None and self._limiter is not None:
+            self._limiter.last_deg = last

@@ -1,0 +1,165 @@
+"""FMU script: the walking human (pythonfmu; copied into the FMU, never imported).
+
+Wraps :class:`plant_models.gait.GaitStream`. Outputs the 8 sensors, the 6 latent ground-truth
+channels, ``phase_pct``, ``gait_event`` (1 on the sample of a heel strike) and
+``load_torque_Nm`` (the ankle moment times body mass, the actuator's load). Output values after
+``doStep(t, dt)`` are the stream's sample at ``t + dt``; after initialization, the sample at 0.
+
+Speed: constant ``speed_mps`` unless ``speed_end_mps != speed_start_mps``, in which case the
+speed ramps linearly from ``speed_start_mps`` to ``speed_end_mps`` over
+``[ramp_start_s, ramp_end_s]``.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+
+from fmu_src.runtime import require, substeps
+from plant_models.channels import LATENT_CHANNELS, OBSERVED_CHANNELS
+
+_FMU = "GaitSource"
+_REAL_OUT = (*OBSERVED_CHANNELS, *LATENT_CHANNELS, "phase_pct", "load_torque_Nm")
+
+
+class GaitSource(Fmi2Slave):
+    """Synthetic walker: sensors, ground truth, phase, heel strikes and ankle load."""
+
+    author = "pipcosim"
+    description = ("Synthetic walking human (plant_models.gait): 8 sensors, 6 latent "
+                   "ground-truth channels, phase, heel-strike events and ankle load torque")
+    FMU_STATE_SUPPORTED = True
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.subject_seed = 0
+        self.speed_mps = 1.1
+        self.speed_start_mps = 1.1
+        self.speed_end_mps = 1.1
+        self.ramp_start_s = 0.0
+        self.ramp_end_s = 0.0
+        self.sensor_noise_scale = 1.0
+        self.noise_seed = 0
+        self.sample_period_s = 0.001
+        self._out = np.zeros(len(_REAL_OUT))
+        self._event = 0
+        self._stream = None
+
+        par = dict(causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed)
+        self.register_variable(Integer(
+            "subject_seed", description="Seed of the synthetic subject (>= 0)", **par))
+        self.register_variable(Real(
+            "speed_mps", description="Constant walking speed (m/s), > 0 (used unless a ramp "
+            "is given)", **par))
+        self.register_variable(Real(
+            "speed_start_mps", description="Ramp start speed (m/s); a ramp is used when "
+            "speed_end_mps != speed_start_mps", **par))
+        self.register_variable(Real("speed_end_mps", description="Ramp end speed (m/s)",
+                                    **par))
+        self.register_variable(Real("ramp_start_s", description="Ramp start time (s), >= 0",
+                                    **par))
+        self.register_variable(Real(
+            "ramp_end_s", description="Ramp end time (s), > ramp_start_s when ramping", **par))
+        self.register_variable(Real(
+            "sensor_noise_scale", description="Multiplier of the default sensor noise and "
+            "bias SDs (dimensionless), >= 0; 0 = noiseless", **par))
+        self.register_variable(Integer(
+            "noise_seed", description="Seed of the sensor noise (>= 0)", **par))
+        self.register_variable(Real(
+            "sample_period_s", description="Internal sample period (s); the communication "
+            "step must be an integer multiple of it", **par))
+        for i, name in enumerate(_REAL_OUT):
+            if name in OBSERVED_CHANNELS:
+                what = f"Sensor {name}, with sensor noise"
+            elif name in LATENT_CHANNELS:
+                what = f"Ground truth {name} (noise-free)"
+            elif name == "phase_pct":
+                what = "True gait phase (%), 0..100"
+            else:
+                what = ("Ankle load torque (N.m): ankle moment x body mass, positive "
+                        "dorsiflexion")
+            self.register_variable(Real(name, causality=Fmi2Causality.output, description=what,
+                                        getter=lambda i=i: self._out[i]))
+        self.register_variable(Integer(
+            "gait_event", causality=Fmi2Causality.output, variability=Fmi2Variability.discrete,
+            description="1 if a heel strike happened in the last step, else 0",
+            getter=lambda: self._event))
+
+    def exit_initialization_mode(self):
+        from plant_models.gait import GaitStream, SpeedProfile
+        from plant_models.population import draw_subject
+        from plant_models.sensors import SensorConfig
+
+        require(int(self.subject_seed) >= 0, _FMU, "subject_seed", ">= 0", self.subject_seed)
+        require(int(self.noise_seed) >= 0, _FMU, "noise_seed", ">= 0", self.noise_seed)
+        require(math.isfinite(self.sensor_noise_scale) and self.sensor_noise_scale >= 0, _FMU,
+                "sensor_noise_scale", "finite and >= 0", self.sensor_noise_scale)
+        require(math.isfinite(self.sample_period_s) and self.sample_period_s > 0, _FMU,
+                "sample_period_s", "finite and > 0 s", self.sample_period_s)
+        ramp = self.speed_end_mps != self.speed_start_mps
+        if ramp:
+            for name in ("speed_start_mps", "speed_end_mps"):
+                v = getattr(self, name)
+                require(math.isfinite(v) and v > 0, _FMU, name, "finite and > 0 m/s", v)
+            require(math.isfinite(self.ramp_start_s) and self.ramp_start_s >= 0, _FMU,
+                    "ramp_start_s", "finite and >= 0 s", self.ramp_start_s)
+            require(math.isfinite(self.ramp_end_s) and self.ramp_end_s > self.ramp_start_s,
+                    _FMU, "ramp_end_s", f"> ramp_start_s={self.ramp_start_s!r} s",
+                    self.ramp_end_s)
+            profile = SpeedProfile.ramp(float(self.speed_start_mps), float(self.speed_end_mps),
+                                        float(self.ramp_start_s), float(self.ramp_end_s))
+        else:
+            require(math.isfinite(self.speed_mps) and self.speed_mps > 0, _FMU, "speed_mps",
+                    "finite and > 0 m/s", self.speed_mps)
+            profile = SpeedProfile.constant(float(self.speed_mps))
+        sensors = _scaled_sensor_config(SensorConfig(), float(self.sensor_noise_scale))
+        try:
+            self._stream = GaitStream(draw_subject(int(self.subject_seed)), profile,
+                                      sample_period_s=float(self.sample_period_s),
+                                      sensor_config=sensors, seed=int(self.noise_seed))
+        except ValueError as exc:
+            raise ValueError(f"{_FMU}: invalid gait parameters: {exc}") from exc
+        self._take(self._stream.step())
+
+    def _take(self, sample) -> None:
+        out = self._out
+        for i, name in enumerate(_REAL_OUT):
+            out[i] = sample[name]
+        self._event = 1 if sample.get("gait_event", 0) else 0
+
+    def do_step(self, current_time, step_size):
+        n = substeps(step_size, self.sample_period_s, _FMU)
+        step = self._stream.step
+        event = 0
+        for _ in range(n):
+            sample = step()
+            if sample.get("gait_event", 0):
+                event = 1
+        self._take(sample)
+        self._event = event
+        return True
+
+    def _get_fmu_state(self):
+        state = super()._get_fmu_state()
+        state["_gs"] = (copy.deepcopy(self._stream), self._out.copy(), self._event)
+        return state
+
+    def _set_fmu_state(self, state):
+        state = dict(state)
+        stream, out, event = state.pop("_gs")
+        super()._set_fmu_state(state)
+        self._stream = copy.deepcopy(stream)
+        self._out[:] = out
+        self._event = event
+
+
+def _scaled_sensor_config(config, scale: float):
+    """Scale every noise / bias SD of a SensorConfig by ``scale`` (lag, gain, rate kept)."""
+    import dataclasses
+
+    changes = {f.name: getattr(config, f.name) * scale for f in dataclasses.fields(config)
+               if f.name.endswith(("_sd_deg", "_sd_dps", "_sd_mbar"))}
+    return dataclasses.replace(config, **changes)

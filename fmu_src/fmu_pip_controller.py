@@ -1,0 +1,238 @@
+"""FMU script: the PIP ankle controller (pythonfmu; copied into the FMU, never imported).
+
+The trained model travels inside the FMU as ``resources/pip_controller_model.npz``. The
+variable list (one input per observed channel, ``<latent>_est`` / ``<latent>_sd`` per latent
+channel) is generated from that file when the class is instantiated; pythonfmu's build-time
+instantiation sees the same resource, so the model description always matches the model.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+
+from fmu_src.runtime import (
+    CONTROLLER_STATUS_BITS,
+    STATUS_ESTIMATOR_ERROR,
+    STATUS_INPUT_MISSING,
+    CommandLimiter,
+    require,
+    substeps,
+)
+
+MODEL_RESOURCE = "pip_controller_model.npz"
+_FMU = "PipController"
+
+
+def _load_model(resources: str | None):
+    """Load the embedded model; raise a readable error naming what is wrong."""
+    if resources is None:
+        raise FileNotFoundError(f"{_FMU}: no resources folder was given to the FMU instance")
+    path = Path(resources) / MODEL_RESOURCE
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"{_FMU}: model resource missing: expected {path}, got no such file"
+        )
+    from pip_model.primitive import PeriodicInteractionPrimitive
+
+    try:
+        return PeriodicInteractionPrimitive.load(path)
+    except Exception as exc:  # any failure to load is reported, not crashed on
+        raise ValueError(
+            f"{_FMU}: model resource {path.name} is not a valid PIP model file: {exc}"
+        ) from exc
+
+
+def _status_description() -> str:
+    parts = []
+    try:
+        from pip_model.primitive import Status
+
+        parts += [f"{int(f.value)}={f.name}" for f in Status if f.name and int(f.value)]
+    except (ImportError, TypeError):
+        pass
+    parts += [f"{v}={k}" for k, v in CONTROLLER_STATUS_BITS.items()]
+    return "Status/fault bit field (0 = nominal): " + ", ".join(parts)
+
+
+class PipController(Fmi2Slave):
+    """Predictive ankle-angle command from the PIP online estimator."""
+
+    author = "pipcosim"
+    description = (
+        "Periodic Interaction Primitive controller: phase estimate, latent biomechanics with "
+        "uncertainty, and a safe (finite, clipped, slew-rate limited) ankle-angle command"
+    )
+    FMU_STATE_SUPPORTED = True
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._pip = _load_model(self.resources)
+        pip = self._pip
+        names = list(pip.channel_names)
+        self._obs_names = tuple(pip.observed_names)
+        self._lat_names = tuple(pip.latent_names)
+        self._lat_idx = np.array([names.index(n) for n in self._lat_names], dtype=np.intp)
+        control = pip.control_names[0]
+        self._ctrl_idx = names.index(control)
+        self._control = control
+
+        # parameters (fixed: set before exitInitializationMode)
+        self.lookahead_s = 0.02
+        self.noise_scale = 1.0
+        self.cmd_min_deg = -30.0
+        self.cmd_max_deg = 30.0
+        self.cmd_max_rate_dps = 400.0
+        self.sample_period_s = 0.001
+
+        self._in = np.full(len(self._obs_names), np.nan)
+        self._sample = np.empty_like(self._in)
+        self._finite = np.zeros(self._in.shape, dtype=bool)
+        self._est = np.full(len(self._lat_names), np.nan)
+        self._sd = np.full(len(self._lat_names), np.nan)
+        self._out = np.zeros(2)  # command (deg), phase (%)
+        self._status = 0
+        self._estimator = None
+        self._limiter = None
+
+        par = dict(causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed)
+        self.register_variable(Real(
+            "lookahead_s", description="Prediction horizon of the command (s), >= 0; "
+            "compensates bus and actuator delay", **par))
+        self.register_variable(Real(
+            "noise_scale", description="Scale of the observation noise (dimensionless), > 0",
+            **par))
+        self.register_variable(Real(
+            "cmd_min_deg", description="Lower command limit (deg), < cmd_max_deg", **par))
+        self.register_variable(Real(
+            "cmd_max_deg", description="Upper command limit (deg)", **par))
+        self.register_variable(Real(
+            "cmd_max_rate_dps", description="Command slew-rate limit (deg/s), > 0", **par))
+        self.register_variable(Real(
+            "sample_period_s", description="Estimator sample period (s); the communication "
+            "step must be an integer multiple of it", **par))
+
+        for i, name in enumerate(self._obs_names):
+            self.register_variable(Real(
+                name, causality=Fmi2Causality.input, start=math.nan,
+                description=f"Sensor {name} (unit in the name); NaN/Inf = missing",
+                getter=lambda i=i: self._in[i],
+                setter=lambda v, i=i: self._in.__setitem__(i, v)))
+
+        out = dict(causality=Fmi2Causality.output)
+        self.register_variable(Real(
+            "ankle_angle_cmd_deg", description=f"Ankle-angle command (deg): lookahead mean of "
+            f"{control}, always finite and within limits",
+            getter=lambda: self._out[0], **out))
+        self.register_variable(Real(
+            "phase_pct", description="Estimated gait phase (%), 0..100",
+            getter=lambda: self._out[1], **out))
+        for j, name in enumerate(self._lat_names):
+            self.register_variable(Real(
+                f"{name}_est", description=f"Posterior mean of {name} at the current phase",
+                getter=lambda j=j: self._est[j], **out))
+            self.register_variable(Real(
+                f"{name}_sd", description=f"Posterior standard deviation of {name}",
+                getter=lambda j=j: self._sd[j], **out))
+        self.register_variable(Integer(
+            "status", description=_status_description(),
+            variability=Fmi2Variability.discrete, getter=lambda: self._status, **out))
+
+    # -- lifecycle ---------------------------------------------------------------------------
+    def exit_initialization_mode(self):
+        require(math.isfinite(self.lookahead_s) and self.lookahead_s >= 0.0, _FMU,
+                "lookahead_s", "finite and >= 0 s", self.lookahead_s)
+        require(math.isfinite(self.noise_scale) and self.noise_scale > 0.0, _FMU,
+                "noise_scale", "finite and > 0", self.noise_scale)
+        require(math.isfinite(self.sample_period_s) and self.sample_period_s > 0.0, _FMU,
+                "sample_period_s", "finite and > 0 s", self.sample_period_s)
+        require(math.isfinite(self.cmd_min_deg) and math.isfinite(self.cmd_max_deg)
+                and self.cmd_min_deg < self.cmd_max_deg, _FMU, "cmd_min_deg",
+                f"finite and < cmd_max_deg={self.cmd_max_deg!r}", self.cmd_min_deg)
+        require(math.isfinite(self.cmd_max_rate_dps) and self.cmd_max_rate_dps > 0.0, _FMU,
+                "cmd_max_rate_dps", "finite and > 0 deg/s", self.cmd_max_rate_dps)
+        self._estimator = self._pip.start_estimator(
+            sample_period_s=float(self.sample_period_s), lookahead_s=float(self.lookahead_s),
+            noise_scale=float(self.noise_scale))
+        self._prior = self._prior_trajectory()
+        start = self._prior_at(0.0)
+        self._limiter = CommandLimiter(float(self.cmd_min_deg), float(self.cmd_max_deg),
+                                       float(self.cmd_max_rate_dps), start)
+        self._out[0] = self._limiter.last_deg
+        self._out[1] = 0.0
+
+    def _prior_trajectory(self) -> np.ndarray:
+        """Prior mean of the control channel over 0..100 % phase, shape (n_points,)."""
+        try:
+            traj = np.asarray(self._pip.predict_mean_trajectory(self._control, 200), float)
+            if traj.ndim == 1 and traj.size > 1 and np.all(np.isfinite(traj)):
+                return traj
+        except (AttributeError, ValueError, TypeError):
+            pass
+        return np.zeros(2)
+
+    def _prior_at(self, phase_pct: float) -> float:
+        traj = self._prior
+        if not math.isfinite(phase_pct):
+            phase_pct = 0.0
+        k = int((phase_pct % 100.0) / 100.0 * traj.size) % traj.size
+        return float(traj[k])
+
+    def do_step(self, current_time, step_size):
+        n = substeps(step_size, self.sample_period_s, _FMU)
+        sample = self._sample
+        # NaN/Inf are missing data: copy only the finite inputs onto a NaN background.
+        np.isfinite(self._in, out=self._finite)
+        sample.fill(math.nan)
+        np.copyto(sample, self._in, where=self._finite)
+        status = 0 if self._finite.all() else STATUS_INPUT_MISSING
+        est = self._estimator
+        try:
+            for _ in range(n):
+                res = est.step(sample)
+            raw = float(res.lookahead_mean[self._ctrl_idx])
+            phase = float(res.phase_pct)
+            status |= int(res.status)
+            np.take(res.mean, self._lat_idx, out=self._est)
+            np.take(res.sd, self._lat_idx, out=self._sd)
+        except Exception as exc:  # keep the command safe whatever the estimator does
+            self.log(f"{_FMU}: estimator failed at t={current_time!r} s: {exc!r}")
+            raw = math.nan
+            phase = self._out[1]
+            status |= STATUS_ESTIMATOR_ERROR
+        if not math.isfinite(phase):
+            phase = self._out[1]
+        fallback = self._prior_at(phase) if not math.isfinite(raw) else None
+        status |= self._limiter.apply(raw, step_size, fallback)
+        self._out[0] = self._limiter.last_deg
+        self._out[1] = phase
+        self._status = status
+        return True
+
+    # -- FMU state ---------------------------------------------------------------------------
+    def _get_fmu_state(self):
+        state = super()._get_fmu_state()
+        state["_pc_arrays"] = (self._in.copy(), self._est.copy(), self._sd.copy(),
+                               self._out.copy(), self._status)
+        est_state = self._estimator.get_state() if self._estimator is not None else None
+        if est_state is not None:
+            est_state = {k: np.array(v, copy=True) for k, v in est_state.items()}
+        state["_pc_est"] = est_state
+        state["_pc_last_cmd"] = self._limiter.last_deg if self._limiter is not None else None
+        return state
+
+    def _set_fmu_state(self, state):
+        state = dict(state)
+        arrays = state.pop("_pc_arrays")
+        est_state = state.pop("_pc_est")
+        last_cmd = state.pop("_pc_last_cmd")
+        super()._set_fmu_state(state)
+        self._in[:], self._est[:], self._sd[:], self._out[:] = arrays[:4]
+        self._status = arrays[4]
+        if est_state is not None and self._estimator is not None:
+            self._estimator.set_state({k: np.array(v, copy=True) for k, v in est_state.items()})
+        if last_cmd is not None and self._limiter is not None:
+            self._limiter.last_deg = last_cmd

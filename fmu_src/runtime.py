@@ -1,0 +1,149 @@
+"""Small pieces shared by the FMU scripts: parameter checks and command safety.
+
+FMU scripts import this module from the installed ``fmu_src`` package (it is not an FMU
+script, so it may be imported by host code and tests as well).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+# Status bits set by the controllers themselves (estimator flags use the low 16 bits).
+STATUS_CMD_CLIPPED = 1 << 16
+"""The command was clipped to ``[cmd_min_deg, cmd_max_deg]``."""
+STATUS_CMD_RATE_LIMITED = 1 << 17
+"""The command was slew-rate limited to ``cmd_max_rate_dps``."""
+STATUS_CMD_HELD = 1 << 18
+"""The raw command was not finite; the last good command (or the safe default) was held."""
+STATUS_INPUT_MISSING = 1 << 19
+"""At least one input was NaN or infinite in this step (treated as missing)."""
+STATUS_ESTIMATOR_ERROR = 1 << 20
+"""The estimator raised during this step; the command was held."""
+
+CONTROLLER_STATUS_BITS: dict[str, int] = {
+    "CMD_CLIPPED": STATUS_CMD_CLIPPED,
+    "CMD_RATE_LIMITED": STATUS_CMD_RATE_LIMITED,
+    "CMD_HELD_NONFINITE": STATUS_CMD_HELD,
+    "INPUT_MISSING": STATUS_INPUT_MISSING,
+    "ESTIMATOR_ERROR": STATUS_ESTIMATOR_ERROR,
+}
+
+
+class FmuParameterError(ValueError):
+    """A parameter of an FMU has an invalid value (raised at exitInitializationMode)."""
+
+
+def require(condition: bool, fmu: str, name: str, expected: str, got: object) -> None:
+    """Raise :class:`FmuParameterError` naming the parameter, expectation and value.
+
+    Parameters
+    ----------
+    condition : bool
+        The check; nothing happens when True.
+    fmu : str
+        FMU model name, for the message.
+    name : str
+        Parameter name.
+    expected : str
+        What was expected, in words (``"> 0"``).
+    got : object
+        The value received.
+    """
+    if not condition:
+        raise FmuParameterError(f"{fmu}: parameter {name} must be {expected}, got {got!r}")
+
+
+def finite(x: float) -> bool:
+    """True when ``x`` is a finite float (NaN/Inf are missing data)."""
+    return math.isfinite(x)
+
+
+@dataclass
+class CommandLimiter:
+    """Make a raw command safe: finite, within range and slew-rate limited.
+
+    Parameters
+    ----------
+    cmd_min_deg, cmd_max_deg : float
+        Command range (deg); ``cmd_min_deg < cmd_max_deg``.
+    max_rate_dps : float
+        Largest command change per second (deg/s), > 0.
+    last_deg : float
+        The command currently applied (deg); must be finite and in range.
+    """
+
+    cmd_min_deg: float
+    cmd_max_deg: float
+    max_rate_dps: float
+    last_deg: float
+
+    def __post_init__(self) -> None:
+        if not (finite(self.cmd_min_deg) and finite(self.cmd_max_deg)
+                and self.cmd_min_deg < self.cmd_max_deg):
+            raise FmuParameterError(
+                "cmd_min_deg < cmd_max_deg (both finite) expected, got "
+                f"cmd_min_deg={self.cmd_min_deg!r}, cmd_max_deg={self.cmd_max_deg!r}"
+            )
+        if not (finite(self.max_rate_dps) and self.max_rate_dps > 0.0):
+            raise FmuParameterError(f"cmd_max_rate_dps must be finite and > 0, got "
+                                    f"{self.max_rate_dps!r}")
+        self.last_deg = self.clip(self.last_deg if finite(self.last_deg) else 0.0)
+
+    def clip(self, value_deg: float) -> float:
+        """Clip a finite value to the command range."""
+        return min(max(value_deg, self.cmd_min_deg), self.cmd_max_deg)
+
+    def apply(self, raw_deg: float, dt_s: float, fallback_deg: float | None = None) -> int:
+        """Turn a raw command into the applied one (stored in ``last_deg``).
+
+        Parameters
+        ----------
+        raw_deg : float
+            Raw command (deg); may be NaN/Inf.
+        dt_s : float
+            Time since the previous command (s), > 0.
+        fallback_deg : float, optional
+            Used instead of the held command when the raw one is not finite (for example the
+            prior mean at the current phase); ignored when not finite itself.
+
+        Returns
+        -------
+        int
+            Status bits (``STATUS_CMD_*``) describing what was done.
+        """
+        status = 0
+        if not finite(raw_deg):
+            status |= STATUS_CMD_HELD
+            raw_deg = fallback_deg if (fallback_deg is not None and finite(fallback_deg)) \
+                else self.last_deg
+        target = self.clip(raw_deg)
+        if target != raw_deg:
+            status |= STATUS_CMD_CLIPPED
+        max_step = self.max_rate_dps * dt_s
+        delta = target - self.last_deg
+        if delta > max_step:
+            target = self.last_deg + max_step
+            status |= STATUS_CMD_RATE_LIMITED
+        elif delta < -max_step:
+            target = self.last_deg - max_step
+            status |= STATUS_CMD_RATE_LIMITED
+        self.last_deg = self.clip(target)
+        return status
+
+
+def substeps(step_size_s: float, sample_period_s: float, fmu: str) -> int:
+    """Number of internal samples in a communication step (an integer multiple is required).
+
+    Raises
+    ------
+    FmuParameterError
+        If ``step_size_s`` is not a positive integer multiple of ``sample_period_s``.
+    """
+    n = round(step_size_s / sample_period_s)
+    if n < 1 or abs(n * sample_period_s - step_size_s) > 1e-9 * max(1.0, step_size_s):
+        raise FmuParameterError(
+            f"{fmu}: communication step must be a positive integer multiple of "
+            f"sample_period_s={sample_period_s!r} s, got {step_size_s!r} s"
+        )
+    return n

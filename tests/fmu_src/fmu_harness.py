@@ -1,0 +1,100 @@
+"""Test helper: run one FMI 2.0 co-simulation FMU through fmpy, capturing its log messages."""
+
+from __future__ import annotations
+
+from ctypes import byref
+from pathlib import Path
+
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+
+
+class FmuInstance:
+    """One instantiated FMU with name-based access and captured log messages.
+
+    Parameters
+    ----------
+    fmu_path : Path
+        The ``.fmu`` file.
+    instance_name : str
+        FMI instance name.
+    """
+
+    def __init__(self, fmu_path: Path, instance_name: str = "inst") -> None:
+        from fmpy import calloc, free
+        from fmpy.logging import addLoggerProxy
+
+        self.md = read_model_description(str(fmu_path))
+        self.unzip_dir = extract(str(fmu_path))
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.messages: list[tuple[int, str]] = []
+
+        def logger(_env, _name, status, _category, message):
+            self.messages.append((int(status), message.decode("utf-8", "replace")))
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(cb))
+        self._callbacks = cb
+        self._logger = logger
+        self.fmu = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=self.unzip_dir,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=instance_name,
+        )
+
+    def instantiate(self) -> None:
+        """Instantiate (raises when the FMU refuses; messages stay in ``self.messages``)."""
+        self.fmu.instantiate(loggingOn=True, callbacks=self._callbacks)
+
+    def initialize(self, start: dict[str, float] | None = None) -> None:
+        """Set up, set start values and leave initialization mode."""
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.enterInitializationMode()
+        for name, value in (start or {}).items():
+            self.set(name, value)
+        self.fmu.exitInitializationMode()
+
+    def vr(self, name: str) -> int:
+        """Value reference of a variable."""
+        return self.vars[name].valueReference
+
+    def set(self, name: str, value: float) -> None:
+        """Set a Real, Integer or Boolean variable by name."""
+        v = self.vars[name]
+        if v.type == "Real":
+            self.fmu.setReal([v.valueReference], [float(value)])
+        elif v.type == "Integer":
+            self.fmu.setInteger([v.valueReference], [int(value)])
+        else:
+            self.fmu.setBoolean([v.valueReference], [bool(value)])
+
+    def get(self, name: str) -> float:
+        """Get a Real, Integer or Boolean variable by name."""
+        v = self.vars[name]
+        if v.type == "Real":
+            return self.fmu.getReal([v.valueReference])[0]
+        if v.type == "Integer":
+            return self.fmu.getInteger([v.valueReference])[0]
+        return self.fmu.getBoolean([v.valueReference])[0]
+
+    def names(self, causality: str) -> list[str]:
+        """Names of the variables with a causality, in model-description order."""
+        return [v.name for v in self.md.modelVariables if v.causality == causality]
+
+    def close(self) -> None:
+        """Terminate (if possible) and free the instance."""
+        try:
+            self.fmu.terminate()
+        except Exception:  # noqa: BLE001 - a failed instance may refuse to terminate
+            pass
+        self.fmu.freeInstance()
