@@ -49,7 +49,7 @@ def _load_model(resources: str | None):
 def _status_description() -> str:
     parts = []
     try:
-        from pip_model.primitive import Status
+        from pip_model.online import Status
 
         parts += [f"{int(f.value)}={f.name}" for f in Status if f.name and int(f.value)]
     except (ImportError, TypeError):

@@ -24,14 +24,17 @@ class FmuInstance:
         The ``.fmu`` file.
     instance_name : str
         FMI instance name.
+    unzip_dir : Path, optional
+        Where to extract the FMU (default: a fresh temporary folder).
     """
 
-    def __init__(self, fmu_path: Path, instance_name: str = "inst") -> None:
+    def __init__(self, fmu_path: Path, instance_name: str = "inst",
+                 unzip_dir: Path | None = None) -> None:
         from fmpy import calloc, free
         from fmpy.logging import addLoggerProxy
 
         self.md = read_model_description(str(fmu_path))
-        self.unzip_dir = extract(str(fmu_path))
+        self.unzip_dir = extract(str(fmu_path), None if unzip_dir is None else str(unzip_dir))
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.messages: list[tuple[int, str]] = []
 
@@ -98,3 +101,42 @@ class FmuInstance:
         except Exception:  # noqa: BLE001 - a failed instance may refuse to terminate
             pass
         self.fmu.freeInstance()
+
+
+def run_controller(fmu_path: Path, inputs, step_s: float = 0.001,
+                   start: dict[str, float] | None = None, outputs: list[str] | None = None):
+    """Run a controller FMU over rows of inputs; return (output names, (n, n_out) array).
+
+    Parameters
+    ----------
+    fmu_path : Path
+    inputs : ndarray, shape (n_steps, n_inputs)
+        Input values in the FMU's input order, one row per communication step.
+    step_s : float
+        Communication step (s).
+    start : dict, optional
+        Parameter start values.
+    outputs : list of str, optional
+        Output names to record (default all Real and Integer outputs).
+    """
+    import numpy as np
+
+    inst = FmuInstance(fmu_path)
+    inst.instantiate()
+    inst.initialize(start)
+    in_vr = [inst.vr(n) for n in inst.names("input")]
+    names = outputs or inst.names("output")
+    real = [n for n in names if inst.vars[n].type == "Real"]
+    ints = [n for n in names if inst.vars[n].type == "Integer"]
+    rvr = [inst.vr(n) for n in real]
+    ivr = [inst.vr(n) for n in ints]
+    out = np.empty((len(inputs), len(real) + len(ints)))
+    fmu = inst.fmu
+    for k, row in enumerate(inputs):
+        fmu.setReal(in_vr, [float(v) for v in row])
+        fmu.doStep(k * step_s, step_s)
+        out[k, : len(real)] = fmu.getReal(rvr)
+        if ivr:
+            out[k, len(real):] = fmu.getInteger(ivr)
+    inst.close()
+    return real + ints, out

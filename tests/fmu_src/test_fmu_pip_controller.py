@@ -1,0 +1,160 @@
+"""PipController.fmu through fmpy: outputs, command safety, FMU state, failures."""
+
+from __future__ import annotations
+
+import math
+import shutil
+
+import numpy as np
+import pytest
+from fmu_harness import FmuInstance, run_controller
+from fmu_synthetic_gait import synthetic_recording
+
+from fmu_src.runtime import (
+    STATUS_CMD_CLIPPED,
+    STATUS_CMD_RATE_LIMITED,
+    STATUS_INPUT_MISSING,
+)
+
+pytestmark = pytest.mark.fmu
+
+
+@pytest.fixture(scope="module")
+def walk():
+    """3 s of an unseen synthetic walker at 1 kHz: (observed (n, 8), latent (n, 6))."""
+    rec = synthetic_recording(seed=77, duration_s=3.0, sample_period_s=0.001)
+    return rec.data[:, :8], rec.data[:, 8:]
+
+
+def _col(names, out, name):
+    return out[:, names.index(name)]
+
+
+def test_variables_follow_the_model(built_fmus):
+    inst = FmuInstance(built_fmus.fmus["PipController"])
+    pip = built_fmus.pip
+    assert inst.names("input") == list(pip.observed_names)
+    outs = inst.names("output")
+    assert outs[:2] == ["ankle_angle_cmd_deg", "phase_pct"]
+    for name in pip.latent_names:
+        assert f"{name}_est" in outs and f"{name}_sd" in outs
+    assert outs[-1] == "status"
+    assert inst.md.coSimulation.canGetAndSetFMUstate is True
+    assert math.isnan(float(inst.vars["heel_pressure_mbar"].start))  # unconnected = missing
+
+
+def test_tracks_the_latent_ankle_angle_and_command_is_within_limits(built_fmus, walk):
+    observed, latent = walk
+    names, out = run_controller(built_fmus.fmus["PipController"], observed,
+                                start={"lookahead_s": 0.0})
+    est = _col(names, out, "ankle_angle_deg_est")
+    truth = latent[:, 0]
+    # outputs of row k belong to t = (k+1) dt; skip the first second (phase acquisition)
+    mae = np.mean(np.abs(est[1000:-1] - truth[1001:]))
+    assert mae < 2.0, f"ankle-angle MAE {mae:.2f} deg (tolerance 2 deg)"
+    cmd = _col(names, out, "ankle_angle_cmd_deg")
+    assert np.all(np.isfinite(cmd)) and np.all(np.abs(cmd) <= 30.0)
+    sd = _col(names, out, "ankle_angle_deg_sd")
+    assert np.all(sd > 0)
+    phase = _col(names, out, "phase_pct")
+    assert np.all((phase >= 0) & (phase < 100))
+
+
+def test_nan_and_inf_inputs_are_missing_and_command_stays_safe(built_fmus, walk):
+    observed = walk[0].copy()
+    observed[500:800, 4:] = np.nan
+    observed[900:950, :] = np.inf
+    observed[1200:1300, :] = -np.inf
+    names, out = run_controller(built_fmus.fmus["PipController"], observed)
+    cmd = _col(names, out, "ankle_angle_cmd_deg")
+    status = _col(names, out, "status").astype(np.int64)
+    assert np.all(np.isfinite(cmd)) and np.all(np.abs(cmd) <= 30.0)
+    assert np.all(status[500:800] & STATUS_INPUT_MISSING)
+    assert np.all(status[900:950] & STATUS_INPUT_MISSING)
+    assert not np.any(status[2000:] & STATUS_INPUT_MISSING)
+
+
+def test_clipping_and_rate_limit(built_fmus, walk):
+    observed = walk[0]
+    start = {"cmd_min_deg": -2.0, "cmd_max_deg": 3.0, "cmd_max_rate_dps": 50.0}
+    names, out = run_controller(built_fmus.fmus["PipController"], observed, start=start)
+    cmd = _col(names, out, "ankle_angle_cmd_deg")
+    status = _col(names, out, "status").astype(np.int64)
+    assert cmd.min() >= -2.0 and cmd.max() <= 3.0
+    assert np.max(np.abs(np.diff(cmd))) <= 50.0 * 0.001 + 1e-12
+    assert np.any(status & STATUS_CMD_CLIPPED)
+    assert np.any(status & STATUS_CMD_RATE_LIMITED)
+
+
+def test_fmu_state_restores_numpy_filter_state(built_fmus, walk):
+    observed = walk[0]
+    inst = FmuInstance(built_fmus.fmus["PipController"])
+    inst.instantiate()
+    inst.initialize({"lookahead_s": 0.03})
+    fmu = inst.fmu
+    in_vr = [inst.vr(n) for n in inst.names("input")]
+    out_vr = [inst.vr(n) for n in inst.names("output") if inst.vars[n].type == "Real"]
+
+    def run(k0, k1):
+        rows = []
+        for k in range(k0, k1):
+            fmu.setReal(in_vr, list(observed[k]))
+            fmu.doStep(k * 0.001, 0.001)
+            rows.append(fmu.getReal(out_vr))
+        return np.array(rows)
+
+    run(0, 1200)
+    state = fmu.getFMUstate()
+    first = run(1200, 1700)
+    fmu.setFMUstate(state)
+    again = run(1200, 1700)
+    fmu.setFMUstate(state)  # a state can be restored more than once
+    third = run(1200, 1700)
+    fmu.freeFMUstate(state)
+    inst.close()
+    np.testing.assert_array_equal(first, again)
+    np.testing.assert_array_equal(first, third)
+
+
+@pytest.mark.parametrize(
+    ("name", "value", "expected"),
+    [
+        ("lookahead_s", -0.01, "lookahead_s must be finite and >= 0 s, got -0.01"),
+        ("cmd_min_deg", 40.0, "cmd_min_deg must be finite and < cmd_max_deg=30.0, got 40.0"),
+        ("cmd_max_rate_dps", 0.0, "cmd_max_rate_dps must be finite and > 0 deg/s, got 0.0"),
+        ("noise_scale", math.nan, "noise_scale must be finite and > 0, got nan"),
+    ],
+)
+def test_invalid_parameter_fails_initialization_with_message(built_fmus, name, value,
+                                                             expected):
+    inst = FmuInstance(built_fmus.fmus["PipController"])
+    inst.instantiate()
+    with pytest.raises(Exception, match="fmi2ExitInitializationMode failed"):
+        inst.initialize({name: value})
+    text = "\n".join(m for _, m in inst.messages)
+    assert f"PipController: parameter {expected}" in text
+    inst.fmu.freeInstance()
+
+
+@pytest.mark.parametrize("damage", ["corrupt", "missing"])
+def test_bad_model_resource_fails_instantiation_with_message(built_fmus, tmp_path, damage):
+    inst = FmuInstance(built_fmus.fmus["PipController"], unzip_dir=tmp_path / "x")
+    resource = tmp_path / "x" / "resources" / "pip_controller_model.npz"
+    if damage == "corrupt":
+        resource.write_bytes(b"PK\x03\x04 this is not a model file")
+        expected = "model resource pip_controller_model.npz is not a valid PIP model file"
+    else:
+        resource.unlink()
+        expected = "model resource missing"
+    with pytest.raises(Exception, match="Failed to instantiate"):
+        inst.instantiate()
+    text = "\n".join(m for _, m in inst.messages)
+    assert f"PipController: {expected}" in text, text
+    shutil.rmtree(tmp_path / "x", ignore_errors=True)
+
+
+def test_two_instances_are_independent(built_fmus, walk):
+    observed = walk[0][:600]
+    _, a = run_controller(built_fmus.fmus["PipController"], observed)
+    _, b = run_controller(built_fmus.fmus["PipController"], observed)
+    np.testing.assert_array_equal(a, b)
