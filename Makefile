@@ -4,6 +4,9 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export MPLBACKEND := Agg
+# Multithreaded OpenBLAS is 10x slower than one thread on the small matrices of the online
+# filter when the cores are shared (measured); the project runs BLAS single-threaded.
+export OPENBLAS_NUM_THREADS := 1
 
 .PHONY: venv test test-slow test-faults lint demo bench clean
 

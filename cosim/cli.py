@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+
+# Before numpy loads: BLAS single-threaded (see pip_model.threads for the measurement).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from cosim.commands import COMMAND_MODULES
 
