@@ -23,6 +23,7 @@ from pip_model.basis import PHASE_PERIOD_PCT
 from pip_model.errors import PIPValueError
 from pip_model.online import StepResult, Status
 from pip_model.primitive import PeriodicInteractionPrimitive
+from pip_model.threads import limit_blas_threads
 
 
 class ProMPDTWBaseline:
@@ -56,6 +57,7 @@ class ProMPDTWBaseline:
                 f"conditioning: expected 'information' or 'covariance', got {conditioning!r}"
             )
         model._check_fitted()
+        limit_blas_threads()
         self.model = model
         self.conditioning = conditioning
         self.n_reference = int(n_reference)

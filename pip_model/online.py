@@ -19,9 +19,14 @@ import numpy as np
 from pip_model.basis import PHASE_PERIOD_PCT, VonMisesBasis
 from pip_model.errors import PIPValueError
 from pip_model.phase import PhaseTrackerConfig
+from pip_model.threads import limit_blas_threads
 
 if TYPE_CHECKING:  # pragma: no cover
     from pip_model.primitive import PeriodicInteractionPrimitive
+
+
+SYMMETRISE_EVERY = 16
+"""Covariance symmetrisation interval, in forgetting steps."""
 
 
 class Status(enum.IntFlag):
@@ -132,6 +137,7 @@ class OnlineEstimator:
         ):
             if not (np.isfinite(value) and ok):
                 raise PIPValueError(f"{name}: expected a finite value in range, got {value!r}")
+        limit_blas_threads()
         cfg = model.config
         fcfg = cfg.filter
         self.model = model
@@ -188,6 +194,8 @@ class OnlineEstimator:
             + np.arange(self._b)[None, None, :]
         ).ravel()
         self._all_obs = np.arange(self._n_obs)
+        self._joseph_middle: dict[int, np.ndarray] = {}
+        self._n_forget = 0
         self.reset()
 
     # -- state ----------------------------------------------------------------------------
@@ -266,9 +274,11 @@ class OnlineEstimator:
         self.mean += self._prior_mean_term
         self.cov *= self._forget_cov
         self.cov += self._prior_cov_term
-        # Symmetrise here (amortised) rather than on every update.
-        self.cov += self.cov.T
-        self.cov *= 0.5
+        self._n_forget += 1
+        if self._n_forget % SYMMETRISE_EVERY == 0:
+            # Round-off asymmetry grows by ~1e-16 per update: removing it now and then is enough.
+            self.cov += self.cov.T
+            self.cov *= 0.5
 
     def _update(self, psi: np.ndarray, obs: np.ndarray, y: np.ndarray, r: np.ndarray) -> int:
         """In-place Joseph-form update on the observed rows ``obs`` (see filtering.py)."""
@@ -292,11 +302,13 @@ class OnlineEstimator:
         self.mean += gain @ innovation
         # Joseph: P' = P - K U^T - U K^T + K S K^T, as one rank-2o product.
         o = len(innovation)
-        g = np.hstack([gain, u])
-        m = np.zeros((2 * o, 2 * o))
+        m = self._joseph_middle.get(o)
+        if m is None:
+            m = self._joseph_middle[o] = np.zeros((2 * o, 2 * o))
+            m[:o, o:] = -np.eye(o)
+            m[o:, :o] = -np.eye(o)
         m[:o, :o] = s
-        m[:o, o:] = -np.eye(o)
-        m[o:, :o] = -np.eye(o)
+        g = np.concatenate([gain, u], axis=1)
         self.cov += (g @ m) @ g.T
         return status
 
