@@ -134,7 +134,7 @@ class SpeedProfile:
                 raise PlantValueError(
                     f"speed_mps: expected {MIN_SPEED_MPS}..{MAX_SPEED_MPS} m/s, got {x!r}"
                 )
-        if not all(np.isfinite(t)) or t[0] < 0 or any(b <= a for a, b in zip(t, t[1:])):
+        if not all(np.isfinite(t)) or t[0] < 0 or np.any(np.diff(t) <= 0):
             raise PlantValueError(f"times_s: expected strictly increasing values >= 0, got {t}")
         if self.kind == "constant" and len(v) != 1:
             raise PlantValueError(f"constant profile: expected one speed, got {len(v)}")
@@ -196,7 +196,9 @@ class SpeedProfile:
 
     def describe(self) -> str:
         """Short text, e.g. ``constant 1.1 m/s``."""
-        pairs = ", ".join(f"{v:g} m/s @ {t:g} s" for v, t in zip(self.speeds_mps, self.times_s))
+        pairs = ", ".join(
+            f"{v:g} m/s @ {t:g} s" for v, t in zip(self.speeds_mps, self.times_s, strict=True)
+        )
         return f"{self.kind} ({pairs})"
 
 
@@ -399,7 +401,8 @@ class _Walker:
     def _time_knot(self, j: int) -> float:
         got = self._time_cache.get(j)
         if got is None:
-            got = float(_STRIDE_TIME_CV * np.random.default_rng([*self.key, 3, j]).standard_normal())
+            rng = np.random.default_rng([*self.key, 3, j])
+            got = float(_STRIDE_TIME_CV * rng.standard_normal())
             if len(self._time_cache) > 64:
                 self._time_cache.clear()
             self._time_cache[j] = got
@@ -639,7 +642,7 @@ class GaitStream:
         if self._pos >= self._walker.chunk_n:
             self._restore(self._chunk + 1, 0, self._carry_next)
         row = self._rows[self._pos]
-        out = dict(zip(self._names, row))
+        out = dict(zip(self._names, row, strict=True))
         out["gait_event"] = int(self._events[self._pos])
         self._pos += 1
         return out
