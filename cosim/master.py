@@ -404,7 +404,7 @@ class _Instance:
             guid=self.info.guid, unzipDirectory=str(self.unzip_dir),
             modelIdentifier=self.info.model_identifier, instanceName=self.name))
         self.call("fmi2Instantiate", None,
-                  lambda: self.fmu.instantiate(callbacks=callbacks, loggingOn=False))
+                  lambda: self.fmu.instantiate(callbacks=callbacks, loggingOn=True))
         self.instantiated = True
         self.call("fmi2SetupExperiment", start_time_s,
                   lambda: self.fmu.setupExperiment(startTime=start_time_s,
@@ -651,11 +651,11 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
     for inst in instances.values():
         inst.get_ns = inst.set_ns = inst.n_get = inst.n_set = 0
 
-    # recording layout: per instance, per type: (value array as numpy view, src idx, columns)
+    # recording: every step copies each recorded instance's get arrays into a row of a
+    # preallocated buffer (one numpy slice assignment each); columns are assembled afterwards
     rec_m = system.record.interval_multiple
     n_rows = n_steps // rec_m + 1
-    values = np.full((n_rows, len(plan.signals)), np.nan)
-    rec_plan = []
+    rec_bufs = []
     for name in plan.order:
         inst = instances[name]
         for vtype, arr in inst.get_arrays.items():
@@ -666,13 +666,15 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
                     idx.append(inst.get_index[var][1])
                     cols.append(j)
             if cols:
-                dtype = np.float64 if vtype == "Real" else np.intc
-                view = np.frombuffer(arr, dtype=dtype)
-                rec_plan.append((view, np.asarray(idx), np.asarray(cols)))
-    _record(values, 0, rec_plan)
+                view = np.frombuffer(arr, dtype=np.float64 if vtype == "Real" else np.intc)
+                buf = np.empty((n_rows, len(view)), dtype=view.dtype)
+                buf[0] = view
+                rec_bufs.append((view, buf, np.asarray(idx), np.asarray(cols)))
+    rec_pairs = [(view, buf) for view, buf, _, _ in rec_bufs]
     setup_ns = time.perf_counter_ns() - t_setup0
 
-    order = [instances[n] for n in plan.order]
+    slots = [_slot(instances[n], copies[n]) for n in plan.order]
+    loop = _loop_jacobi if sim.algorithm == "jacobi" else _loop_gauss_seidel
     bar = _progress(n_steps, progress)
     loop_ns = 0
     try:
@@ -681,11 +683,7 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
         t_loop0 = time.perf_counter_ns()
         while k < n_steps:
             k_end = min(n_steps, k + chunk)
-            if sim.algorithm == "jacobi":
-                _loop_jacobi(order, copies, k, k_end, n_steps, step_ns, rec_m, values, rec_plan)
-            else:
-                _loop_gauss_seidel(order, copies, k, k_end, n_steps, step_ns, rec_m, values,
-                                   rec_plan)
+            loop(slots, k, k_end, n_steps, step_ns, rec_m, rec_pairs)
             if bar is not None:
                 bar.update(k_end - k)
             k = k_end
@@ -693,7 +691,16 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
     finally:
         if bar is not None:
             bar.close()
+    for slot in slots:
+        inst = slot[-1]
+        acc = slot[-2]
+        n_calls = len(inst.dostep_ns)
+        inst.get_ns, inst.set_ns = acc[0], acc[1]
+        inst.n_get, inst.n_set = n_calls * len(inst.get_io), n_calls * len(inst.set_io)
 
+    values = np.full((n_rows, len(plan.signals)), np.nan)
+    for _view, buf, idx, cols in rec_bufs:
+        values[:, cols] = buf[:, idx]
     step_index = np.arange(n_rows, dtype=np.int64) * rec_m
     time_s = step_index * step_ns / 1e9
     metrics = _metrics(system, plan, instances, loop_ns, setup_ns, stop_s, time_s, values)
@@ -737,57 +744,101 @@ def _get_all(inst: _Instance, t_s: float) -> None:
             raise inst.fail(fname, t_s, f" with status {status} ({_STATUS[min(status, 5)]})")
 
 
-def _do_step(inst: _Instance, k: int, n_steps: int, step_ns: int) -> None:
-    m = inst.multiple
-    t_s = k * step_ns / 1e9
-    h_s = (min(m, n_steps - k) * step_ns) / 1e9
-    fn = inst.fmu._functions["fmi2DoStep"]
-    t0 = time.perf_counter_ns()
-    status = fn(inst.fmu.component, t_s, h_s, 1)
-    inst.dostep_ns.append(time.perf_counter_ns() - t0)
-    if status > 1:
-        raise inst.fail("fmi2DoStep", t_s, f" (step {h_s!r} s) with status {status} "
-                        f"({_STATUS[min(status, 5)]})")
+def _slot(inst: _Instance, copies) -> tuple:
+    """Everything the inner loop needs of one instance, as one flat tuple."""
+    plain = tuple((src, si, dst, di) for src, si, dst, di, tr in copies if not tr)
+    casts = {ctypes.c_double: float, ctypes.c_int: int}
+    with_tr = tuple((src, si, dst, di, tr, casts[dst._type_]) for src, si, dst, di, tr
+                    in copies if tr)
+    sets = tuple((fn, vrs, n, vals, fname) for vrs, vals, n, fn, fname in inst.set_io)
+    gets = tuple((fn, vrs, n, vals, fname) for vrs, vals, n, fn, fname in inst.get_io)
+    return (inst.multiple, plain, with_tr, sets, gets, inst.fmu._functions["fmi2DoStep"],
+            inst.fmu.component, None, inst.dostep_ns.append, [0, 0], inst)
 
 
-def _record(values: np.ndarray, row: int, rec_plan) -> None:
-    for view, idx, cols in rec_plan:
-        values[row, cols] = view[idx]
+def _status_error(inst: _Instance, fname: str, t_s: float, status: int,
+                  detail: str = "") -> CosimRuntimeError:
+    return inst.fail(fname, t_s, f"{detail} with status {status} ({_STATUS[min(status, 5)]})")
 
 
-def _loop_gauss_seidel(order, copies, k0, k1, n_steps, step_ns, rec_m, values, rec_plan):
+def _loop_gauss_seidel(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs):
+    """Gauss-Seidel steps ``k0 <= k < k1``: per component in order set, doStep, get."""
+    pc = time.perf_counter_ns
     for k in range(k0, k1):
         t_s = k * step_ns / 1e9
-        for inst in order:
-            if k % inst.multiple:
+        for m, plain, with_tr, sets, gets, do_step, c, _, append, acc, inst in slots:
+            if k % m:
                 continue
-            cps = copies[inst.name]
-            if cps:
-                _copy_inputs(cps, k, t_s)
-                _set_all(inst, t_s)
-            _do_step(inst, k, n_steps, step_ns)
-            _get_all(inst, t_s)
-        if (k + 1) % rec_m == 0:
-            _record(values, (k + 1) // rec_m, rec_plan)
+            for src, si, dst, di in plain:
+                dst[di] = src[si]
+            for src, si, dst, di, tr, cast in with_tr:
+                v = src[si]
+                for f in tr:
+                    v = f(k, t_s, v)
+                dst[di] = cast(v)
+            for fn, vrs, n, vals, fname in sets:
+                t0 = pc()
+                status = fn(c, vrs, n, vals)
+                acc[1] += pc() - t0
+                if status > 1:
+                    raise _status_error(inst, fname, t_s, status)
+            h_s = min(m, n_steps - k) * step_ns / 1e9
+            t0 = pc()
+            status = do_step(c, t_s, h_s, 1)
+            append(pc() - t0)
+            if status > 1:
+                raise _status_error(inst, "fmi2DoStep", t_s, status, f" (step {h_s!r} s)")
+            for fn, vrs, n, vals, fname in gets:
+                t0 = pc()
+                status = fn(c, vrs, n, vals)
+                acc[0] += pc() - t0
+                if status > 1:
+                    raise _status_error(inst, fname, t_s, status)
+        if rec_m == 1 or (k + 1) % rec_m == 0:
+            row = (k + 1) // rec_m
+            for view, buf in rec_pairs:
+                buf[row] = view
 
 
-def _loop_jacobi(order, copies, k0, k1, n_steps, step_ns, rec_m, values, rec_plan):
+def _loop_jacobi(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs):
+    """Jacobi steps ``k0 <= k < k1``: all copies and sets, then all doSteps, then all gets."""
+    pc = time.perf_counter_ns
     for k in range(k0, k1):
         t_s = k * step_ns / 1e9
-        due = [inst for inst in order if k % inst.multiple == 0]
-        for inst in due:
-            cps = copies[inst.name]
-            if cps:
-                _copy_inputs(cps, k, t_s)
-        for inst in due:
-            if copies[inst.name]:
-                _set_all(inst, t_s)
-        for inst in due:
-            _do_step(inst, k, n_steps, step_ns)
-        for inst in due:
-            _get_all(inst, t_s)
-        if (k + 1) % rec_m == 0:
-            _record(values, (k + 1) // rec_m, rec_plan)
+        due = [slot for slot in slots if k % slot[0] == 0]
+        for _m, plain, with_tr, *_rest in due:
+            for src, si, dst, di in plain:
+                dst[di] = src[si]
+            for src, si, dst, di, tr, cast in with_tr:
+                v = src[si]
+                for f in tr:
+                    v = f(k, t_s, v)
+                dst[di] = cast(v)
+        for _m, _p, _w, sets, _g, _d, c, _, _a, acc, inst in due:
+            for fn, vrs, n, vals, fname in sets:
+                t0 = pc()
+                status = fn(c, vrs, n, vals)
+                acc[1] += pc() - t0
+                if status > 1:
+                    raise _status_error(inst, fname, t_s, status)
+        for m, _p, _w, _s, _g, do_step, c, _, append, _acc, inst in due:
+            h_s = min(m, n_steps - k) * step_ns / 1e9
+            t0 = pc()
+            status = do_step(c, t_s, h_s, 1)
+            append(pc() - t0)
+            if status > 1:
+                raise _status_error(inst, "fmi2DoStep", t_s, status, f" (step {h_s!r} s)")
+        for _m, _p, _w, _s, gets, _d, c, _, _a, acc, inst in due:
+            for fn, vrs, n, vals, fname in gets:
+                t0 = pc()
+                status = fn(c, vrs, n, vals)
+                acc[0] += pc() - t0
+                if status > 1:
+                    raise _status_error(inst, fname, t_s, status)
+        if rec_m == 1 or (k + 1) % rec_m == 0:
+            row = (k + 1) // rec_m
+            for view, buf in rec_pairs:
+                buf[row] = view
 
 
 def _metrics(system: SystemConfig, plan: Plan, instances: Mapping[str, _Instance],
