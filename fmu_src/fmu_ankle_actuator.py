@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
 
 from fmu_src.runtime import require
 
@@ -34,6 +35,7 @@ class AnkleActuator(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        self._error = None  # why initialization failed (then every doStep is refused)
         self.ankle_angle_cmd_deg = 0.0
         self.load_torque_Nm = 0.0
         self.can_latency_s = 0.002
@@ -72,7 +74,30 @@ class AnkleActuator(Fmi2Slave):
             self.register_variable(Real(name, causality=Fmi2Causality.output, description=what,
                                         getter=lambda i=i: self._out[i]))
 
+
+    # pythonfmu 0.7 turns a Python exception into fmi2Fatal and then double-frees the instance
+    # in fmi2FreeInstance (a crash): exceptions therefore never leave these two methods. A bad
+    # parameter is logged at fmi2Error status and makes every doStep return fmi2Discard.
     def exit_initialization_mode(self):
+        try:
+            self._configure()
+        except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
+            self._error = str(exc)
+            self.log(self._error, Fmi2Status.error)
+
+    def do_step(self, current_time, step_size):
+        if self._error is not None:
+            self.log(f"AnkleActuator: cannot step, initialization failed: {self._error}",
+                     Fmi2Status.error)
+            return False
+        try:
+            return self._step(current_time, step_size)
+        except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
+            self._error = f"step at t={current_time!r} s failed: {exc!r}"
+            self.log(f"AnkleActuator: {self._error}", Fmi2Status.error)
+            return False
+
+    def _configure(self):
         from plant_models.actuator import AnkleActuator as Plant
         from plant_models.actuator_params import ActuatorParameters
 
@@ -106,7 +131,7 @@ class AnkleActuator(Fmi2Slave):
         for i, (name, _) in enumerate(_OUTPUTS):
             out[i] = result[name]
 
-    def do_step(self, current_time, step_size):
+    def _step(self, current_time, step_size):
         if step_size < self.internal_step_s * (1.0 - 1e-9):
             raise ValueError(f"{_FMU}: communication step {step_size!r} s is shorter than "
                              f"internal_step_s={self.internal_step_s!r} s")

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
 
 from fmu_src.runtime import (
     CONTROLLER_STATUS_BITS,
@@ -66,11 +67,12 @@ class BaselineController(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        self._error = None  # why initialization failed (then every doStep is refused)
         self._traj, nominal = _load_trajectory(self.resources)
         self.stride_duration_s = nominal
         self.adapt_stride_duration = True
-        self.heel_strike_threshold_mbar = 150.0
-        self.heel_strike_hysteresis_mbar = 50.0
+        self.heel_strike_threshold_mbar = 100.0
+        self.heel_strike_hysteresis_mbar = 60.0
         self.min_stride_s = 0.4
         self.cmd_min_deg = -30.0
         self.cmd_max_deg = 30.0
@@ -123,7 +125,30 @@ class BaselineController(Fmi2Slave):
             + ", ".join(f"{v}={k}" for k, v in bits.items()),
             variability=Fmi2Variability.discrete, getter=lambda: self._status, **out))
 
+
+    # pythonfmu 0.7 turns a Python exception into fmi2Fatal and then double-frees the instance
+    # in fmi2FreeInstance (a crash): exceptions therefore never leave these two methods. A bad
+    # parameter is logged at fmi2Error status and makes every doStep return fmi2Discard.
     def exit_initialization_mode(self):
+        try:
+            self._configure()
+        except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
+            self._error = str(exc)
+            self.log(self._error, Fmi2Status.error)
+
+    def do_step(self, current_time, step_size):
+        if self._error is not None:
+            self.log(f"BaselineController: cannot step, initialization failed: {self._error}",
+                     Fmi2Status.error)
+            return False
+        try:
+            return self._step(current_time, step_size)
+        except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
+            self._error = f"step at t={current_time!r} s failed: {exc!r}"
+            self.log(f"BaselineController: {self._error}", Fmi2Status.error)
+            return False
+
+    def _configure(self):
         require(math.isfinite(self.stride_duration_s) and self.stride_duration_s > 0, _FMU,
                 "stride_duration_s", "finite and > 0 s", self.stride_duration_s)
         require(math.isfinite(self.heel_strike_threshold_mbar), _FMU,
@@ -153,7 +178,7 @@ class BaselineController(Fmi2Slave):
         i %= n
         return float(traj[i] + frac * (traj[(i + 1) % n] - traj[i]))
 
-    def do_step(self, current_time, step_size):
+    def _step(self, current_time, step_size):
         p = self.heel_pressure_mbar
         status = 0
         if not math.isfinite(p):

@@ -12,11 +12,11 @@ speed ramps linearly from ``speed_start_mps`` to ``speed_end_mps`` over
 
 from __future__ import annotations
 
-import copy
 import math
 
 import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
 
 from fmu_src.runtime import require, substeps
 from plant_models.channels import LATENT_CHANNELS, OBSERVED_CHANNELS
@@ -35,6 +35,7 @@ class GaitSource(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        self._error = None  # why initialization failed (then every doStep is refused)
         self.subject_seed = 0
         self.speed_mps = 1.1
         self.speed_start_mps = 1.1
@@ -88,7 +89,30 @@ class GaitSource(Fmi2Slave):
             description="1 if a heel strike happened in the last step, else 0",
             getter=lambda: self._event))
 
+
+    # pythonfmu 0.7 turns a Python exception into fmi2Fatal and then double-frees the instance
+    # in fmi2FreeInstance (a crash): exceptions therefore never leave these two methods. A bad
+    # parameter is logged at fmi2Error status and makes every doStep return fmi2Discard.
     def exit_initialization_mode(self):
+        try:
+            self._configure()
+        except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
+            self._error = str(exc)
+            self.log(self._error, Fmi2Status.error)
+
+    def do_step(self, current_time, step_size):
+        if self._error is not None:
+            self.log(f"GaitSource: cannot step, initialization failed: {self._error}",
+                     Fmi2Status.error)
+            return False
+        try:
+            return self._step(current_time, step_size)
+        except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
+            self._error = f"step at t={current_time!r} s failed: {exc!r}"
+            self.log(f"GaitSource: {self._error}", Fmi2Status.error)
+            return False
+
+    def _configure(self):
         from plant_models.gait import GaitStream, SpeedProfile
         from plant_models.population import draw_subject
         from plant_models.sensors import SensorConfig
@@ -130,7 +154,7 @@ class GaitSource(Fmi2Slave):
             out[i] = sample[name]
         self._event = 1 if sample.get("gait_event", 0) else 0
 
-    def do_step(self, current_time, step_size):
+    def _step(self, current_time, step_size):
         n = substeps(step_size, self.sample_period_s, _FMU)
         step = self._stream.step
         event = 0
@@ -144,14 +168,16 @@ class GaitSource(Fmi2Slave):
 
     def _get_fmu_state(self):
         state = super()._get_fmu_state()
-        state["_gs"] = (copy.deepcopy(self._stream), self._out.copy(), self._event)
+        stream = self._stream.get_state() if self._stream is not None else None
+        state["_gs"] = (stream, self._out.copy(), self._event)
         return state
 
     def _set_fmu_state(self, state):
         state = dict(state)
         stream, out, event = state.pop("_gs")
         super()._set_fmu_state(state)
-        self._stream = copy.deepcopy(stream)
+        if stream is not None and self._stream is not None:
+            self._stream.set_state(stream)
         self._out[:] = out
         self._event = event
 

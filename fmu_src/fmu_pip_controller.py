@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
 
 from fmu_src.runtime import (
     CONTROLLER_STATUS_BITS,
@@ -70,6 +71,7 @@ class PipController(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        self._error = None  # why initialization failed (then every doStep is refused)
         self._pip = _load_model(self.resources)
         pip = self._pip
         names = list(pip.channel_names)
@@ -142,7 +144,30 @@ class PipController(Fmi2Slave):
             variability=Fmi2Variability.discrete, getter=lambda: self._status, **out))
 
     # -- lifecycle ---------------------------------------------------------------------------
+
+    # pythonfmu 0.7 turns a Python exception into fmi2Fatal and then double-frees the instance
+    # in fmi2FreeInstance (a crash): exceptions therefore never leave these two methods. A bad
+    # parameter is logged at fmi2Error status and makes every doStep return fmi2Discard.
     def exit_initialization_mode(self):
+        try:
+            self._configure()
+        except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
+            self._error = str(exc)
+            self.log(self._error, Fmi2Status.error)
+
+    def do_step(self, current_time, step_size):
+        if self._error is not None:
+            self.log(f"PipController: cannot step, initialization failed: {self._error}",
+                     Fmi2Status.error)
+            return False
+        try:
+            return self._step(current_time, step_size)
+        except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
+            self._error = f"step at t={current_time!r} s failed: {exc!r}"
+            self.log(f"PipController: {self._error}", Fmi2Status.error)
+            return False
+
+    def _configure(self):
         require(math.isfinite(self.lookahead_s) and self.lookahead_s >= 0.0, _FMU,
                 "lookahead_s", "finite and >= 0 s", self.lookahead_s)
         require(math.isfinite(self.noise_scale) and self.noise_scale > 0.0, _FMU,
@@ -181,7 +206,7 @@ class PipController(Fmi2Slave):
         k = int((phase_pct % 100.0) / 100.0 * traj.size) % traj.size
         return float(traj[k])
 
-    def do_step(self, current_time, step_size):
+    def _step(self, current_time, step_size):
         n = substeps(step_size, self.sample_period_s, _FMU)
         sample = self._sample
         # NaN/Inf are missing data: copy only the finite inputs onto a NaN background.

@@ -100,7 +100,9 @@ class FmuInstance:
             self.fmu.terminate()
         except Exception:  # noqa: BLE001 - a failed instance may refuse to terminate
             pass
-        self.fmu.freeInstance()
+        # fmi2FreeInstance only: fmpy's freeInstance() also dlcloses the library, and
+        # unloading a pythonfmu binary while the interpreter lives on is not safe.
+        self.fmu.fmi2FreeInstance(self.fmu.component)
 
 
 def run_controller(fmu_path: Path, inputs, step_s: float = 0.001,
@@ -140,3 +142,21 @@ def run_controller(fmu_path: Path, inputs, step_s: float = 0.001,
             out[k, len(real):] = fmu.getInteger(ivr)
     inst.close()
     return real + ints, out
+
+
+def assert_refused(inst: FmuInstance, expected: str) -> None:
+    """Check an instance whose initialization failed: message logged, doStep refused.
+
+    pythonfmu 0.7 cannot return fmi2Error from exitInitializationMode (a Python exception
+    becomes fmi2Fatal and a later fmi2FreeInstance double-frees), so our FMUs log the problem
+    at fmi2Error status and answer every doStep with fmi2Discard.
+    """
+    errors = [m for status, m in inst.messages if status == 3]  # fmi2Error
+    assert any(expected in m for m in errors), inst.messages
+    try:
+        inst.fmu.doStep(0.0, 0.001)
+    except Exception as exc:  # noqa: BLE001 - fmpy raises FMICallException
+        assert "discard" in str(exc), exc
+    else:
+        raise AssertionError("doStep after a failed initialization was not refused")
+    inst.close()

@@ -7,7 +7,7 @@ import shutil
 
 import numpy as np
 import pytest
-from fmu_harness import FmuInstance, run_controller
+from fmu_harness import FmuInstance, assert_refused, run_controller
 from fmu_synthetic_gait import synthetic_recording
 
 from fmu_src.runtime import (
@@ -129,11 +129,8 @@ def test_invalid_parameter_fails_initialization_with_message(built_fmus, name, v
                                                              expected):
     inst = FmuInstance(built_fmus.fmus["PipController"])
     inst.instantiate()
-    with pytest.raises(Exception, match="fmi2ExitInitializationMode failed"):
-        inst.initialize({name: value})
-    text = "\n".join(m for _, m in inst.messages)
-    assert f"PipController: parameter {expected}" in text
-    inst.fmu.freeInstance()
+    inst.initialize({name: value})
+    assert_refused(inst, f"PipController: parameter {expected}")
 
 
 @pytest.mark.parametrize("damage", ["corrupt", "missing"])
