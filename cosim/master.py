@@ -709,7 +709,10 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
                        out_dir=Path(out_dir) if out_dir is not None else None)
     if out_dir is not None:
         out = Path(out_dir)
-        write_results_csv(out / "results.csv", step_index, step_ns, plan.signals, values)
+        integer = [instances[sig.split(".", 1)[0]].info.variables[sig.split(".", 1)[1]].type
+                   != "Real" for sig in plan.signals]
+        write_results_csv(out / "results.csv", step_index, step_ns, plan.signals, values,
+                          integer_columns=integer)
         write_json_atomic(out / "metrics.json", metrics)
     return result
 

@@ -41,8 +41,15 @@ def _format_value(v: float) -> str:
     return repr(v)
 
 
+def _format_int(v: float) -> str:
+    if math.isnan(v):
+        return ""
+    return str(int(v))
+
+
 def write_results_csv(path: Path | str, step_indices: np.ndarray, step_ns: int,
-                      signals: Sequence[str], values: np.ndarray) -> Path:
+                      signals: Sequence[str], values: np.ndarray,
+                      integer_columns: Sequence[bool] | None = None) -> Path:
     """Write ``time_s`` plus one column per signal; written to a temporary file then renamed.
 
     Parameters
@@ -57,6 +64,8 @@ def write_results_csv(path: Path | str, step_indices: np.ndarray, step_ns: int,
         Column names ``component.variable``.
     values : ndarray, shape (n_rows, n_signals)
         Recorded values (NaN is written as an empty field).
+    integer_columns : sequence of bool, length n_signals, or None
+        Columns written as integers (FMI Integer and Boolean variables).
     """
     path = Path(path)
     values = np.asarray(values, dtype=float)
@@ -64,6 +73,10 @@ def write_results_csv(path: Path | str, step_indices: np.ndarray, step_ns: int,
         raise ValueError(
             f"values: expected shape {(len(step_indices), len(signals))}, got {values.shape}"
         )
+    formats = [_format_int if is_int else _format_value
+               for is_int in (integer_columns or [False] * len(signals))]
+    if len(formats) != len(signals):
+        raise ValueError("integer_columns: expected one flag per signal")
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     try:
@@ -74,8 +87,8 @@ def write_results_csv(path: Path | str, step_indices: np.ndarray, step_ns: int,
                 rows = values[a:a + chunk].tolist()
                 ks = step_indices[a:a + chunk].tolist()
                 fh.write("".join(
-                    format_time_s(k, step_ns) + "," + ",".join(map(_format_value, row)) + "\n"
-                    if row else format_time_s(k, step_ns) + "\n"
+                    ",".join([format_time_s(k, step_ns)]
+                             + [f(v) for f, v in zip(formats, row, strict=True)]) + "\n"
                     for k, row in zip(ks, rows, strict=True)
                 ))
         os.replace(tmp, path)
