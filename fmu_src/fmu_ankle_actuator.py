@@ -7,7 +7,6 @@ controller, CAN link). Each ``doStep`` integrates with internal steps of ``inter
 
 from __future__ import annotations
 
-import copy
 import math
 
 import numpy as np
@@ -41,8 +40,9 @@ class AnkleActuator(Fmi2Slave):
         self.can_latency_s = 0.002
         self.can_jitter_s = 0.0
         self.can_loss_probability = 0.0
+        self.can_burst_s = 0.0
         self.spring_stiffness_Nm_per_rad = 600.0
-        self.internal_step_s = 1e-4
+        self.internal_step_s = 2e-4
         self.seed = 0
         self._out = np.zeros(len(_OUTPUTS))
         self._act = None
@@ -62,6 +62,9 @@ class AnkleActuator(Fmi2Slave):
         self.register_variable(Real(
             "can_loss_probability", description="Probability that a CAN command frame is "
             "lost, in [0, 1)", **par))
+        self.register_variable(Real(
+            "can_burst_s", description="Duration of a loss burst (s), >= 0; 0 = independent "
+            "frame losses", **par))
         self.register_variable(Real(
             "spring_stiffness_Nm_per_rad", description="Series spring stiffness (N.m/rad), "
             "> 0", **par))
@@ -107,6 +110,8 @@ class AnkleActuator(Fmi2Slave):
                 "can_jitter_s", "finite and >= 0 s", self.can_jitter_s)
         require(0.0 <= self.can_loss_probability < 1.0, _FMU, "can_loss_probability",
                 "in [0, 1)", self.can_loss_probability)
+        require(math.isfinite(self.can_burst_s) and self.can_burst_s >= 0, _FMU,
+                "can_burst_s", "finite and >= 0 s", self.can_burst_s)
         require(math.isfinite(self.spring_stiffness_Nm_per_rad)
                 and self.spring_stiffness_Nm_per_rad > 0, _FMU, "spring_stiffness_Nm_per_rad",
                 "finite and > 0 N.m/rad", self.spring_stiffness_Nm_per_rad)
@@ -119,11 +124,12 @@ class AnkleActuator(Fmi2Slave):
             self._act = Plant(params=params, can_latency_s=float(self.can_latency_s),
                               can_jitter_s=float(self.can_jitter_s),
                               can_loss_probability=float(self.can_loss_probability),
+                              can_burst_s=float(self.can_burst_s),
                               seed=int(self.seed), internal_step_s=float(self.internal_step_s))
         except ValueError as exc:
             raise ValueError(f"{_FMU}: invalid actuator parameters: {exc}") from exc
-        self._take(self._act.outputs() if hasattr(self._act, "outputs") else
-                   {"ankle_angle_deg": 0.0, "spring_torque_Nm": 0.0, "motor_current_A": 0.0,
+        # at rest after reset: initial angle, unloaded spring, no current, ambient temperature
+        self._take({"ankle_angle_deg": 0.0, "spring_torque_Nm": 0.0, "motor_current_A": 0.0,
                     "motor_temperature_C": params.ambient_C})
 
     def _take(self, result) -> None:
@@ -135,6 +141,7 @@ class AnkleActuator(Fmi2Slave):
         if step_size < self.internal_step_s * (1.0 - 1e-9):
             raise ValueError(f"{_FMU}: communication step {step_size!r} s is shorter than "
                              f"internal_step_s={self.internal_step_s!r} s")
+        # (the plant checks that the step is a whole multiple of internal_step_s)
         cmd = self.ankle_angle_cmd_deg
         load = self.load_torque_Nm
         if not math.isfinite(load):
@@ -146,12 +153,16 @@ class AnkleActuator(Fmi2Slave):
 
     def _get_fmu_state(self):
         state = super()._get_fmu_state()
-        state["_aa"] = (copy.deepcopy(self._act), self._out.copy())
+        act = self._act.get_state() if self._act is not None else None
+        if act is not None:
+            act = {k: np.array(v, copy=True) for k, v in act.items()}
+        state["_aa"] = (act, self._out.copy())
         return state
 
     def _set_fmu_state(self, state):
         state = dict(state)
         act, out = state.pop("_aa")
         super()._set_fmu_state(state)
-        self._act = copy.deepcopy(act)
+        if act is not None and self._act is not None:
+            self._act.set_state(act)
         self._out[:] = out
