@@ -1,0 +1,85 @@
+"""PipController.fmu in a C host (no Python host): same outputs as through fmpy."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmu_harness import run_controller
+from fmu_synthetic_gait import synthetic_recording
+
+pytestmark = pytest.mark.fmu
+
+HERE = Path(__file__).resolve().parent
+PROJECT_ROOT = HERE.parents[1]
+
+
+def libpython() -> Path | None:
+    """The shared libpython of this interpreter, or None if Python was built statically."""
+    libdir = sysconfig.get_config_var("LIBDIR")
+    name = sysconfig.get_config_var("LDLIBRARY")
+    if not (libdir and name and name.endswith(".so")):
+        return None
+    path = Path(libdir) / name
+    return path if path.is_file() else None
+
+
+def fmpy_include() -> Path:
+    import fmpy
+
+    return Path(fmpy.__file__).parent / "c-code"
+
+
+def host_environment() -> dict[str, str]:
+    """What a non-Python host process needs for our pythonfmu FMUs (see docs/FMUS.md)."""
+    import numpy
+
+    site_packages = Path(numpy.__file__).resolve().parents[1]
+    env = dict(os.environ)
+    env["LD_PRELOAD"] = str(libpython())
+    env["PYTHONHOME"] = sys.base_prefix
+    env["PYTHONPATH"] = os.pathsep.join([str(site_packages), str(PROJECT_ROOT)])
+    env["PYTHONNOUSERSITE"] = "1"
+    return env
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
+@pytest.mark.skipif(libpython() is None, reason="this Python has no shared libpython")
+def test_c_host_gives_the_same_outputs_as_fmpy(built_fmus, tmp_path):
+    from fmpy import extract, read_model_description
+
+    fmu = built_fmus.fmus["PipController"]
+    exe = tmp_path / "host"
+    subprocess.run(["gcc", "-O1", "-Wall", "-Werror", "-I", str(fmpy_include()), "-o",
+                    str(exe), str(HERE / "c_host" / "host.c"), "-ldl"], check=True)
+    rec = synthetic_recording(seed=11, duration_s=3.0, sample_period_s=0.001)
+    inputs = rec.data[:, :8].copy()
+    inputs[1000:1100, 4] = np.nan  # missing data must travel through C as well
+    csv = tmp_path / "inputs.csv"
+    np.savetxt(csv, inputs, delimiter=",", fmt="%.17g",
+               header=",".join(rec.channel_names[:8]), comments="")
+
+    md = read_model_description(str(fmu))
+    by_name = {v.name: v for v in md.modelVariables}
+    in_names = [v.name for v in md.modelVariables if v.causality == "input"]
+    out_names = [v.name for v in md.modelVariables
+                 if v.causality == "output" and v.type == "Real"]
+    unzip = Path(extract(str(fmu), str(tmp_path / "fmu")))
+    result = subprocess.run(
+        [str(exe), str(unzip), md.coSimulation.modelIdentifier, md.guid, str(csv), "0.001",
+         ",".join(str(by_name[n].valueReference) for n in in_names),
+         ",".join(str(by_name[n].valueReference) for n in out_names)],
+        env=host_environment(), capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr[-3000:]
+    c_out = np.loadtxt(result.stdout.splitlines(), delimiter=",", ndmin=2)
+
+    _, py_out = run_controller(fmu, inputs, outputs=out_names)
+    assert c_out.shape == py_out.shape == (3000, len(out_names))
+    np.testing.assert_allclose(c_out, py_out, rtol=0, atol=1e-9)
+    assert np.ptp(c_out[:, out_names.index("phase_pct")]) > 50  # it really walked
