@@ -104,6 +104,13 @@ def _phase_error(est: np.ndarray, true: np.ndarray, t: np.ndarray,
     return {"rmse_pct": float(np.sqrt(np.mean(d * d))), "mae_pct": float(np.mean(np.abs(d)))}
 
 
+def _err(res, actual: str, reference: str) -> dict[str, float]:
+    from cosim.metrics import tracking_error
+
+    e = tracking_error(res.time_s, res[actual], res[reference], TRACKING_START_S)
+    return {k: e[k] for k in ("rmse", "mae", "max")}
+
+
 def _generate_data(out: Path, n_subjects: int, speeds: Sequence[float], duration_s: float,
                    seed: int, progress: bool):
     from tqdm import tqdm
@@ -244,6 +251,10 @@ def run_demo(out_dir: Path | str, duration_s: float = 60.0, seed: int = 0,
         runs[ctrl] = {
             "system": str(sys_path), "results": str(out / "runs" / ctrl / "results.csv"),
             "tracking": {k: tr[k] for k in ("rmse", "mae", "max", "n")},
+            "command_tracking": _err(res, "controller.ankle_angle_cmd_deg",
+                                     "gait.ankle_angle_deg"),
+            "actuator_tracking": _err(res, "plant.ankle_angle_deg",
+                                      "controller.ankle_angle_cmd_deg"),
             "phase_error": _phase_error(res["controller.phase_pct"], res["gait.phase_pct"],
                                         res.time_s, TRACKING_START_S),
             "real_time_factor": m["real_time_factor"], "wall_time_s": m["wall_time_s"],
@@ -293,16 +304,19 @@ def run_demo(out_dir: Path | str, duration_s: float = 60.0, seed: int = 0,
 
 def format_table(runs: dict[str, dict[str, Any]]) -> str:
     """Markdown table: tracking error, phase error and timing per controller."""
-    head = ("| controller | RMSE (deg) | MAE (deg) | max (deg) | phase RMSE (%) | RTF "
+    head = ("| controller | RMSE (deg) | MAE (deg) | max (deg) | cmd RMSE (deg) "
+            "| actuator RMSE (deg) | phase RMSE (%) | RTF "
             "| ctrl doStep p50 (us) | ctrl doStep p99 (us) |")
-    lines = [head, "|" + "---|" * 8]
+    lines = [head, "|" + "---|" * 10]
     for name, r in runs.items():
         t, d = r["tracking"], r["controller_do_step_us"]
         rtf = r["real_time_factor"]
-        lines.append(f"| {name} | {t['rmse']:.2f} | {t['mae']:.2f} | {t['max']:.2f} | "
-                     f"{r['phase_error']['rmse_pct']:.1f} | "
-                     f"{rtf:.2f} | {d['p50_us']:.0f} | {d['p99_us']:.0f} |"
-                     if rtf is not None else f"| {name} | ... |")
+        cells = [name, f"{t['rmse']:.2f}", f"{t['mae']:.2f}", f"{t['max']:.2f}",
+                 f"{r['command_tracking']['rmse']:.2f}", f"{r['actuator_tracking']['rmse']:.2f}",
+                 f"{r['phase_error']['rmse_pct']:.1f}",
+                 f"{rtf:.2f}" if rtf is not None else "n/a",
+                 f"{d['p50_us']:.0f}", f"{d['p99_us']:.0f}"]
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -332,8 +346,11 @@ def _report_md(s: dict[str, Any], table: str, training_report: str, files) -> st
         f"## Results (tracking of the natural ankle angle, from t = {w['tracking_start_s']:g} s)",
         "",
         "Tracking: `plant.ankle_angle_deg` (prosthesis) vs `gait.ankle_angle_deg` (natural "
-        "ankle of the simulated subject). Phase RMSE: circular error of `controller.phase_pct` "
-        "vs `gait.phase_pct`. RTF: simulated / wall time of the stepping loop. Timing on "
+        "ankle of the simulated subject). cmd RMSE: controller command vs natural ankle "
+        "(the controller's own error); actuator RMSE: prosthesis angle vs command (the "
+        "actuator's error under the CAN latency and the ankle load). Phase RMSE: "
+        "circular error of `controller.phase_pct` vs `gait.phase_pct`. RTF: simulated / "
+        "wall time of the stepping loop. Timing on "
         f"{s['host']['machine']} with {s['host']['cpus']} CPUs, Python {s['host']['python']}.",
         "", table, "",
         f"Wall time of the whole demo: {s['wall_time_s']:.0f} s ({stages}).", "",

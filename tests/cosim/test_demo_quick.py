@@ -27,6 +27,8 @@ def test_demo_quick(tmp_path):
         for k in ("rmse", "mae", "max"):
             assert math.isfinite(r["tracking"][k])
         assert r["tracking"]["n"] > 0
+        assert math.isfinite(r["command_tracking"]["rmse"])
+        assert math.isfinite(r["actuator_tracking"]["rmse"])
         assert r["real_time_factor"] > 0
         assert math.isfinite(r["controller_do_step_us"]["p99_us"])
     for name in data["plots"].values():
