@@ -23,6 +23,10 @@ class AlignmentConfig:
 
     Parameters
     ----------
+    method : {"linear", "dtw"}
+        ``"dtw"`` is the paper's alignment; ``"linear"`` uses time within the cycle. Measured on
+        the synthetic walker (README, "Choices made by measurement"), linear gave lower fit
+        residuals and lower unseen-subject errors, so it is the default.
     n_reference : int
         Points of the reference cycle over 0..100 %.
     window_fraction : float
@@ -34,12 +38,18 @@ class AlignmentConfig:
         Relative weight of angle, velocity and acceleration in the DTW distance.
     """
 
+    method: str = "linear"
     n_reference: int = 100
     window_fraction: float = 0.2
     n_iterations: int = 1
     feature_weights: tuple[float, float, float] = (1.0, 1.0, 0.5)
+    penalty: float = 2.0
+    normalise_per_cycle: bool = True
+    smoothing_samples: int = 0
 
     def __post_init__(self) -> None:
+        if self.method not in ("dtw", "linear"):
+            raise PIPValueError(f"method: expected 'dtw' or 'linear', got {self.method!r}")
         if self.n_reference < 10:
             raise PIPValueError(f"n_reference: expected >= 10, got {self.n_reference!r}")
         if not 0 < self.window_fraction <= 1:
@@ -136,12 +146,19 @@ def align_cycles(
     cfg = config or AlignmentConfig()
     if not angles:
         raise PIPValueError("align_cycles: no cycles to align")
+    if cfg.method == "linear":
+        phases = [np.arange(len(a)) * (PHASE_PERIOD_PCT / len(a)) for a in angles]
+        return phases, np.zeros((cfg.n_reference, 3))
     feats = [
         cycle_features(_interp_missing(a), _interp_missing(v), d, basis)
         for a, v, d in zip(angles, velocities, durations_s, strict=True)
     ]
     stacked = np.vstack(feats)
     scale = np.asarray(cfg.feature_weights) / np.maximum(stacked.std(axis=0), 1e-12)
+    if cfg.normalise_per_cycle:
+        feats = [(f - f.mean(axis=0)) / np.maximum(f.std(axis=0), 1e-12) for f in feats]
+        stacked = np.vstack(feats)
+        scale = np.asarray(cfg.feature_weights) / np.maximum(stacked.std(axis=0), 1e-12)
     scaled = [np.ascontiguousarray(f * scale) for f in feats]
     reference = np.mean([_resample_periodic(f, cfg.n_reference) for f in scaled], axis=0)
     phases: list[np.ndarray] = []
@@ -151,11 +168,27 @@ def align_cycles(
         for f in scaled:
             window = max(2, int(cfg.window_fraction * max(len(f), cfg.n_reference)))
             window += abs(len(f) - cfg.n_reference)
-            path = dtw_ndim.warping_path(f, ref, window=window, use_c=True)
-            phases.append(_path_to_phase(path, len(f), cfg.n_reference))
+            path = dtw_ndim.warping_path(f, ref, window=window, penalty=cfg.penalty, use_c=True)
+            ph = _path_to_phase(path, len(f), cfg.n_reference)
+            if cfg.smoothing_samples > 1:
+                ph = _smooth_monotone(ph, cfg.smoothing_samples)
+            phases.append(ph)
         if iteration < cfg.n_iterations:
             reference = _mean_aligned(scaled, phases, cfg.n_reference)
     return phases, reference / np.where(scale > 0, scale, 1.0)
+
+
+def _smooth_monotone(phase: np.ndarray, width: int) -> np.ndarray:
+    """Moving-average a monotone warp (edges anchored at 0 and the last value), shape kept."""
+    n = phase.shape[0]
+    step = phase[-1] / max(n - 1, 1)
+    pad_lo = -step * np.arange(width, 0, -1)
+    pad_hi = phase[-1] + step * np.arange(1, width + 1)
+    ext = np.concatenate([pad_lo, phase, pad_hi])
+    kernel = np.ones(2 * width + 1) / (2 * width + 1)
+    out = np.convolve(ext, kernel, mode="same")[width : width + n]
+    out = np.maximum.accumulate(out - out[0])
+    return np.clip(out, 0.0, np.nextafter(PHASE_PERIOD_PCT, 0.0))
 
 
 def _mean_aligned(scaled: list[np.ndarray], phases: list[np.ndarray], n_ref: int) -> np.ndarray:

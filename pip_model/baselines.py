@@ -21,7 +21,7 @@ from scipy.linalg import cho_factor, cho_solve
 
 from pip_model.basis import PHASE_PERIOD_PCT
 from pip_model.errors import PIPValueError
-from pip_model.online import StepResult, Status
+from pip_model.online import Status, StepResult
 from pip_model.primitive import PeriodicInteractionPrimitive
 from pip_model.threads import limit_blas_threads
 

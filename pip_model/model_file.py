@@ -26,6 +26,7 @@ ARRAYS = (
     "noise_var",
     "lookup_table_pct",
     "lookup_distance",
+    "lookup_spread_pct",
     "lookup_lower",
     "lookup_upper",
     "lookup_scale",
@@ -53,6 +54,7 @@ def save_model(model, path: str | Path) -> Path:
         "noise_var": model.noise_var_,
         "lookup_table_pct": lk.table_pct_,
         "lookup_distance": lk.distance_,
+        "lookup_spread_pct": lk.spread_pct_,
         "lookup_lower": lk.lower_,
         "lookup_upper": lk.upper_,
         "lookup_scale": lk.scale_,
@@ -120,6 +122,7 @@ def load_model(path: str | Path):
         "noise_var": (n_c,),
         "lookup_table_pct": (e, f),
         "lookup_distance": (e, f),
+        "lookup_spread_pct": (e, f),
         "lookup_lower": (2,),
         "lookup_upper": (2,),
         "lookup_scale": (2,),
@@ -158,6 +161,7 @@ def load_model(path: str | Path):
         arrays["lookup_scale"],
         arrays["lookup_table_pct"],
         arrays["lookup_distance"],
+        arrays["lookup_spread_pct"],
     )
     model.lookup_ = lookup
     model.mean_cycle_duration_s_ = mean_duration

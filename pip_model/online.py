@@ -25,10 +25,6 @@ if TYPE_CHECKING:  # pragma: no cover
     from pip_model.primitive import PeriodicInteractionPrimitive
 
 
-SYMMETRISE_EVERY = 16
-"""Covariance symmetrisation interval, in forgetting steps."""
-
-
 class Status(enum.IntFlag):
     """Bits of the estimator's status word."""
 
@@ -173,6 +169,7 @@ class OnlineEstimator:
         if phase_time_constant_s is not None:
             alpha = 1.0 - math.exp(-self.sample_period_s / phase_time_constant_s)
         self._alpha = alpha
+        self._spread_scale = self.tracker.spread_scale_pct
         self._beta = self.tracker.rate_gain * alpha * alpha / (2.0 - alpha) if alpha < 1 else 0.0
         # Forgetting applied every `_forget_every` samples with the exact OU factor.
         self._forget_every = max(1, round(fcfg.forgetting_interval_s / self.sample_period_s))
@@ -194,7 +191,6 @@ class OnlineEstimator:
             + np.arange(self._b)[None, None, :]
         ).ravel()
         self._all_obs = np.arange(self._n_obs)
-        self._joseph_middle: dict[int, np.ndarray] = {}
         self._n_forget = 0
         self.reset()
 
@@ -207,6 +203,7 @@ class OnlineEstimator:
         self.rate_pct_per_s = 100.0 / self.model.mean_cycle_duration_s_
         self._initialised = False
         self._k = 0
+        self._n_forget = 0
 
     def get_state(self) -> dict[str, np.ndarray]:
         """Everything that determines future outputs, as arrays (for FMU state)."""
@@ -214,7 +211,13 @@ class OnlineEstimator:
             "mean": self.mean.copy(),
             "cov": self.cov.copy(),
             "scalars": np.array(
-                [self.phase_pct, self.rate_pct_per_s, float(self._initialised), float(self._k)]
+                [
+                    self.phase_pct,
+                    self.rate_pct_per_s,
+                    float(self._initialised),
+                    float(self._k),
+                    float(self._n_forget),
+                ]
             ),
         }
 
@@ -229,7 +232,7 @@ class OnlineEstimator:
         if (
             mean.shape != (self._n_w,)
             or cov.shape != (self._n_w, self._n_w)
-            or scalars.shape != (4,)
+            or scalars.shape != (5,)
         ):
             raise PIPValueError("set_state: arrays have the wrong shapes for this model")
         self.mean = mean.copy()
@@ -237,6 +240,7 @@ class OnlineEstimator:
         self.phase_pct, self.rate_pct_per_s = float(scalars[0]), float(scalars[1])
         self._initialised = bool(scalars[2])
         self._k = int(scalars[3])
+        self._n_forget = int(scalars[4])
 
     # -- phase ----------------------------------------------------------------------------
     def _advance_phase(self, angle: float, velocity: float) -> tuple[int, float]:
@@ -244,10 +248,10 @@ class OnlineEstimator:
         status = 0
         dt = self.sample_period_s
         if math.isfinite(angle) and math.isfinite(velocity):
-            lookup_phase, dist = self._lookup.lookup(angle, velocity)
+            lookup_phase, dist, spread = self._lookup.lookup(angle, velocity)
             usable = dist <= self.tracker.max_distance
         else:
-            lookup_phase, dist, usable = 0.0, math.inf, False
+            lookup_phase, dist, spread, usable = 0.0, math.inf, 0.0, False
         if not self._initialised:
             if usable:
                 self.phase_pct = lookup_phase
@@ -258,9 +262,12 @@ class OnlineEstimator:
         predicted = self.phase_pct + self.rate_pct_per_s * dt
         if usable:
             innovation = (lookup_phase - predicted + 50.0) % 100.0 - 50.0
-            self.phase_pct = (predicted + self._alpha * innovation) % 100.0
+            trust = 1.0
+            if self._spread_scale:
+                trust = 1.0 / (1.0 + (spread / self._spread_scale) ** 2)
+            self.phase_pct = (predicted + trust * self._alpha * innovation) % 100.0
             if self._beta:
-                rate = self.rate_pct_per_s + self._beta * innovation / dt
+                rate = self.rate_pct_per_s + trust * self._beta * innovation / dt
                 self.rate_pct_per_s = min(max(rate, self._rate_lo), self._rate_hi)
         else:
             self.phase_pct = predicted % 100.0
@@ -275,10 +282,6 @@ class OnlineEstimator:
         self.cov *= self._forget_cov
         self.cov += self._prior_cov_term
         self._n_forget += 1
-        if self._n_forget % SYMMETRISE_EVERY == 0:
-            # Round-off asymmetry grows by ~1e-16 per update: removing it now and then is enough.
-            self.cov += self.cov.T
-            self.cov *= 0.5
 
     def _update(self, psi: np.ndarray, obs: np.ndarray, y: np.ndarray, r: np.ndarray) -> int:
         """In-place Joseph-form update on the observed rows ``obs`` (see filtering.py)."""
@@ -298,18 +301,18 @@ class OnlineEstimator:
                 u, hph = u[:, keep], hph[np.ix_(keep, keep)]
                 innovation, r = innovation[keep], r[keep]
         s = hph + np.diag(r)
+        s += s.T
+        s *= 0.5
+        chol = np.linalg.cholesky(s)
         gain = np.linalg.solve(s, u.T).T  # K = P H^T S^-1, (n_w, o)
         self.mean += gain @ innovation
-        # Joseph: P' = P - K U^T - U K^T + K S K^T, as one rank-2o product.
-        o = len(innovation)
-        m = self._joseph_middle.get(o)
-        if m is None:
-            m = self._joseph_middle[o] = np.zeros((2 * o, 2 * o))
-            m[:o, o:] = -np.eye(o)
-            m[o:, :o] = -np.eye(o)
-        m[:o, :o] = s
-        g = np.concatenate([gain, u], axis=1)
-        self.cov += (g @ m) @ g.T
+        # Joseph form P' = (I - KH) P (I - KH)^T + K R K^T = P - K U^T - U K^T + (K L)(K L)^T
+        # (S = L L^T), each term formed so that P stays exactly symmetric.
+        x = gain @ u.T
+        kl = gain @ chol
+        self.cov -= x
+        self.cov -= x.T
+        self.cov += kl @ kl.T
         return status
 
     # -- the step -------------------------------------------------------------------------

@@ -10,6 +10,9 @@ from scipy.spatial import cKDTree
 from pip_model.basis import PHASE_PERIOD_PCT
 from pip_model.errors import NotFittedError, PIPValueError
 
+SPREAD_NEIGHBOURS = 128
+"""Neighbours whose phase spread measures a lookup cell's ambiguity."""
+
 
 def wrap_phase(phase_pct: np.ndarray | float) -> np.ndarray | float:
     """Wrap phase into [0, 100) with modulo (never clip)."""
@@ -69,17 +72,27 @@ class PhaseLookupTable:
         cv = lo[1] + (np.arange(self.n_velocity) + 0.5) * (hi[1] - lo[1]) / self.n_velocity
         grid = np.stack(np.meshgrid(ca, cv, indexing="ij"), axis=-1).reshape(-1, 2)
         tree = cKDTree(np.column_stack([a, v]) / scale)
-        dist, idx = tree.query(grid / scale)
+        dist, idx = tree.query(grid / scale, k=SPREAD_NEIGHBOURS)
+        # Cell phase from the nearest sample (the paper); the circular spread of the phases of
+        # the nearest neighbours says how ambiguous the cell is (stance and late swing overlap).
+        near = p[idx]  # (n_cells, k)
+        angle_rad = near * (2 * np.pi / PHASE_PERIOD_PCT)
+        resultant = np.hypot(np.cos(angle_rad).mean(axis=1), np.sin(angle_rad).mean(axis=1))
+        spread = np.sqrt(-2.0 * np.log(np.clip(resultant, 1e-12, 1.0))) * (
+            PHASE_PERIOD_PCT / (2 * np.pi)
+        )
+        shape = (self.n_angle, self.n_velocity)
         self.set_table(
             lo,
             hi,
             scale,
-            p[idx].reshape(self.n_angle, self.n_velocity),
-            dist.reshape(self.n_angle, self.n_velocity),
+            near[:, 0].reshape(shape),
+            dist[:, 0].reshape(shape),
+            spread.reshape(shape),
         )
         return self
 
-    def set_table(self, lo, hi, scale, table_pct, distance) -> None:
+    def set_table(self, lo, hi, scale, table_pct, distance, spread_pct=None) -> None:
         """Install a table (used by ``fit`` and by model loading)."""
         self.lower_ = np.asarray(lo, dtype=float)
         self.upper_ = np.asarray(hi, dtype=float)
@@ -92,15 +105,19 @@ class PhaseLookupTable:
         self._hi_a, self._hi_v = float(self.upper_[0]), float(self.upper_[1])
         self._k_a, self._k_v = float(self._inv_cell[0]), float(self._inv_cell[1])
         self._sa, self._sv = float(self.scale_[0]), float(self.scale_[1])
+        self.spread_pct_ = (
+            np.zeros_like(self.table_pct_) if spread_pct is None else np.asarray(spread_pct, float)
+        )
         self._table_list = self.table_pct_.tolist()
         self._dist_list = self.distance_.tolist()
+        self._spread_list = self.spread_pct_.tolist()
 
     def _check(self) -> None:
         if not hasattr(self, "table_pct_"):
             raise NotFittedError("PhaseLookupTable: call fit() first")
 
-    def lookup(self, angle: float, velocity: float) -> tuple[float, float]:
-        """Phase (%) and distance (in training SDs) of one sample; O(1), pure Python floats.
+    def lookup(self, angle: float, velocity: float) -> tuple[float, float, float]:
+        """Phase (%), distance (training SDs) and ambiguity spread (%) of one sample; O(1).
 
         Outside the grid the edge cell is used and the distance grows by how far out it is.
         """
@@ -118,7 +135,7 @@ class PhaseLookupTable:
         dist = self._dist_list[ia][iv]
         if extra:
             dist = float(np.sqrt(dist * dist + extra))
-        return self._table_list[ia][iv], dist
+        return self._table_list[ia][iv], dist, self._spread_list[ia][iv]
 
     def lookup_many(self, angle: np.ndarray, velocity: np.ndarray) -> np.ndarray:
         """Vectorised lookup of phases, shape (n,) -> (n,)."""
@@ -141,11 +158,19 @@ class PhaseTrackerConfig:
         Gain of the innovation into the phase rate, per second of sample period.
     max_distance : float
         Lookups farther than this (training SDs) from any training sample are ignored.
+    spread_scale_pct : float
+        The gain is divided by ``1 + (spread / spread_scale_pct)**2``: in ambiguous cells the
+        phase follows its rate rather than the table (0 disables this).
+    heel_strike_gain : float
+        When the cycle's event channel is observed, a heel strike pulls the phase toward 0 by
+        this fraction of the innovation (0 disables; the paper's estimator uses none).
     """
 
-    phase_gain: float = 0.2
-    rate_gain: float = 2.0
+    phase_gain: float = 0.05
+    rate_gain: float = 0.2
     max_distance: float = 1.0
+    spread_scale_pct: float = 1.5
+    heel_strike_gain: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0 < self.phase_gain <= 1:

@@ -58,9 +58,13 @@ def synthetic_recording(
         cols.append(10.0 * amp ** (1 + i % 2) * np.cos((i + 1) * th + 0.3 * i))
         names.append(f"obs{i}")
     observed = np.column_stack(cols)
-    observed = observed + noise_sd * rng.standard_normal(observed.shape) * np.maximum(
-        observed.std(axis=0), 1e-9
-    ) / 10.0
+    observed = (
+        observed
+        + noise_sd
+        * rng.standard_normal(observed.shape)
+        * np.maximum(observed.std(axis=0), 1e-9)
+        / 10.0
+    )
     lat = [15.0 * amp ** (1 + i % 3) * np.sin((1 + i % 2) * th + 0.5 * i) for i in range(n_latent)]
     names += [f"lat{i}" for i in range(n_latent)]
     data = np.column_stack([observed, *lat]) if n_latent else observed

@@ -1,0 +1,98 @@
+import numpy as np
+import pytest
+
+from pip_model.basis import VonMisesBasis
+from pip_model.filtering import (
+    dense_kalman_update,
+    gaussian_condition,
+    kalman_update,
+    observation_matrix,
+)
+from pip_model.weights import fit_weights, shrunk_covariance
+
+
+def _problem(seed=0, n_channels=5, n_basis=8):
+    rng = np.random.default_rng(seed)
+    n_w = n_channels * n_basis
+    a = rng.normal(size=(n_w, n_w))
+    cov = a @ a.T / n_w + 0.1 * np.eye(n_w)
+    mean = rng.normal(size=n_w)
+    psi = VonMisesBasis(n_basis).values(33.0)
+    return rng, mean, cov, psi, n_channels
+
+
+def test_kalman_update_equals_closed_form_conditioning():
+    rng, mean, cov, psi, c = _problem()
+    obs = np.array([0, 2, 3])
+    y = rng.normal(size=3)
+    r = np.array([0.1, 0.5, 0.02])
+    m1, p1, nis = kalman_update(mean, cov, psi, obs, y, r)
+    h = observation_matrix(psi, obs, c)
+    m2, p2 = gaussian_condition(mean, cov, h, y, np.diag(r))
+    m3, p3 = dense_kalman_update(mean, cov, h, y, np.diag(r))
+    assert np.allclose(m1, m2, atol=1e-12) and np.allclose(p1, p2, atol=1e-12)
+    assert np.allclose(m1, m3, atol=1e-10) and np.allclose(p1, p3, atol=1e-10)
+    assert nis >= 0
+
+
+def test_zero_rows_of_h_and_huge_noise_give_the_same_unobserved_answer():
+    rng, mean, cov, psi, c = _problem(1)
+    y_all = rng.normal(size=c)
+    r = np.full(c, 0.05)
+    # channel 4 unobserved: leave its row out (zero row of H) ...
+    m_drop, p_drop, _ = kalman_update(mean, cov, psi, np.arange(4), y_all[:4], r[:4])
+    # ... or observe it with a huge noise
+    r_big = r.copy()
+    r_big[4] = 1e14
+    m_big, p_big, _ = kalman_update(mean, cov, psi, np.arange(5), y_all, r_big)
+    assert np.allclose(m_drop, m_big, atol=1e-8)
+    assert np.allclose(p_drop, p_big, atol=1e-8)
+
+
+def test_no_observation_leaves_state_unchanged_and_inputs_are_not_mutated():
+    _, mean, cov, psi, _ = _problem(2)
+    mean0, cov0 = mean.copy(), cov.copy()
+    m, p, nis = kalman_update(mean, cov, psi, np.zeros(0, dtype=int), np.zeros(0), np.zeros(0))
+    assert np.array_equal(m, mean0) and np.array_equal(p, cov0) and nis == 0.0
+    kalman_update(mean, cov, psi, np.array([1]), np.array([3.0]), np.array([0.1]))
+    assert np.array_equal(mean, mean0) and np.array_equal(cov, cov0)
+
+
+def test_fit_recovers_a_known_weight_vector():
+    basis = VonMisesBasis(10)
+    rng = np.random.default_rng(3)
+    w_true = rng.normal(size=(2, 10))
+    phase = np.sort(rng.uniform(0, 100, 400))
+    y = basis.values(phase) @ w_true.T
+    w, res = fit_weights(basis, phase, y, ridge=1e-12)
+    assert np.allclose(w, w_true, atol=1e-6)
+    assert np.all(res < 1e-12)
+
+
+def test_fit_skips_missing_samples():
+    basis = VonMisesBasis(8)
+    rng = np.random.default_rng(4)
+    w_true = rng.normal(size=(1, 8))
+    phase = np.linspace(0, 100, 300, endpoint=False)
+    y = basis.values(phase) @ w_true.T
+    y[::7, 0] = np.nan
+    w, _ = fit_weights(basis, phase, y, ridge=1e-12)
+    assert np.allclose(w, w_true, atol=1e-6)
+
+
+def test_shrunk_covariance_is_positive_definite_with_more_dims_than_samples():
+    rng = np.random.default_rng(5)
+    x = rng.normal(size=(10, 60))
+    mean, cov, lam = shrunk_covariance(x)
+    assert 0 < lam <= 1
+    assert np.allclose(cov, cov.T)
+    np.linalg.cholesky(cov)  # raises if not PD
+    assert np.allclose(np.diag(cov), x.var(axis=0, ddof=1), rtol=1e-6)
+
+
+@pytest.mark.parametrize("n", [1])
+def test_shrunk_covariance_needs_two_samples(n):
+    from pip_model.errors import PIPValueError
+
+    with pytest.raises(PIPValueError, match="at least 2"):
+        shrunk_covariance(np.zeros((n, 3)))

@@ -1,0 +1,126 @@
+import numpy as np
+import pytest
+
+from pip_model.errors import NotFittedError, PIPValueError
+from pip_model.online import Status
+from pip_model.phase import phase_difference
+from pip_model.primitive import PeriodicInteractionPrimitive
+
+
+def _run(est, x):
+    return [est.step(row) for row in x]
+
+
+def test_estimator_tracks_phase_and_predicts_latent_channels(small_model, small_test_recording):
+    rec = small_test_recording
+    x = rec.select(small_model.observed_names)
+    truth = rec.select(small_model.channel_names)
+    est = small_model.start_estimator(sample_period_s=0.01)
+    res = _run(est, x)
+    skip = 200  # two strides of warm-up
+    phase = np.array([r.phase_pct for r in res])
+    rmse = np.sqrt(np.mean(phase_difference(phase, rec.phase_pct)[skip:] ** 2))
+    assert rmse < 3.0  # % of the cycle
+    mean = np.array([r.mean for r in res])
+    mae = np.mean(np.abs(mean - truth)[skip:], axis=0)
+    # latent channels: amplitude 15 * (1 +- 10 %): prior alone would be ~1, conditioned far less
+    prior_mean = np.array(
+        [small_model.predict_prior(1000)[0][int(p * 10) % 1000] for p in rec.phase_pct]
+    )
+    prior_mae = np.mean(np.abs(prior_mean - truth)[skip:], axis=0)
+    latent = slice(len(small_model.observed_names), None)
+    assert np.all(mae[latent] < 0.6 * prior_mae[latent])
+
+
+def test_nan_channels_drop_out_and_all_nan_leaves_state_unchanged(small_model, small_test_recording):
+    x = small_test_recording.select(small_model.observed_names)
+    est = small_model.start_estimator(sample_period_s=0.01, forgetting_tau_s=0.0)
+    _run(est, x[:150])
+    state = est.get_state()
+    sample = np.full(x.shape[1], np.nan)
+    res = est.step(sample)
+    assert res.status & Status.NO_UPDATE and res.status & Status.PHASE_EXTRAPOLATED
+    after = est.get_state()
+    assert np.array_equal(after["mean"], state["mean"]) and np.array_equal(after["cov"], state["cov"])
+    # one NaN channel: equal to an estimator that never had that channel's row
+    partial = x[151].copy()
+    partial[3] = np.nan
+    est.set_state(state)
+    r1 = est.step(partial)
+    assert r1.status & Status.MISSING_INPUT
+    assert np.all(np.isfinite(r1.mean)) and np.all(np.isfinite(r1.sd))
+
+
+def test_inputs_are_not_mutated(small_model, small_test_recording):
+    x = small_test_recording.select(small_model.observed_names)[:50]
+    x_copy = x.copy()
+    prior = small_model.weight_cov_.copy()
+    est = small_model.start_estimator(sample_period_s=0.01)
+    _run(est, x)
+    assert np.array_equal(x, x_copy)
+    assert np.array_equal(small_model.weight_cov_, prior)
+
+
+def test_state_round_trip_reproduces_outputs(small_model, small_test_recording):
+    x = small_test_recording.select(small_model.observed_names)
+    est = small_model.start_estimator(sample_period_s=0.01, lookahead_s=0.05)
+    _run(est, x[:120])
+    state = est.get_state()
+    a = _run(est, x[120:180])
+    est.set_state(state)
+    b = _run(est, x[120:180])
+    assert all(np.array_equal(r.lookahead_mean, s.lookahead_mean) for r, s in zip(a, b, strict=True))
+
+
+def test_covariance_stays_symmetric_positive_definite_over_long_runs(small_model, small_test_recording):
+    x = small_test_recording.select(small_model.observed_names)
+    est = small_model.start_estimator(sample_period_s=0.01)
+    for _ in range(20):  # 20 x 3000 = 60k updates here; the slow soak test does a million
+        _run(est, x)
+    cov = est.cov
+    assert np.allclose(cov, cov.T, atol=1e-10 * np.abs(cov).max())
+    np.linalg.cholesky(0.5 * (cov + cov.T))
+
+
+@pytest.mark.slow
+def test_covariance_spd_over_a_million_steps(small_model, small_test_recording):
+    x = small_test_recording.select(small_model.observed_names)
+    est = small_model.start_estimator(sample_period_s=0.001)
+    n = 0
+    while n < 1_000_000:
+        for row in x:
+            est.step(row)
+        n += x.shape[0]
+    np.linalg.cholesky(0.5 * (est.cov + est.cov.T))
+    assert np.all(np.isfinite(est.mean))
+
+
+def test_lookahead_predicts_the_future(small_model, small_test_recording):
+    rec = small_test_recording
+    x = rec.select(small_model.observed_names)
+    truth = rec.select(small_model.channel_names)
+    lag = 5  # samples = 50 ms
+    est = small_model.start_estimator(sample_period_s=0.01, lookahead_s=lag * 0.01)
+    res = _run(est, x)
+    la = np.array([r.lookahead_mean for r in res])[200:-lag]
+    now = np.array([r.mean for r in res])[200:-lag]
+    future = truth[200 + lag :]
+    c = small_model.channel_names.index("lat0")
+    assert np.mean(np.abs(la[:, c] - future[:, c])) < 0.5 * np.mean(np.abs(now[:, c] - future[:, c]))
+
+
+def test_predict_trajectory_shapes(small_model):
+    est = small_model.start_estimator()
+    mean, sd = est.predict_trajectory(50)
+    assert mean.shape == sd.shape == (50, small_model.n_channels)
+    assert np.all(sd > 0)
+
+
+def test_bad_arguments(small_model, small_config):
+    with pytest.raises(PIPValueError, match="lookahead_s"):
+        small_model.start_estimator(lookahead_s=-1.0)
+    est = small_model.start_estimator()
+    with pytest.raises(PIPValueError, match="sample: expected shape"):
+        est.step(np.zeros(2))
+    with pytest.raises(NotFittedError, match="not fitted"):
+        PeriodicInteractionPrimitive(small_config).start_estimator()
