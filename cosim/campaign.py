@@ -1,0 +1,716 @@
+"""Fault-injection campaigns: a grid of co-simulation scenarios run on dask.distributed.
+
+Campaign spec (TOML; relative paths are relative to the spec file)::
+
+    system = "../systems/prosthesis.toml"  # base system (unless [grid] controllers is given)
+    stop_time_s = 10.0                     # overrides the system's stop time (optional)
+    gait_component = "gait"                # component that subjects/speeds_mps apply to
+    include_nominal = true                 # one fault-free scenario per grid point
+    [grid]
+    subjects = [1001, 1002]                # -> start value gait.subject_seed
+    speeds_mps = [1.1]                     # -> gait.speed_mps (and speed_start/end_mps if set)
+    controllers = { pip = "../systems/prosthesis.toml", baseline = "..." }  # or a list of files
+    severities = [0.5, 1.0, 2.0]           # multiplier of each fault's magnitude
+    faults = [ { signal = "gait.heel_pressure_mbar", kind = "bias", offset = 200.0,
+                 start_s = 2.0 }, ... ]    # a fault may give `signals = [...]` instead of
+                                           # `signal`: one fault per signal
+    [grid.parameters]                      # any other start value axis, "comp.var" = [...]
+    "controller.lookahead_s" = [0.0, 0.02]
+
+Scenarios are the product controllers x subjects x speeds x parameters x (nominal + faults x
+severities). Each has a stable id: the first 12 hex digits of the SHA-1 of its parameters as
+canonical JSON (controller name and the system path as written in the spec, start values, the
+scaled fault, severity, stop time), so ids survive moving the campaign directory.
+
+Severity mapping (the fault setting multiplied by the severity ``s``):
+
+==============  ===========================================================================
+bias            ``offset * s``
+drift           ``rate_per_s * s``
+gain            ``factor -> 1 + (factor - 1) * s``  (the deviation from 1 scales)
+noise           ``sd * s``
+spikes          ``amplitude * s`` (``rate_hz`` unchanged)
+delay           ``delay_s * s``, rounded to a whole number of base steps
+quantize        ``step * s``
+dropout, stuck  the window duration ``end_s - start_s`` scales (needs a finite ``end_s``)
+can_latency     ``latency_s * s``
+can_jitter      ``jitter_s * s``
+can_loss        ``probability * s`` (capped at 0.999) and ``burst_s * s``
+==============  ===========================================================================
+
+Outputs in DIR: ``scenarios/<id>.json`` (one per scenario, written atomically as it finishes;
+a re-run skips scenarios with a result file), ``scenarios.csv``, ``summary.md``,
+``plots/degradation_<kind>.png`` (error against severity per fault kind, severity 0 = nominal)
+and ``campaign.json`` (counts and timing).
+
+Any system works: the columns are the scenario parameters, every configured metric of the
+system (``<metric>_rmse``, ``_mae``, ``_max`` for tracking, ``<metric>_latency_s`` for
+latency), and, when those signals are recorded, the prosthesis columns ``est_mae_deg`` (MAE of
+``controller.ankle_angle_deg_est`` against ``gait.ankle_angle_deg``), ``est_sd_mean_deg``
+(mean of ``controller.ankle_angle_deg_sd``) and ``cmd_nan_count`` (NaN samples of
+``controller.ankle_angle_cmd_deg``), all from the first tracking metric's ``start_s`` on.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import hashlib
+import itertools
+import json
+import math
+import os
+import sys
+import time
+import traceback
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cosim.errors import CosimValueError
+from cosim.faults import FAULT_KINDS
+from cosim.results import write_json_atomic
+from cosim.system import FaultConfig, SystemConfig, load_system
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+EST_SIGNAL = "controller.ankle_angle_deg_est"
+TRUTH_SIGNAL = "gait.ankle_angle_deg"
+SD_SIGNAL = "controller.ankle_angle_deg_sd"
+CMD_SIGNAL = "controller.ankle_angle_cmd_deg"
+
+_TOP_KEYS = {"system", "stop_time_s", "gait_component", "include_nominal", "grid"}
+_GRID_KEYS = {"subjects", "speeds_mps", "controllers", "severities", "faults", "parameters",
+              "stop_time_s"}
+_FAULT_BASE_KEYS = {"signal", "signals", "kind", "start_s", "end_s"}
+#: fault kind -> settings multiplied by the severity
+SEVERITY_SETTINGS: Mapping[str, tuple[str, ...]] = {
+    "bias": ("offset",), "drift": ("rate_per_s",), "gain": ("factor",), "noise": ("sd",),
+    "spikes": ("amplitude",), "delay": ("delay_s",), "quantize": ("step",),
+    "dropout": (), "stuck": (), "can_latency": ("latency_s",), "can_jitter": ("jitter_s",),
+    "can_loss": ("probability", "burst_s"),
+}
+
+
+# --------------------------------------------------------------------------- spec
+
+
+@dataclasses.dataclass(frozen=True)
+class CampaignSpec:
+    """A parsed campaign spec (see the module docstring).
+
+    Attributes
+    ----------
+    path : Path or None
+    controllers : tuple of (name, system path as written, resolved Path)
+    subjects, speeds_mps : tuple
+        Empty: the system's own start values.
+    parameters : tuple of (``"comp.var"``, tuple of values)
+    faults : tuple of dict
+        Fault tables (``signal``, ``kind``, ``start_s``, ``end_s``, settings), one per signal.
+    severities : tuple of float
+    stop_time_s : float or None
+    gait_component : str
+    include_nominal : bool
+    """
+
+    controllers: tuple[tuple[str, str, Path], ...]
+    subjects: tuple[Any, ...] = ()
+    speeds_mps: tuple[float, ...] = ()
+    parameters: tuple[tuple[str, tuple[Any, ...]], ...] = ()
+    faults: tuple[Mapping[str, Any], ...] = ()
+    severities: tuple[float, ...] = (1.0,)
+    stop_time_s: float | None = None
+    gait_component: str = "gait"
+    include_nominal: bool = True
+    path: Path | None = None
+
+    def __post_init__(self) -> None:
+        if not self.controllers:
+            raise CosimValueError("campaign: no system: give 'system' or [grid] controllers")
+        for s in self.severities:
+            if isinstance(s, bool) or not isinstance(s, (int, float)) or not s >= 0:
+                raise CosimValueError(f"campaign grid.severities: expected numbers >= 0, got "
+                                      f"{s!r}")
+        if not self.faults and not self.include_nominal:
+            raise CosimValueError("campaign: no faults and include_nominal = false: nothing "
+                                  "to run")
+        if self.stop_time_s is not None and not (
+                isinstance(self.stop_time_s, (int, float)) and self.stop_time_s > 0):
+            raise CosimValueError(f"campaign stop_time_s: expected > 0, got "
+                                  f"{self.stop_time_s!r}")
+
+
+def _list(value: Any, what: str) -> tuple[Any, ...]:
+    if not isinstance(value, list):
+        raise CosimValueError(f"campaign {what}: expected a list, got {value!r}")
+    return tuple(value)
+
+
+def parse_campaign(data: Mapping[str, Any], base_dir: Path | str = ".",
+                   path: Path | None = None) -> CampaignSpec:
+    """Build a :class:`CampaignSpec` from a parsed TOML document."""
+    base_dir = Path(base_dir)
+    unknown = sorted(set(data) - _TOP_KEYS)
+    if unknown:
+        raise CosimValueError(f"campaign: unknown keys {unknown}; allowed are "
+                              f"{sorted(_TOP_KEYS)}")
+    grid = data.get("grid", {})
+    if not isinstance(grid, dict):
+        raise CosimValueError("campaign grid: expected a table [grid]")
+    unknown = sorted(set(grid) - _GRID_KEYS)
+    if unknown:
+        raise CosimValueError(f"campaign grid: unknown keys {unknown}; allowed are "
+                              f"{sorted(_GRID_KEYS)}")
+
+    def resolve(p: str) -> Path:
+        q = Path(p)
+        return q if q.is_absolute() else (base_dir / q).resolve()
+
+    controllers: list[tuple[str, str, Path]] = []
+    ctl = grid.get("controllers")
+    if ctl is None:
+        if not isinstance(data.get("system"), str):
+            raise CosimValueError("campaign system: expected the path of a system file")
+        controllers.append(("base", data["system"], resolve(data["system"])))
+    elif isinstance(ctl, dict):
+        for name, p in ctl.items():
+            if not isinstance(p, str):
+                raise CosimValueError(f"campaign grid.controllers.{name}: expected a path, "
+                                      f"got {p!r}")
+            controllers.append((name, p, resolve(p)))
+    elif isinstance(ctl, list) and all(isinstance(p, str) for p in ctl):
+        for p in ctl:
+            controllers.append((Path(p).stem, p, resolve(p)))
+    else:
+        raise CosimValueError(f"campaign grid.controllers: expected a table name = path or a "
+                              f"list of paths, got {ctl!r}")
+    names = [c[0] for c in controllers]
+    if len(set(names)) != len(names):
+        raise CosimValueError(f"campaign grid.controllers: duplicate names {names}")
+
+    params = grid.get("parameters", {})
+    if not isinstance(params, dict):
+        raise CosimValueError("campaign grid.parameters: expected a table \"comp.var\" = [...]")
+    parameters = []
+    for key, values in params.items():
+        if "." not in key:
+            raise CosimValueError(f"campaign grid.parameters: expected 'component.variable', "
+                                  f"got {key!r}")
+        parameters.append((key, _list(values, f"grid.parameters.{key}")))
+
+    faults: list[dict[str, Any]] = []
+    for i, f in enumerate(_list(grid.get("faults", []), "grid.faults")):
+        if not isinstance(f, dict):
+            raise CosimValueError(f"campaign grid.faults[{i}]: expected a table, got {f!r}")
+        if "kind" not in f:
+            raise CosimValueError(f"campaign grid.faults[{i}].kind: missing")
+        if f["kind"] not in FAULT_KINDS:
+            raise CosimValueError(f"campaign grid.faults[{i}].kind: unknown fault kind "
+                                  f"{f['kind']!r}; valid kinds are {list(FAULT_KINDS)}")
+        if ("signal" in f) == ("signals" in f):
+            raise CosimValueError(f"campaign grid.faults[{i}]: give exactly one of 'signal' "
+                                  "and 'signals'")
+        signals = [f["signal"]] if "signal" in f else list(_list(f["signals"],
+                                                                 f"grid.faults[{i}].signals"))
+        for s in signals:
+            g = {k: v for k, v in f.items() if k != "signals"}
+            g["signal"] = s
+            faults.append(g)
+
+    stop = data.get("stop_time_s", grid.get("stop_time_s"))
+    return CampaignSpec(
+        controllers=tuple(controllers),
+        subjects=_list(grid.get("subjects", []), "grid.subjects"),
+        speeds_mps=_list(grid.get("speeds_mps", []), "grid.speeds_mps"),
+        parameters=tuple(parameters),
+        faults=tuple(faults),
+        severities=_list(grid.get("severities", [1.0]), "grid.severities"),
+        stop_time_s=stop,
+        gait_component=str(data.get("gait_component", "gait")),
+        include_nominal=bool(data.get("include_nominal", True)),
+        path=path,
+    )
+
+
+def load_campaign(path: Path | str) -> CampaignSpec:
+    """Read a campaign spec file (FileNotFoundError, CosimValueError)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"campaign spec not found: {path}")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise CosimValueError(f"{path}: not valid TOML: {exc}") from exc
+    try:
+        return parse_campaign(data, base_dir=path.resolve().parent, path=path.resolve())
+    except CosimValueError as exc:
+        raise CosimValueError(f"{path}: {exc}") from exc
+
+
+# --------------------------------------------------------------------------- scenarios
+
+
+def scale_fault(fault: Mapping[str, Any], severity: float, step_size_s: float
+                ) -> dict[str, Any]:
+    """The fault with its magnitude multiplied by ``severity`` (see the module docstring)."""
+    f = dict(fault)
+    kind = f["kind"]
+    s = float(severity)
+    if kind in ("dropout", "stuck"):
+        end = f.get("end_s", math.inf)
+        if not math.isfinite(end):
+            raise CosimValueError(f"campaign fault {kind} on {f['signal']}: severity scales the "
+                                  "window duration, which needs a finite end_s")
+        f["end_s"] = f.get("start_s", 0.0) + s * (end - f.get("start_s", 0.0))
+        return f
+    for key in SEVERITY_SETTINGS[kind]:
+        if key not in f:
+            continue
+        v = f[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            continue  # left for the fault validation to report
+        if kind == "gain":
+            f[key] = 1.0 + (v - 1.0) * s
+        elif kind == "delay":
+            f[key] = round(v * s / step_size_s) * step_size_s
+        elif kind == "can_loss" and key == "probability":
+            f[key] = min(v * s, 0.999)
+        else:
+            f[key] = v * s
+    return f
+
+
+def scenario_id(params: Mapping[str, Any]) -> str:
+    """First 12 hex digits of the SHA-1 of the parameters as canonical JSON."""
+    text = json.dumps(params, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha1(text.encode()).hexdigest()[:12]
+
+
+def expand(spec: CampaignSpec) -> list[dict[str, Any]]:
+    """All scenarios of a campaign, in a deterministic order.
+
+    Returns
+    -------
+    list of dict
+        Each with ``id``, ``controller``, ``system`` (as written), ``system_path``
+        (resolved), ``start`` ({component: {variable: value}}), ``subject``, ``speed_mps``,
+        ``parameters`` ({"comp.var": value}), ``fault`` (dict or None), ``fault_kind``,
+        ``fault_signal``, ``severity`` (0 for nominal), ``stop_time_s``.
+    """
+    scenarios: list[dict[str, Any]] = []
+    seen: set[str] = set()
+    for name, written, resolved in spec.controllers:
+        system = load_system(resolved)
+        step = system.simulation.step_size_s
+        gait_start = {}
+        if spec.subjects or spec.speeds_mps:
+            gait_start = dict(system.component(spec.gait_component).start)
+        fault_cases: list[tuple[dict[str, Any] | None, float]] = []
+        if spec.include_nominal:
+            fault_cases.append((None, 0.0))
+        for f in spec.faults:
+            for sev in spec.severities:
+                fault_cases.append((scale_fault(f, sev, step), float(sev)))
+        axes = [spec.subjects or (None,), spec.speeds_mps or (None,),
+                *[values for _, values in spec.parameters]]
+        for combo in itertools.product(*axes):
+            subject, speed, *pvals = combo
+            start: dict[str, dict[str, Any]] = {}
+            if subject is not None:
+                start.setdefault(spec.gait_component, {})["subject_seed"] = subject
+            if speed is not None:
+                g = start.setdefault(spec.gait_component, {})
+                g["speed_mps"] = speed
+                for key in ("speed_start_mps", "speed_end_mps"):
+                    if key in gait_start:
+                        g[key] = speed
+            params = {}
+            for (key, _), value in zip(spec.parameters, pvals, strict=True):
+                comp, var = key.split(".", 1)
+                start.setdefault(comp, {})[var] = value
+                params[key] = value
+            for fault, sev in fault_cases:
+                ident = {"controller": name, "system": written, "start": start, "fault": fault,
+                         "severity": sev, "stop_time_s": spec.stop_time_s}
+                sid = scenario_id(ident)
+                if sid in seen:
+                    continue
+                seen.add(sid)
+                scenarios.append({
+                    "id": sid, "controller": name, "system": written,
+                    "system_path": str(resolved), "start": start, "subject": subject,
+                    "speed_mps": speed, "parameters": params, "fault": fault,
+                    "fault_kind": fault["kind"] if fault else "none",
+                    "fault_signal": fault["signal"] if fault else "",
+                    "severity": sev, "stop_time_s": spec.stop_time_s,
+                })
+    return scenarios
+
+
+def _with_scenario(system: SystemConfig, sc: Mapping[str, Any]) -> SystemConfig:
+    start = sc.get("start", {})
+    names = [c.name for c in system.components]
+    unknown = sorted(set(start) - set(names))
+    if unknown:
+        raise CosimValueError(f"scenario start values name unknown components {unknown}; "
+                              f"components are {names}")
+    comps = tuple(dataclasses.replace(c, start={**dict(c.start), **start.get(c.name, {})})
+                  for c in system.components)
+    faults = system.faults
+    if sc.get("fault"):
+        f = dict(sc["fault"])
+        signal, kind = f.pop("signal"), f.pop("kind")
+        start_s = float(f.pop("start_s", 0.0))
+        end_s = float(f.pop("end_s", math.inf))
+        faults = (*faults, FaultConfig(signal=signal, kind=kind, start_s=start_s, end_s=end_s,
+                                       settings=f))
+    return dataclasses.replace(system, components=comps, faults=faults)
+
+
+def scenario_metrics(result: Any, system: SystemConfig) -> dict[str, Any]:
+    """Flat metrics of one run: configured metrics plus the prosthesis columns if recorded."""
+    out: dict[str, Any] = {}
+    warmup = 0.0
+    for name, m in result.metrics["metrics"].items():
+        if m["kind"] == "tracking":
+            for key in ("rmse", "mae", "max"):
+                out[f"{name}_{key}"] = m[key]
+        else:
+            out[f"{name}_latency_s"] = m["latency_s"]
+    for m in system.metrics:
+        if hasattr(m, "reference"):
+            warmup = float(m.start_s)
+            break
+    keep = result.time_s >= warmup - 1e-12
+    signals = set(result.signals)
+    if EST_SIGNAL in signals and TRUTH_SIGNAL in signals:
+        e = np.abs(result[EST_SIGNAL][keep] - result[TRUTH_SIGNAL][keep])
+        e = e[np.isfinite(e)]
+        out["est_mae_deg"] = float(e.mean()) if e.size else math.nan
+    if SD_SIGNAL in signals:
+        sd = result[SD_SIGNAL][keep]
+        sd = sd[np.isfinite(sd)]
+        out["est_sd_mean_deg"] = float(sd.mean()) if sd.size else math.nan
+    if CMD_SIGNAL in signals:
+        out["cmd_nan_count"] = int(np.isnan(result[CMD_SIGNAL][keep]).sum())
+    out["wall_time_s"] = result.metrics["wall_time_s"]
+    out["real_time_factor"] = result.metrics["real_time_factor"]
+    return out
+
+
+def run_scenario(sc: Mapping[str, Any]) -> dict[str, Any]:
+    """Run one scenario (in a dask worker); never raises: failures come back as records with
+    ``status = "error"`` and the error message."""
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    from cosim.master import run_system
+
+    t0 = time.perf_counter()
+    record: dict[str, Any] = {"id": sc["id"], "scenario": dict(sc), "status": "ok",
+                              "error": None, "metrics": {}, "host": os.uname().nodename,
+                              "pid": os.getpid()}
+    try:
+        system = _with_scenario(load_system(sc["system_path"]), sc)
+        result = run_system(system, stop_time_s=sc.get("stop_time_s"), progress=False)
+        record["metrics"] = scenario_metrics(result, system)
+    except Exception as exc:  # a failing scenario is recorded and the campaign continues
+        record["status"] = "error"
+        record["error"] = f"{type(exc).__name__}: {exc}"
+        record["traceback"] = traceback.format_exc(limit=5)
+    record["elapsed_s"] = time.perf_counter() - t0
+    return record
+
+
+# --------------------------------------------------------------------------- running
+
+
+@dataclasses.dataclass
+class CampaignResult:
+    """What :func:`run_campaign` did.
+
+    Attributes
+    ----------
+    records : list of dict
+        Every scenario's record (finished earlier or now), in scenario order.
+    n_executed, n_skipped, n_error : int
+        Scenarios run in this call, skipped (result file present), failed (of all).
+    wall_time_s : float
+        Time spent running scenarios in this call (cluster start excluded).
+    cluster_start_s : float
+    out_dir : Path
+    """
+
+    records: list[dict[str, Any]]
+    n_executed: int
+    n_skipped: int
+    n_error: int
+    wall_time_s: float
+    cluster_start_s: float
+    out_dir: Path
+
+
+def _read_record(path: Path) -> dict[str, Any] | None:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        return None  # missing or half-written by a crashed older version: run it again
+
+
+def run_campaign(spec: CampaignSpec | Path | str, out_dir: Path | str, *,
+                 scheduler: str | None = None, workers: int | None = None,
+                 processes: bool = True, progress: bool = True, retry_errors: bool = False,
+                 client: Any = None) -> CampaignResult:
+    """Run every scenario not finished yet, then write scenarios.csv, summary.md and plots.
+
+    Parameters
+    ----------
+    spec : CampaignSpec or path of a spec file
+    out_dir : path
+    scheduler : str or None
+        Address of a running dask scheduler (its workers need this project and the FMU files
+        at the same paths); default: a ``LocalCluster``.
+    workers : int or None
+        Workers of the local cluster (default 2), one thread each.
+    processes : bool
+        Worker processes (default) or threads of this process (faster start, for tests).
+    retry_errors : bool
+        Run scenarios whose earlier result has ``status = "error"`` again.
+    client : distributed.Client or None
+        Use this client (neither cluster nor client is created or closed).
+    """
+    if not isinstance(spec, CampaignSpec):
+        spec = load_campaign(spec)
+    out = Path(out_dir)
+    (out / "scenarios").mkdir(parents=True, exist_ok=True)
+    scenarios = expand(spec)
+    done: dict[str, dict[str, Any]] = {}
+    todo = []
+    for sc in scenarios:
+        rec = _read_record(out / "scenarios" / f"{sc['id']}.json")
+        if rec is not None and (rec.get("status") == "ok" or not retry_errors):
+            done[sc["id"]] = rec
+        else:
+            todo.append(sc)
+
+    n_workers = int(workers) if workers else 2
+    if n_workers < 1:
+        raise CosimValueError(f"campaign workers: expected >= 1, got {workers!r}")
+    t_cluster = 0.0
+    t_run = 0.0
+    if todo:
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+        from distributed import Client, LocalCluster, as_completed
+
+        t0 = time.perf_counter()
+        cluster = None
+        own_client = client is None
+        if client is None:
+            if scheduler:
+                client = Client(scheduler)
+            else:
+                import logging
+
+                cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1,
+                                       processes=processes, dashboard_address=None,
+                                       silence_logs=logging.ERROR)
+                client = Client(cluster)
+        t_cluster = time.perf_counter() - t0
+        try:
+            t1 = time.perf_counter()
+            futures = client.map(run_scenario, todo, pure=False)
+            by_future = {f.key: sc for f, sc in zip(futures, todo, strict=True)}
+            bar = None
+            if progress:
+                from tqdm import tqdm
+
+                bar = tqdm(total=len(todo), desc="scenarios", unit="scn")
+            for fut in as_completed(futures):
+                sc = by_future[fut.key]
+                try:
+                    rec = fut.result()
+                except Exception as exc:  # the worker died or could not unpickle
+                    rec = {"id": sc["id"], "scenario": sc, "status": "error", "metrics": {},
+                           "error": f"{type(exc).__name__}: {exc}"}
+                write_json_atomic(out / "scenarios" / f"{sc['id']}.json", rec)
+                done[sc["id"]] = rec
+                fut.release()
+                if bar is not None:
+                    bar.update(1)
+                    bar.set_postfix(errors=sum(r["status"] != "ok" for r in done.values()))
+            if bar is not None:
+                bar.close()
+            t_run = time.perf_counter() - t1
+        finally:
+            if own_client:
+                client.close()
+                if cluster is not None:
+                    cluster.close()
+
+    records = [done[sc["id"]] for sc in scenarios]
+    result = CampaignResult(records=records, n_executed=len(todo),
+                            n_skipped=len(scenarios) - len(todo),
+                            n_error=sum(r["status"] != "ok" for r in records),
+                            wall_time_s=t_run, cluster_start_s=t_cluster, out_dir=out)
+    write_reports(spec, result)
+    return result
+
+
+# --------------------------------------------------------------------------- reports
+
+_PARAM_COLUMNS = ["id", "controller", "system", "subject", "speed_mps", "fault_kind",
+                  "fault_signal", "severity", "fault_start_s", "fault_end_s", "fault_settings"]
+
+
+def rows(records: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[dict[str, Any]]]:
+    """Columns and rows of scenarios.csv."""
+    out = []
+    pkeys: list[str] = []
+    mkeys: list[str] = []
+    for rec in records:
+        sc = rec["scenario"]
+        f = sc.get("fault") or {}
+        row = {"id": sc["id"], "controller": sc["controller"], "system": sc["system"],
+               "subject": sc.get("subject"), "speed_mps": sc.get("speed_mps"),
+               "fault_kind": sc.get("fault_kind", "none"),
+               "fault_signal": sc.get("fault_signal", ""), "severity": sc.get("severity"),
+               "fault_start_s": f.get("start_s"), "fault_end_s": f.get("end_s"),
+               "fault_settings": json.dumps({k: v for k, v in f.items() if k not in
+                                             _FAULT_BASE_KEYS}, sort_keys=True) if f else ""}
+        for k, v in sc.get("parameters", {}).items():
+            row[k] = v
+            if k not in pkeys:
+                pkeys.append(k)
+        for k, v in rec.get("metrics", {}).items():
+            row[k] = v
+            if k not in mkeys:
+                mkeys.append(k)
+        row["status"] = rec["status"]
+        row["error"] = rec.get("error") or ""
+        out.append(row)
+    return _PARAM_COLUMNS + pkeys + mkeys + ["status", "error"], out
+
+
+def _primary_metric(columns: Sequence[str]) -> str | None:
+    for c in columns:
+        if c.endswith("_rmse"):
+            return c
+    return "est_mae_deg" if "est_mae_deg" in columns else None
+
+
+def write_reports(spec: CampaignSpec, result: CampaignResult) -> dict[str, Path]:
+    """scenarios.csv, summary.md, campaign.json and the degradation plots."""
+    out = result.out_dir
+    columns, table = rows(result.records)
+    tmp = out / "scenarios.csv.tmp"
+    with tmp.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=columns, extrasaction="ignore")
+        w.writeheader()
+        for row in table:
+            w.writerow({k: ("" if v is None else v) for k, v in row.items()})
+    tmp.replace(out / "scenarios.csv")
+    metric = _primary_metric(columns)
+    plots = degradation_plots(table, metric, out / "plots") if metric else []
+    summary = _summary_md(spec, result, table, metric, plots)
+    (out / "summary.md").write_text(summary, encoding="utf-8")
+    write_json_atomic(out / "campaign.json", {
+        "spec": str(spec.path) if spec.path else None, "n_scenarios": len(table),
+        "n_executed": result.n_executed, "n_skipped": result.n_skipped,
+        "n_error": result.n_error, "wall_time_s": result.wall_time_s,
+        "cluster_start_s": result.cluster_start_s, "primary_metric": metric,
+        "plots": [str(p) for p in plots]})
+    return {"csv": out / "scenarios.csv", "summary": out / "summary.md"}
+
+
+def _grouped(table, metric):
+    """{(fault_kind, fault_signal, controller): {severity: [values]}} plus nominal per ctl."""
+    nominal: dict[str, list[float]] = {}
+    groups: dict[tuple[str, str, str], dict[float, list[float]]] = {}
+    for r in table:
+        v = r.get(metric)
+        if r["status"] != "ok" or v is None or not np.isfinite(v):
+            continue
+        if r["fault_kind"] == "none":
+            nominal.setdefault(r["controller"], []).append(v)
+        else:
+            g = groups.setdefault((r["fault_kind"], r["fault_signal"], r["controller"]), {})
+            g.setdefault(float(r["severity"]), []).append(v)
+    return nominal, groups
+
+
+def degradation_plots(table: Sequence[Mapping[str, Any]], metric: str, plot_dir: Path
+                      ) -> list[Path]:
+    """One PNG per fault kind: mean ``metric`` against severity, a line per signal and
+    controller; severity 0 is the controller's nominal (fault-free) mean."""
+    nominal, groups = _grouped(table, metric)
+    kinds = sorted({k for k, _, _ in groups})
+    if not kinds:
+        return []
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plot_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for kind in kinds:
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        for (k, signal, ctl), by_sev in sorted(groups.items()):
+            if k != kind:
+                continue
+            sev = sorted(by_sev)
+            y = [float(np.mean(by_sev[s])) for s in sev]
+            if ctl in nominal:
+                sev, y = [0.0, *sev], [float(np.mean(nominal[ctl])), *y]
+            ax.plot(sev, y, marker="o", label=f"{ctl}: {signal}")
+        ax.set_xlabel("severity (multiplier of the fault magnitude)")
+        ax.set_ylabel(metric)
+        ax.set_title(f"degradation under {kind} faults")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+        fig.tight_layout()
+        p = plot_dir / f"degradation_{kind}.png"
+        fig.savefig(p, dpi=100)
+        plt.close(fig)
+        paths.append(p)
+    return paths
+
+
+def _summary_md(spec, result, table, metric, plots) -> str:
+    lines = [f"# Campaign {spec.path.name if spec.path else ''}", "",
+             f"- scenarios: {len(table)} ({result.n_executed} run now, {result.n_skipped} "
+             f"finished before), errors: {result.n_error}",
+             f"- run time: {result.wall_time_s:.1f} s (cluster start "
+             f"{result.cluster_start_s:.1f} s)",
+             f"- primary metric: `{metric}`", ""]
+    if metric:
+        nominal, groups = _grouped(table, metric)
+        if nominal:
+            lines += ["## Nominal (no fault)", "", "| controller | mean | n |", "|---|---|---|"]
+            for ctl, vals in sorted(nominal.items()):
+                lines.append(f"| {ctl} | {np.mean(vals):.4g} | {len(vals)} |")
+            lines.append("")
+        if groups:
+            sevs = sorted({s for g in groups.values() for s in g})
+            lines += [f"## Mean `{metric}` by fault and severity", "",
+                      "| fault | signal | controller | " + " | ".join(f"x{s:g}" for s in sevs)
+                      + " |", "|---|---|---|" + "---|" * len(sevs)]
+            for (kind, signal, ctl), by_sev in sorted(groups.items()):
+                cells = [f"{np.mean(by_sev[s]):.4g}" if s in by_sev else "" for s in sevs]
+                lines.append(f"| {kind} | {signal} | {ctl} | " + " | ".join(cells) + " |")
+            lines.append("")
+    if plots:
+        lines += ["## Plots", ""] + [f"![{p.stem}](plots/{p.name})" for p in plots] + [""]
+    errors = [r for r in table if r["status"] != "ok"]
+    if errors:
+        lines += ["## Failed scenarios", "", "| id | fault | error |", "|---|---|---|"]
+        for r in errors:
+            msg = str(r["error"]).replace("|", "\\|").replace("\n", " ")[:300]
+            lines.append(f"| {r['id']} | {r['fault_kind']} {r['fault_signal']} | {msg} |")
+        lines.append("")
+    lines += ["Severity mapping: see `cosim/campaign.py` (module docstring).", ""]
+    return "\n".join(lines)

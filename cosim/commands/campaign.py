@@ -1,0 +1,54 @@
+"""``pipcosim campaign``: run a fault-injection campaign on dask.distributed."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+NAME = "campaign"
+HELP = "run a grid of fault-injection scenarios (dask), write scenarios.csv + summary.md"
+DESCRIPTION = """\
+Expand a campaign spec (base system file, [grid] subjects, speeds_mps, controllers, faults,
+severities, parameters; see cosim/campaign.py) into scenarios with stable ids and run them on
+a local dask cluster (--workers processes, one thread each) or on a running scheduler
+(--scheduler ADDRESS; its workers need this project and the FMU files at the same paths).
+Each scenario is written as OUT/scenarios/<id>.json when it finishes; a re-run skips finished
+scenarios. Failing scenarios are recorded with status "error" and the campaign continues.
+Writes OUT/scenarios.csv, OUT/summary.md, OUT/plots/degradation_<kind>.png, OUT/campaign.json.
+"""
+
+
+def add_parser(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``pipcosim campaign``."""
+    parser.add_argument("--spec", required=True, type=Path, help="campaign spec (TOML)")
+    parser.add_argument("--out", required=True, type=Path, help="output directory")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="address of a running dask scheduler (default: a local cluster)")
+    parser.add_argument("--workers", type=int, default=2, metavar="N",
+                        help="worker processes of the local cluster (default 2)")
+    parser.add_argument("--retry-errors", action="store_true",
+                        help="run scenarios that failed before again")
+    parser.add_argument("--list", action="store_true",
+                        help="only list the scenarios (id, controller, fault, severity)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the campaign; 0 if every scenario succeeded, 1 if some failed."""
+    from cosim.campaign import expand, load_campaign, run_campaign
+
+    spec = load_campaign(args.spec)
+    if args.list:
+        for sc in expand(spec):
+            print(f"{sc['id']}  {sc['controller']:<10} subject={sc['subject']} "
+                  f"speed={sc['speed_mps']} {sc['fault_kind']} {sc['fault_signal']} "
+                  f"x{sc['severity']:g}")
+        return 0
+    res = run_campaign(spec, args.out, scheduler=args.scheduler, workers=args.workers,
+                       progress=not args.quiet, retry_errors=args.retry_errors)
+    n = len(res.records)
+    rate = res.n_executed / res.wall_time_s * 60 if res.wall_time_s else float("nan")
+    print(f"{n} scenarios: {res.n_executed} run ({rate:.1f} per minute), {res.n_skipped} "
+          f"skipped, {res.n_error} failed; wrote {args.out / 'scenarios.csv'} and "
+          f"{args.out / 'summary.md'}")
+    return 1 if res.n_error else 0

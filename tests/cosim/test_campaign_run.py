@@ -1,0 +1,141 @@
+"""Campaigns on the cosim test FMUs: expansion, results, failures recorded, re-runs skip."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+
+from cosim.campaign import expand, load_campaign, run_campaign, scale_fault, scenario_id
+from cosim.errors import CosimValueError
+
+pytestmark = pytest.mark.fmu
+
+SYS = """
+[simulation]
+step_size_s = 0.01
+stop_time_s = 1.0
+[components.src]
+fmu = "{source}"
+start = { amplitude = 2.0, step_time_s = 0.0, ramp_per_s = 1.0 }
+[components.dly]
+fmu = "{delay}"
+[[connections]]
+from = "src.y"
+to = "dly.u"
+[record]
+signals = ["src.y", "dly.y"]
+[metrics.tracking]
+kind = "tracking"
+actual = "dly.y"
+reference = "src.y"
+start_s = 0.1
+"""
+
+SPEC = """
+system = "system.toml"
+stop_time_s = 0.5
+[grid]
+severities = [1.0, 2.0]
+faults = [ { signal = "src.y", kind = "bias", offset = 0.5, start_s = 0.2 } ]
+[grid.parameters]
+"src.amplitude" = [1.0, BAD]
+"""
+
+
+def _spec(write_system, tmp_path, bad="3.0"):
+    write_system(SYS)
+    p = tmp_path / "campaign.toml"
+    p.write_text(SPEC.replace("BAD", bad), encoding="utf-8")
+    return p
+
+
+def _csv(path):
+    with path.open(newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_expand_ids_are_stable_and_distinct(write_system, tmp_path):
+    spec = load_campaign(_spec(write_system, tmp_path))
+    scs = expand(spec)
+    # 2 amplitudes x (nominal + 1 fault x 2 severities)
+    assert len(scs) == 6
+    assert len({s["id"] for s in scs}) == 6
+    assert [s["id"] for s in expand(load_campaign(spec.path))] == [s["id"] for s in scs]
+    sev2 = [s for s in scs if s["severity"] == 2.0][0]
+    assert sev2["fault"]["offset"] == 1.0
+    assert sev2["start"] == {"src": {"amplitude": 1.0}}
+    assert scenario_id({"a": 1, "b": 2}) == scenario_id({"b": 2, "a": 1})
+
+
+def test_severity_mapping():
+    assert scale_fault({"kind": "gain", "signal": "a.b", "factor": 1.5}, 2.0, 0.001)[
+        "factor"] == 2.0
+    assert scale_fault({"kind": "delay", "signal": "a.b", "delay_s": 0.003}, 0.5, 0.001)[
+        "delay_s"] == pytest.approx(0.002)
+    d = scale_fault({"kind": "dropout", "signal": "a.b", "start_s": 1.0, "end_s": 2.0}, 3.0, 1)
+    assert d["end_s"] == 4.0
+    assert scale_fault({"kind": "can_loss", "signal": "p", "probability": 0.6}, 2.0, 1)[
+        "probability"] == 0.999
+    with pytest.raises(CosimValueError, match="finite end_s"):
+        scale_fault({"kind": "stuck", "signal": "a.b"}, 2.0, 0.001)
+
+
+def test_campaign_results_errors_and_rerun(write_system, tmp_path):
+    spec = _spec(write_system, tmp_path, bad="true")  # a Boolean for a Real parameter
+    out = tmp_path / "out"
+    res = run_campaign(spec, out, workers=1, processes=False, progress=False)
+    assert res.n_executed == 6 and res.n_skipped == 0 and res.n_error == 3
+    rows = _csv(out / "scenarios.csv")
+    assert len(rows) == 6
+    bad = [r for r in rows if r["src.amplitude"] == "True"]
+    good = [r for r in rows if r["src.amplitude"] == "1.0"]
+    assert [r["status"] for r in bad] == ["error"] * 3
+    assert all("Real variable expects a number" in r["error"] for r in bad)
+    assert [r["status"] for r in good] == ["ok"] * 3
+    # delay_steps = 0 and Gauss-Seidel: dly.y == src.y exactly unless the bias is on; the bias
+    # is on from t = 0.2 s to the stop time 0.5 s, rows 0.1..0.5 s count (41 rows, 30 biased)
+    by_sev = {float(r["severity"]): r for r in good}
+    assert float(by_sev[0.0]["tracking_rmse"]) == pytest.approx(0.0, abs=1e-12)
+    assert float(by_sev[1.0]["tracking_max"]) == pytest.approx(0.5)
+    assert float(by_sev[2.0]["tracking_max"]) == pytest.approx(1.0)
+    assert float(by_sev[2.0]["tracking_mae"]) == pytest.approx(30 / 41 * 1.0)
+    assert by_sev[0.0]["fault_kind"] == "none"
+    files = sorted(p.stem for p in (out / "scenarios").glob("*.json"))
+    assert files == sorted(r["id"] for r in rows)
+    assert json.loads((out / "scenarios" / f"{bad[0]['id']}.json").read_text())[
+        "status"] == "error"
+    assert (out / "plots" / "degradation_bias.png").stat().st_size > 1000
+    summary = (out / "summary.md").read_text()
+    assert "errors: 3" in summary and "Failed scenarios" in summary
+
+    again = run_campaign(spec, out, workers=1, processes=False, progress=False)
+    assert again.n_executed == 0 and again.n_skipped == 6
+    retry = run_campaign(spec, out, workers=1, processes=False, progress=False,
+                         retry_errors=True)
+    assert retry.n_executed == 3
+    (out / "scenarios" / f"{good[0]['id']}.json").unlink()
+    assert run_campaign(spec, out, workers=1, processes=False, progress=False).n_executed == 1
+
+
+def test_campaign_on_two_worker_processes(write_system, tmp_path):
+    spec = _spec(write_system, tmp_path)
+    out = tmp_path / "out2"
+    res = run_campaign(spec, out, workers=2, processes=True, progress=False)
+    assert res.n_executed == 6 and res.n_error == 0
+    pids = {r["pid"] for r in res.records}
+    assert len(pids) >= 1
+    rows = _csv(out / "scenarios.csv")
+    assert {r["status"] for r in rows} == {"ok"}
+    assert sorted({float(r["src.amplitude"]) for r in rows}) == [1.0, 3.0]
+
+
+def test_spec_errors(tmp_path):
+    p = tmp_path / "c.toml"
+    p.write_text('system = "s.toml"\n[grid]\nfaults = [ { signal = "a.b", kind = "melt" } ]\n')
+    with pytest.raises(CosimValueError, match=r"unknown fault kind 'melt'.*dropout"):
+        load_campaign(p)
+    p.write_text('system = "s.toml"\nbogus = 1\n')
+    with pytest.raises(CosimValueError, match=r"unknown keys \['bogus'\]"):
+        load_campaign(p)
