@@ -322,7 +322,7 @@ def format_table(runs: dict[str, dict[str, Any]]) -> str:
 
 def _report_md(s: dict[str, Any], table: str, training_report: str, files) -> str:
     tr, w = s["training"], s["walk"]
-    stages = ", ".join(f"{k} {v:.0f} s" for k, v in s["stage_time_s"].items())
+    stages = ", ".join(f"{k} {v:.1f} s" for k, v in s["stage_time_s"].items())
     lines = [
         "# pipcosim demo", "",
         "## What was run", "",
