@@ -67,7 +67,7 @@ class PIPConfig:
     phase : tuple of str
         Two observed channels, an angle and its angular velocity, that drive the phase lookup.
     n_basis : int
-        Von Mises functions per channel (paper: 10-15; 20 measured better on the walker's
+        Von Mises functions per channel (paper: 10-15; 20 fits the walker's push-off better
         ankle push-off).
     kappa : float or None
         Basis concentration; None gives the documented default of :mod:`pip_model.basis`.
@@ -81,7 +81,7 @@ class PIPConfig:
     latent: tuple[str, ...]
     control: tuple[str, ...]
     phase: tuple[str, str]
-    n_basis: int = 20
+    n_basis: int = 15
     kappa: float | None = None
     ridge: float = 1e-6
     lookup_shape: tuple[int, int] = (100, 100)

@@ -1,0 +1,81 @@
+"""``pipcosim evaluate``: stream recordings through the online estimator and score it."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+NAME = "evaluate"
+HELP = "stream recordings sample by sample through the PIP (and baseline) -> MAE, phase, timing"
+DESCRIPTION = """\
+Every recording is streamed sample by sample through a fresh online estimator (only the
+observed channels are given to it). Per method (pip, and promp with --baseline promp) the JSON
+gets: mae per channel (current-phase estimate vs the recorded value), mean_sd per channel,
+phase_rmse_pct where the recording has a phase_pct column, and step_us (mean, p50, p99).
+
+example:
+  pipcosim evaluate --model model.npz --recordings data/subject[34]_*.csv --json eval.json \\
+      --baseline promp
+"""
+
+
+def add_parser(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``evaluate``."""
+    parser.add_argument("--model", required=True, type=Path, help="model file (.npz)")
+    parser.add_argument("--recordings", required=True, nargs="+", type=Path)
+    parser.add_argument("--json", required=True, type=Path, help="results file to write")
+    parser.add_argument(
+        "--baseline", choices=["promp"], default=None, help="also run the ProMP + DTW baseline"
+    )
+    parser.add_argument(
+        "--warmup-s", type=float, default=3.0, help="leading seconds left out of the errors"
+    )
+    parser.add_argument(
+        "--baseline-seconds",
+        type=float,
+        default=None,
+        help="run the (slow) baseline on only the first S seconds of each recording",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Evaluate and write JSON."""
+    from tqdm import tqdm
+
+    from pip_model.evaluation import score, stream_recording
+    from pip_model.io import Recording, read_recording
+    from pip_model.primitive import PeriodicInteractionPrimitive
+
+    model = PeriodicInteractionPrimitive.load(args.model)
+    recordings = [read_recording(p) for p in args.recordings]
+    rate = recordings[0].sample_rate_hz
+    methods = ["pip"] + ([args.baseline] if args.baseline else [])
+    out: dict = {"model": str(args.model), "recordings": [str(p) for p in args.recordings]}
+    for method in methods:
+        results = []
+        for rec in tqdm(recordings, desc=method, unit="rec"):
+            if method != "pip" and args.baseline_seconds:
+                n = int(args.baseline_seconds * rec.sample_rate_hz)
+                rec = Recording(
+                    rec.time_s[:n],
+                    rec.data[:n],
+                    rec.channel_names,
+                    None if rec.gait_event is None else rec.gait_event[:n],
+                    None if rec.phase_pct is None else rec.phase_pct[:n],
+                    rec.source,
+                )
+            results.append(stream_recording(model, rec, method))
+        out[method] = score(results, model.channel_names, args.warmup_s, rate)
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(out, indent=2))
+    for method in methods:
+        s = out[method]
+        print(
+            f"[{method}] phase RMSE {s.get('phase_rmse_pct', float('nan')):.2f} %, "
+            f"step p50 {s['step_us']['p50']:.1f} us, p99 {s['step_us']['p99']:.1f} us"
+        )
+        for ch, v in s["mae"].items():
+            print(f"  {ch:28s} MAE {v:10.4g}")
+    print(f"results written to {args.json}")
+    return 0
