@@ -76,6 +76,14 @@ def plot_prediction_bands(path, rec, stream, channel_names, channels, warmup_s: 
     return Path(path)
 
 
+def _break_wraps(phase: np.ndarray) -> np.ndarray:
+    """NaN where the phase wraps 100 -> 0, so that plots draw no vertical jump."""
+    y = np.asarray(phase, dtype=float).copy()
+    if y.size > 1:
+        y[1:][np.abs(np.diff(y)) > 50.0] = np.nan
+    return y
+
+
 def plot_phase_over_time(path, rec, pip_stream, dtw_stream, warmup_s: float,
                          n_strides: int = 4, title: str = "") -> Path:
     """PIP vs DTW vs true phase over a few strides (inside the baseline's window)."""
@@ -87,9 +95,10 @@ def plot_phase_over_time(path, rec, pip_stream, dtw_stream, warmup_s: float,
         a, b = 0, n_dtw
     t = rec.time_s[a:b]
     fig, ax = plt.subplots(figsize=(10, 4))
-    ax.plot(t, rec.phase_pct[a:b], color="k", lw=2, label="true")
-    ax.plot(t, pip_stream.phase_pct[a:b], color="C0", lw=1.2, label="PIP lookup")
-    ax.plot(t, dtw_stream.phase_pct[a:b], color="C3", lw=1.2, ls="--", label="DTW (baseline)")
+    ax.plot(t, _break_wraps(rec.phase_pct[a:b]), color="k", lw=2, label="true")
+    ax.plot(t, _break_wraps(pip_stream.phase_pct[a:b]), color="C0", lw=1.2, label="PIP lookup")
+    ax.plot(t, _break_wraps(dtw_stream.phase_pct[a:b]), color="C3", lw=1.2, ls="--",
+            label="DTW (baseline)")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("phase (% of cycle)")
     ax.set_title(f"phase over time, {title}")
