@@ -37,7 +37,12 @@ def _check_module_name(stem: str) -> None:
     """Refuse a script module name that a host module could shadow (or that shadows one)."""
     if not stem.isidentifier():
         raise FmuBuildError(f"FMU script module name must be a Python identifier, got {stem!r}")
-    if stem in sys.modules:
+    loaded = sys.modules.get(stem)
+    if loaded is not None and Path(getattr(loaded, "__file__", "") or "").parent.name == "resources":
+        # Left behind by an FMU instantiated earlier in this process (pythonfmu imports the
+        # script from the FMU's resources folder): not a host module, safe to forget.
+        sys.modules.pop(stem, None)
+    elif loaded is not None:
         raise FmuBuildError(
             f"FMU script module name {stem!r} is already imported in this process; pythonfmu "
             "would run that module instead of the FMU's copy (never import FMU scripts)"
