@@ -38,7 +38,8 @@ def _check_module_name(stem: str) -> None:
     if not stem.isidentifier():
         raise FmuBuildError(f"FMU script module name must be a Python identifier, got {stem!r}")
     loaded = sys.modules.get(stem)
-    if loaded is not None and Path(getattr(loaded, "__file__", "") or "").parent.name == "resources":
+    loaded_dir = Path(getattr(loaded, "__file__", "") or "").parent.name
+    if loaded is not None and loaded_dir == "resources":
         # Left behind by an FMU instantiated earlier in this process (pythonfmu imports the
         # script from the FMU's resources folder): not a host module, safe to forget.
         sys.modules.pop(stem, None)
