@@ -67,8 +67,8 @@ class PIPConfig:
     phase : tuple of str
         Two observed channels, an angle and its angular velocity, that drive the phase lookup.
     n_basis : int
-        Von Mises functions per channel (paper: 10-15; 20 fits the walker's push-off better
-        ankle push-off).
+        Von Mises functions per channel (paper: 10-15; 20 fits the walker's ankle push-off
+        better but costs 2x per step).
     kappa : float or None
         Basis concentration; None gives the documented default of :mod:`pip_model.basis`.
     ridge : float

@@ -42,7 +42,9 @@ def test_scalar_fast_path_equals_vector():
     assert np.allclose(basis.scalar_values(42.3, out), basis.values(42.3))
 
 
-@pytest.mark.parametrize("kwargs,match", [({"n_basis": 1}, "n_basis"), ({"n_basis": 5, "kappa": -1}, "kappa")])
+@pytest.mark.parametrize(
+    "kwargs,match", [({"n_basis": 1}, "n_basis"), ({"n_basis": 5, "kappa": -1}, "kappa")]
+)
 def test_bad_parameters(kwargs, match):
     with pytest.raises(PIPValueError, match=match):
         VonMisesBasis(**kwargs)

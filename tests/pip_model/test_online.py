@@ -32,7 +32,9 @@ def test_estimator_tracks_phase_and_predicts_latent_channels(small_model, small_
     assert np.all(mae[latent] < 0.6 * prior_mae[latent])
 
 
-def test_nan_channels_drop_out_and_all_nan_leaves_state_unchanged(small_model, small_test_recording):
+def test_nan_channels_drop_out_and_all_nan_leaves_state_unchanged(
+    small_model, small_test_recording
+):
     x = small_test_recording.select(small_model.observed_names)
     est = small_model.start_estimator(sample_period_s=0.01, forgetting_tau_s=0.0)
     _run(est, x[:150])
@@ -41,7 +43,9 @@ def test_nan_channels_drop_out_and_all_nan_leaves_state_unchanged(small_model, s
     res = est.step(sample)
     assert res.status & Status.NO_UPDATE and res.status & Status.PHASE_EXTRAPOLATED
     after = est.get_state()
-    assert np.array_equal(after["mean"], state["mean"]) and np.array_equal(after["cov"], state["cov"])
+    assert np.array_equal(after["mean"], state["mean"]) and np.array_equal(
+        after["cov"], state["cov"]
+    )
     # one NaN channel: equal to an estimator that never had that channel's row
     partial = x[151].copy()
     partial[3] = np.nan
@@ -69,10 +73,14 @@ def test_state_round_trip_reproduces_outputs(small_model, small_test_recording):
     a = _run(est, x[120:180])
     est.set_state(state)
     b = _run(est, x[120:180])
-    assert all(np.array_equal(r.lookahead_mean, s.lookahead_mean) for r, s in zip(a, b, strict=True))
+    assert all(
+        np.array_equal(r.lookahead_mean, s.lookahead_mean) for r, s in zip(a, b, strict=True)
+    )
 
 
-def test_covariance_stays_symmetric_positive_definite_over_long_runs(small_model, small_test_recording):
+def test_covariance_stays_symmetric_positive_definite_over_long_runs(
+    small_model, small_test_recording
+):
     x = small_test_recording.select(small_model.observed_names)
     est = small_model.start_estimator(sample_period_s=0.01)
     for _ in range(20):  # 20 x 3000 = 60k updates here; the slow soak test does a million
@@ -106,7 +114,9 @@ def test_lookahead_predicts_the_future(small_model, small_test_recording):
     now = np.array([r.mean for r in res])[200:-lag]
     future = truth[200 + lag :]
     c = small_model.channel_names.index("lat0")
-    assert np.mean(np.abs(la[:, c] - future[:, c])) < 0.5 * np.mean(np.abs(now[:, c] - future[:, c]))
+    assert np.mean(np.abs(la[:, c] - future[:, c])) < 0.5 * np.mean(
+        np.abs(now[:, c] - future[:, c])
+    )
 
 
 def test_predict_trajectory_shapes(small_model):
