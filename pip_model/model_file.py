@@ -44,6 +44,7 @@ def save_model(model, path: str | Path) -> Path:
         "config": model.config.to_dict(),
         "basis": {"n_basis": model.basis_.n_basis, "kappa": model.basis_.kappa},
         "mean_cycle_duration_s": model.mean_cycle_duration_s_,
+        "sample_period_s": model.sample_period_s_,
         "channels": list(model.channel_names),
         "report": model.report_.to_dict() if hasattr(model, "report_") else {},
     }
@@ -111,6 +112,7 @@ def load_model(path: str | Path):
         config = PIPConfig.from_dict(header["config"])
         basis = VonMisesBasis(int(header["basis"]["n_basis"]), float(header["basis"]["kappa"]))
         mean_duration = float(header["mean_cycle_duration_s"])
+        sample_period = float(header["sample_period_s"])
     except (PIPError, KeyError, TypeError) as exc:
         raise _fail(path, f"bad header ({type(exc).__name__}: {exc})") from None
     n_c = len(config.channel_names)
@@ -143,7 +145,7 @@ def load_model(path: str | Path):
         np.linalg.cholesky(cov)
     except np.linalg.LinAlgError:
         raise _fail(path, "weight_cov is not positive definite") from None
-    if np.any(arrays["noise_var"] <= 0) or mean_duration <= 0:
+    if np.any(arrays["noise_var"] <= 0) or mean_duration <= 0 or not sample_period > 0:
         raise _fail(path, "noise variances and cycle duration must be positive")
     if np.any(arrays["lookup_upper"] <= arrays["lookup_lower"]) or np.any(
         arrays["lookup_scale"] <= 0
@@ -165,6 +167,7 @@ def load_model(path: str | Path):
     )
     model.lookup_ = lookup
     model.mean_cycle_duration_s_ = mean_duration
+    model.sample_period_s_ = sample_period
     model.phase_rate_range_pct_per_s_ = arrays["phase_rate_range_pct_per_s"]
     model.header_ = header
     return model

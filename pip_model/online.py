@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy.linalg.lapack import dpotrf, dtrtrs
 
 from pip_model.basis import PHASE_PERIOD_PCT, VonMisesBasis
 from pip_model.errors import PIPValueError
@@ -112,6 +113,14 @@ class OnlineEstimator:
         Defaults to the model's configuration. ``phase_gain=1`` gives the paper's raw lookup.
     forgetting_tau_s, distance_inflation, gate_sigma : float, optional
         Override the model's filter configuration.
+    update_period_s : float, optional
+        Time between Kalman updates (and phase-lookup corrections); between them the phase
+        advances at its rate and predictions are refreshed. Default: the training data's
+        sample period, rounded to a whole number of samples.
+    joseph : bool
+        Use the Joseph-form covariance update instead of the (default, faster) symmetric
+        square-root downdate ``P - W W^T``; both are exactly symmetric and agree to round-off
+        (tested), and both stay positive definite over a million steps (soak test).
     """
 
     def __init__(
@@ -125,6 +134,8 @@ class OnlineEstimator:
         distance_inflation: float | None = None,
         gate_sigma: float | None = None,
         phase_time_constant_s: float | None = None,
+        joseph: bool = False,
+        update_period_s: float | None = None,
     ):
         for name, value, ok in (
             ("sample_period_s", sample_period_s, sample_period_s > 0),
@@ -134,6 +145,7 @@ class OnlineEstimator:
             if not (np.isfinite(value) and ok):
                 raise PIPValueError(f"{name}: expected a finite value in range, got {value!r}")
         limit_blas_threads()
+        self.joseph = bool(joseph)
         cfg = model.config
         fcfg = cfg.filter
         self.model = model
@@ -171,8 +183,20 @@ class OnlineEstimator:
         self._alpha = alpha
         self._spread_scale = self.tracker.spread_scale_pct
         self._beta = self.tracker.rate_gain * alpha * alpha / (2.0 - alpha) if alpha < 1 else 0.0
-        # Forgetting applied every `_forget_every` samples with the exact OU factor.
+        # Kalman updates at the training data's sample period by default: the noise model was
+        # learned per training sample, and repeating a held (ZOH) sensor value at a faster rate
+        # would count the same information several times.
+        if update_period_s is None:
+            update_period_s = getattr(model, "sample_period_s_", self.sample_period_s)
+        if not (np.isfinite(update_period_s) and update_period_s > 0):
+            raise PIPValueError(f"update_period_s: expected > 0, got {update_period_s!r}")
+        self._update_every = max(1, round(update_period_s / self.sample_period_s))
+        self._update_dt = self._update_every * self.sample_period_s
+        self.update_period_s = self._update_dt
+        # Forgetting applied every `_forget_every` samples with the exact OU factor, half-way
+        # between updates so that no single step pays for both.
         self._forget_every = max(1, round(fcfg.forgetting_interval_s / self.sample_period_s))
+        self._forget_offset = (self._update_every // 2) % self._forget_every
         if self.forgetting_tau_s > 0:
             lam = math.exp(-self._forget_every * self.sample_period_s / self.forgetting_tau_s)
             self._forget_mean = lam
@@ -204,6 +228,8 @@ class OnlineEstimator:
         self._initialised = False
         self._k = 0
         self._n_forget = 0
+        self._blocks = None
+        self._last_dist = math.inf
 
     def get_state(self) -> dict[str, np.ndarray]:
         """Everything that determines future outputs, as arrays (for FMU state)."""
@@ -217,6 +243,7 @@ class OnlineEstimator:
                     float(self._initialised),
                     float(self._k),
                     float(self._n_forget),
+                    self._last_dist,
                 ]
             ),
         }
@@ -232,7 +259,7 @@ class OnlineEstimator:
         if (
             mean.shape != (self._n_w,)
             or cov.shape != (self._n_w, self._n_w)
-            or scalars.shape != (5,)
+            or scalars.shape != (6,)
         ):
             raise PIPValueError("set_state: arrays have the wrong shapes for this model")
         self.mean = mean.copy()
@@ -241,12 +268,20 @@ class OnlineEstimator:
         self._initialised = bool(scalars[2])
         self._k = int(scalars[3])
         self._n_forget = int(scalars[4])
+        self._last_dist = float(scalars[5])
+        self._blocks = None
 
     # -- phase ----------------------------------------------------------------------------
-    def _advance_phase(self, angle: float, velocity: float) -> tuple[int, float]:
-        """Update phase and rate; returns (status bits, lookup distance)."""
+    def _advance_phase(self, angle: float, velocity: float, correct: bool) -> tuple[int, float]:
+        """Advance phase by its rate; on ``correct`` steps, track the lookup.
+
+        Returns (status bits, lookup distance).
+        """
         status = 0
         dt = self.sample_period_s
+        if self._initialised and not correct:
+            self.phase_pct = (self.phase_pct + self.rate_pct_per_s * dt) % 100.0
+            return status, self._last_dist
         if math.isfinite(angle) and math.isfinite(velocity):
             lookup_phase, dist, spread = self._lookup.lookup(angle, velocity)
             usable = dist <= self.tracker.max_distance
@@ -267,11 +302,12 @@ class OnlineEstimator:
                 trust = 1.0 / (1.0 + (spread / self._spread_scale) ** 2)
             self.phase_pct = (predicted + trust * self._alpha * innovation) % 100.0
             if self._beta:
-                rate = self.rate_pct_per_s + trust * self._beta * innovation / dt
+                rate = self.rate_pct_per_s + trust * self._beta * innovation / self._update_dt
                 self.rate_pct_per_s = min(max(rate, self._rate_lo), self._rate_hi)
         else:
             self.phase_pct = predicted % 100.0
             status |= Status.PHASE_EXTRAPOLATED
+        self._last_dist = dist
         return status, dist
 
     # -- filter ---------------------------------------------------------------------------
@@ -303,16 +339,31 @@ class OnlineEstimator:
         s = hph + np.diag(r)
         s += s.T
         s *= 0.5
-        chol = np.linalg.cholesky(s)
-        gain = np.linalg.solve(s, u.T).T  # K = P H^T S^-1, (n_w, o)
-        self.mean += gain @ innovation
-        # Joseph form P' = (I - KH) P (I - KH)^T + K R K^T = P - K U^T - U K^T + (K L)(K L)^T
-        # (S = L L^T), each term formed so that P stays exactly symmetric.
-        x = gain @ u.T
-        kl = gain @ chol
-        self.cov -= x
-        self.cov -= x.T
-        self.cov += kl @ kl.T
+        # LAPACK directly: numpy/scipy wrappers cost more than these 8 x 8 factorisations.
+        chol, info = dpotrf(s, lower=1, clean=1)  # S = L L^T
+        if info != 0:
+            return status | Status.NO_UPDATE
+        if self.joseph:
+            gain = np.linalg.solve(s, u.T).T  # K = P H^T S^-1, (n_w, o)
+            self.mean += gain @ innovation
+            # Joseph form P' = (I - KH) P (I - KH)^T + K R K^T = P - K U^T - U K^T + (KL)(KL)^T,
+            # each term formed so that P stays exactly symmetric.
+            x = gain @ u.T
+            kl = gain @ chol
+            self.cov -= x
+            self.cov -= x.T
+            self.cov += kl @ kl.T
+            return status
+        # Symmetric square-root downdate (equal to Joseph for the optimal gain):
+        # W = U L^-T, P' = P - W W^T (a syrk: exactly symmetric), mean += W (L^-1 nu).
+        o = u.shape[1]
+        rhs = np.empty((o, n_w + 1), order="F")
+        rhs[:, :n_w] = u.T
+        rhs[:, n_w] = innovation
+        sol, info = dtrtrs(chol, rhs, lower=1, overwrite_b=1)  # (o, n_w + 1)
+        wt = sol[:, :n_w]
+        self.mean += sol[:, n_w] @ wt
+        self.cov -= wt.T @ wt
         return status
 
     # -- the step -------------------------------------------------------------------------
@@ -328,16 +379,21 @@ class OnlineEstimator:
         x = np.asarray(sample, dtype=float)
         if x.shape != (self._n_obs,):
             raise PIPValueError(f"sample: expected shape ({self._n_obs},), got {x.shape}")
-        status, dist = self._advance_phase(float(x[self._ia]), float(x[self._iv]))
+        update = self._k % self._update_every == 0
+        status, dist = self._advance_phase(float(x[self._ia]), float(x[self._iv]), update)
         self._k += 1
-        if self._forget_mean is not None and self._k % self._forget_every == 0:
+        if self._forget_mean is not None and self._k % self._forget_every == self._forget_offset:
             self._forget()
+            self._blocks = None
         finite = np.isfinite(x)
         all_finite = bool(finite.all())
         if not all_finite:
             status |= Status.MISSING_INPUT
         psi = self._basis.scalar_values(self.phase_pct, self._psi)
-        if self._initialised and (all_finite or finite.any()):
+        if not update:
+            pass  # between updates: predictions only (see update_period_s)
+        elif self._initialised and (all_finite or finite.any()):
+            self._blocks = None
             r = self._obs_noise
             if math.isfinite(dist) and dist > 0:
                 r = r * (1.0 + self.distance_inflation * dist * dist)
@@ -354,7 +410,11 @@ class OnlineEstimator:
         psi2[:, 0] = psi
         psi2[:, 1] = self._basis.scalar_values(la_phase, self._psi_la)
         means = self.mean.reshape(self._c, self._b) @ psi2  # (C, 2)
-        blocks = self.cov.ravel()[self._diag_idx].reshape(self._c, self._b, self._b)
+        blocks = self._blocks
+        if blocks is None:
+            blocks = self._blocks = self.cov.ravel()[self._diag_idx].reshape(
+                self._c, self._b, self._b
+            )
         var = np.sum((blocks @ psi2) * psi2, axis=1) + self._noise_var[:, None]  # (C, 2)
         sd = np.sqrt(np.maximum(var, 0.0))
         return StepResult(

@@ -76,6 +76,8 @@ class PeriodicInteractionPrimitive:
     lookup_ : PhaseLookupTable
     mean_cycle_duration_s_ : float
     phase_rate_range_pct_per_s_ : ndarray, shape (2,)
+    sample_period_s_ : float
+        Median sample period of the training recordings.
     report_ : TrainingReport
     """
 
@@ -148,7 +150,9 @@ class PeriodicInteractionPrimitive:
                     f"it has {list(rec.channel_names)}"
                 )
         cycle_set = segment_recordings(list(recordings), cfg.channel_names, cfg.cycles)
+        periods = np.concatenate([np.diff(r.time_s) for r in recordings if r.n_samples > 1])
         self._fit_cycles(cycle_set, t0, n_recordings=len(recordings))
+        self.sample_period_s_ = float(np.median(periods)) if periods.size else 0.01
         return self
 
     def fit_cycles(self, cycle_set: CycleSet) -> PeriodicInteractionPrimitive:
@@ -220,6 +224,9 @@ class PeriodicInteractionPrimitive:
             alignment_time_s=alignment_time,
         )
         self.training_phases_ = phases
+        self.sample_period_s_ = float(
+            np.median(np.concatenate([np.diff(c.time_s) for c in cycles]))
+        )
 
     # -- prediction ------------------------------------------------------------------------
     def predict_mean_trajectory(self, channel: str, n_points: int = 100) -> np.ndarray:

@@ -93,7 +93,8 @@ def test_covariance_stays_symmetric_positive_definite_over_long_runs(
 @pytest.mark.slow
 def test_covariance_spd_over_a_million_steps(small_model, small_test_recording):
     x = small_test_recording.select(small_model.observed_names)
-    est = small_model.start_estimator(sample_period_s=0.001)
+    # 1 kHz with an update on every sample: a million Kalman updates.
+    est = small_model.start_estimator(sample_period_s=0.001, update_period_s=0.001)
     n = 0
     while n < 1_000_000:
         for row in x:
