@@ -14,7 +14,7 @@ gearbox, viscous and Coulomb friction, gearbox losses as a load-proportional fri
 efficiency exactly ``gearbox_efficiency``, never negative), the series spring between gearbox
 output and ankle, the foot's inertia and joint damping, hard stops beyond the range, motor
 voltage (bus), current (peak, thermally derated to continuous), speed and range limits, encoder
-quantisation, and a first-order winding temperature. The linear part is advanced with the
+quantisation, and a two-node (winding, housing) temperature. The linear part is advanced with the
 Tustin matrices from ``control.c2d``; friction, hard-stop and load torques are held over each
 internal step. Powers are integrated at the mid-step state, for which the trapezoidal update
 conserves the stored energy exactly: the energy bookkeeping closes to rounding error.
@@ -109,9 +109,15 @@ class AnkleActuator:
                 f"internal_step_s: expected a number in [1e-6, 1e-2] s, got {internal_step_s!r}"
             )
         self.h = float(internal_step_s)
-        self.link = CanLink(self.h, latency_s=can_latency_s, jitter_s=can_jitter_s,
-                            bus_rate_bps=can_bus_rate_bps, loss_probability=can_loss_probability,
-                            burst_s=can_burst_s, seed=seed)
+        self.link = CanLink(
+            self.h,
+            latency_s=can_latency_s,
+            jitter_s=can_jitter_s,
+            bus_rate_bps=can_bus_rate_bps,
+            loss_probability=can_loss_probability,
+            burst_s=can_burst_s,
+            seed=seed,
+        )
         self._seed = seed
         self._initial_angle_rad = float(initial_angle_deg) * DEG
         self._build()
@@ -151,8 +157,10 @@ class AnkleActuator:
             td=p.derate_start_C,
             tmax=p.max_winding_C,
             tamb=p.ambient_C,
-            rth=p.thermal_resistance_K_per_W,
+            rwh=p.winding_housing_resistance_K_per_W,
+            rha=p.thermal_resistance_K_per_W - p.winding_housing_resistance_K_per_W,
             cth=p.thermal_capacitance_J_per_K,
+            chs=p.housing_capacitance_J_per_K,
             kpi=g.kp_cur_V_per_A,
             kii=g.ki_cur_V_per_As * h,
             kpp=g.kp_pos_per_s,
@@ -173,7 +181,8 @@ class AnkleActuator:
         qm = self._c["qm"]
         self._ctrl = [th, 0.0, math.floor(th / qm + 0.5) * qm, 0.0, 0.0, 0.0, 0.0, -1.0]
         # ctrl: cmd_rad, w_filt, theta_g_prev_meas, defl_filt, x_pos, x_cur, w_ff, frame tick
-        self._aux = [0.0, 0.0, self.params.ambient_C]  # last V, last i_ref, temperature
+        # last V, last i_ref, winding and housing temperature
+        self._aux = [0.0, 0.0, self.params.ambient_C, self.params.ambient_C]
         self._energy = [0.0] * len(_ENERGY_KEYS)
         self._tick = 0
         self._tel = [math.nan] * len(_TEL_KEYS) + [-1.0]  # + sample tick
@@ -226,22 +235,64 @@ class AnkleActuator:
         load = min(MAX_LOAD_NM, max(-MAX_LOAD_NM, load))
         self._last_load = load
 
-        a00, a01, a02, a03, a04, a10, a11, a12, a13, a14, a20, a21, a22, a23, a24, \
-            a30, a31, a32, a33, a34, a40, a41, a42, a43, a44 = self._ad
+        (
+            a00,
+            a01,
+            a02,
+            a03,
+            a04,
+            a10,
+            a11,
+            a12,
+            a13,
+            a14,
+            a20,
+            a21,
+            a22,
+            a23,
+            a24,
+            a30,
+            a31,
+            a32,
+            a33,
+            a34,
+            a40,
+            a41,
+            a42,
+            a43,
+            a44,
+        ) = self._ad
         b00, b01, b02, b10, b11, b12, b20, b21, b22, b30, b31, b32, b40, b41, b42 = self._bd
         R, br, bj, tc, gb, weps = c["R"], c["br"], c["bj"], c["tc"], c["gb"], c["weps"]
         k, ktn, qm, qj, rng = c["k"], c["ktn"], c["qm"], c["qj"], c["rng"]
         kst, bst, vbus, tpk, wmax = c["kst"], c["bst"], c["vbus"], c["tpk"], c["wmax"]
-        kpi, kii, kpp, kip, kv, av, ad, gff = (c["kpi"], c["kii"], c["kpp"], c["kip"], c["kv"],
-                                               c["av"], c["ad"], c["gff"])
-        tamb, rth, cth, td, tmax, ipk, icont = (c["tamb"], c["rth"], c["cth"], c["td"],
-                                                c["tmax"], c["ipk"], c["icont"])
+        kpi, kii, kpp, kip, kv, av, ad, gff = (
+            c["kpi"],
+            c["kii"],
+            c["kpp"],
+            c["kip"],
+            c["kv"],
+            c["av"],
+            c["ad"],
+            c["gff"],
+        )
+        tamb, rwh, rha, cth, chs, td, tmax, ipk, icont = (
+            c["tamb"],
+            c["rwh"],
+            c["rha"],
+            c["cth"],
+            c["chs"],
+            c["td"],
+            c["tmax"],
+            c["ipk"],
+            c["icont"],
+        )
         inv_h = 1.0 / h
         i, tg, wg, tj, wj = self._x
         cmd, wf, tgp, df, xp, xi, wff, nfr = self._ctrl
         nfr = int(nfr)
         kff = c["kff"]
-        V, iref, temp = self._aux
+        V, iref, temp, temp_h = self._aux
         e_el, e_cu, e_vi, e_co, e_gb, w_ld, w_st = self._energy
         queue = link.queues["cmd"]
         for j in range(m):
@@ -311,16 +362,56 @@ class AnkleActuator:
                 tst = tst if tst > 0.0 else 0.0
             tjt = load + tst
             # --- Tustin update of the linear plant --------------------------------------------
-            i1 = a00 * i + a01 * tg + a02 * wg + a03 * tj + a04 * wj + b00 * V + b01 * tjt \
+            i1 = (
+                a00 * i
+                + a01 * tg
+                + a02 * wg
+                + a03 * tj
+                + a04 * wj
+                + b00 * V
+                + b01 * tjt
                 + b02 * tfr
-            tg1 = a10 * i + a11 * tg + a12 * wg + a13 * tj + a14 * wj + b10 * V + b11 * tjt \
+            )
+            tg1 = (
+                a10 * i
+                + a11 * tg
+                + a12 * wg
+                + a13 * tj
+                + a14 * wj
+                + b10 * V
+                + b11 * tjt
                 + b12 * tfr
-            wg1 = a20 * i + a21 * tg + a22 * wg + a23 * tj + a24 * wj + b20 * V + b21 * tjt \
+            )
+            wg1 = (
+                a20 * i
+                + a21 * tg
+                + a22 * wg
+                + a23 * tj
+                + a24 * wj
+                + b20 * V
+                + b21 * tjt
                 + b22 * tfr
-            tj1 = a30 * i + a31 * tg + a32 * wg + a33 * tj + a34 * wj + b30 * V + b31 * tjt \
+            )
+            tj1 = (
+                a30 * i
+                + a31 * tg
+                + a32 * wg
+                + a33 * tj
+                + a34 * wj
+                + b30 * V
+                + b31 * tjt
                 + b32 * tfr
-            wj1 = a40 * i + a41 * tg + a42 * wg + a43 * tj + a44 * wj + b40 * V + b41 * tjt \
+            )
+            wj1 = (
+                a40 * i
+                + a41 * tg
+                + a42 * wg
+                + a43 * tj
+                + a44 * wj
+                + b40 * V
+                + b41 * tjt
                 + b42 * tfr
+            )
             # --- energy at the mid-step state (exact for the trapezoidal update) --------------
             im = 0.5 * (i + i1)
             wgm = 0.5 * (wg + wg1)
@@ -333,13 +424,16 @@ class AnkleActuator:
             e_gb += h * tgb * wgm
             w_ld += h * load * wjm
             w_st += h * tst * wjm
-            temp += h / cth * (pcu - (temp - tamb) / rth)
+            # Two thermal nodes: winding -> housing -> ambient.
+            q_wh = (temp - temp_h) / rwh
+            temp += h / cth * (pcu - q_wh)
+            temp_h += h / chs * (q_wh - (temp_h - tamb) / rha)
             i, tg, wg, tj, wj = i1, tg1, wg1, tj1, wj1
         n_end = n0 + m
         self._tick = n_end
         self._x = [i, tg, wg, tj, wj]
         self._ctrl = [cmd, wf, tgp, df, xp, xi, wff, float(nfr)]
-        self._aux = [V, iref, temp]
+        self._aux = [V, iref, temp, temp_h]
         self._energy = [e_el, e_cu, e_vi, e_co, e_gb, w_ld, w_st]
         # --- telemetry: drive measurements at the end of the step, through the link -------------
         tjm = math.floor(tj / qj + 0.5) * qj
@@ -350,9 +444,12 @@ class AnkleActuator:
             self._tel = list(frame)
         tel = self._tel
         defl = tg - tj
-        stored = 0.5 * (self.params.winding_inductance_H * i * i
-                        + self.params.reflected_inertia_kg_m2 * wg * wg
-                        + self.params.foot_inertia_kg_m2 * wj * wj + k * defl * defl)
+        stored = 0.5 * (
+            self.params.winding_inductance_H * i * i
+            + self.params.reflected_inertia_kg_m2 * wg * wg
+            + self.params.foot_inertia_kg_m2 * wj * wj
+            + k * defl * defl
+        )
         return {
             "time_s": n_end * h,
             "ankle_angle_deg": tj / DEG,
@@ -397,7 +494,7 @@ class AnkleActuator:
         Returns
         -------
         dict[str, ndarray]
-            ``plant`` (5,), ``ctrl`` (8,), ``aux`` (4,), ``energy`` (7,), ``tick`` (1,) int64,
+            ``plant`` (5,), ``ctrl`` (8,), ``aux`` (5,), ``energy`` (7,), ``tick`` (1,) int64,
             ``telemetry`` (6,), and ``can_*`` arrays from :meth:`CanLink.get_state`.
         """
         out = {
@@ -417,7 +514,7 @@ class AnkleActuator:
         self._x = [float(v) for v in state["plant"]]
         self._ctrl = [float(v) for v in state["ctrl"]]
         aux = [float(v) for v in state["aux"]]
-        self._aux, self._last_load = aux[:3], aux[3]
+        self._aux, self._last_load = aux[:4], aux[4]
         self._energy = [float(v) for v in state["energy"]]
         self._tick = int(state["tick"][0])
         self._tel = [float(v) for v in state["telemetry"]]

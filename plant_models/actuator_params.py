@@ -95,10 +95,19 @@ class ActuatorParameters:
     ambient_C, max_winding_C, derate_start_C : float
         Ambient, maximum winding and derating-start temperatures. ASSUMPTION (25 / 125 / 100 C).
     thermal_resistance_K_per_W : float
-        Winding-to-ambient thermal resistance. Chosen so that the continuous current gives the
-        maximum winding temperature: ``(125 - 25) / (0.38 * 5**2)`` = 10.5 K/W.
+        Total winding-to-ambient thermal resistance. Chosen so that the continuous current gives
+        the maximum winding temperature in steady state: ``(125 - 25) / (0.38 * 5**2)`` =
+        10.5 K/W.
+    winding_housing_resistance_K_per_W : float
+        The winding-to-housing part of it; the rest is housing-to-ambient. ASSUMPTION (2 K/W,
+        the order of magnitude of frameless BLDC datasheets, e.g. 1-3 K/W).
     thermal_time_constant_s : float
-        Winding thermal time constant. ASSUMPTION (60 s).
+        Winding thermal time constant ``R_wh C_w``. ASSUMPTION (40 s).
+    housing_time_constant_s : float
+        Housing thermal time constant ``R_ha C_h``. ASSUMPTION (900 s; motor datasheets give
+        several hundred to a few thousand seconds). A single 60 s node, as first modelled, let
+        the winding overheat and derate within 30 s of walking at 1.3 m/s - not what a real
+        drive of this class does, since the continuous rating is a steady-state figure.
     current_bandwidth_hz : float
         Crossover of the current PI loop (gains ``Kp = L w``, ``Ki = R w``).
     pos_bandwidth_hz : float
@@ -149,7 +158,9 @@ class ActuatorParameters:
     max_winding_C: float = 125.0
     derate_start_C: float = 100.0
     thermal_resistance_K_per_W: float = 10.5
-    thermal_time_constant_s: float = 60.0
+    winding_housing_resistance_K_per_W: float = 2.0
+    thermal_time_constant_s: float = 40.0
+    housing_time_constant_s: float = 900.0
     current_bandwidth_hz: float = 300.0
     pos_bandwidth_hz: float = 10.0
     pos_damping_ratio: float = 0.8
@@ -183,6 +194,12 @@ class ActuatorParameters:
                 pass
             elif value <= 0.0:
                 raise PlantValueError(f"{f.name}: expected a value > 0, got {value!r}")
+        if self.winding_housing_resistance_K_per_W >= self.thermal_resistance_K_per_W:
+            raise PlantValueError(
+                "winding_housing_resistance_K_per_W: expected < thermal_resistance_K_per_W "
+                f"({self.thermal_resistance_K_per_W}), "
+                f"got {self.winding_housing_resistance_K_per_W!r}"
+            )
         if self.peak_current_A < self.continuous_current_A:
             raise PlantValueError(
                 f"peak_current_A: expected >= continuous_current_A ({self.continuous_current_A}),"
@@ -214,8 +231,14 @@ class ActuatorParameters:
 
     @property
     def thermal_capacitance_J_per_K(self) -> float:
-        """Winding heat capacity, ``tau / R_th`` (J/K)."""
-        return self.thermal_time_constant_s / self.thermal_resistance_K_per_W
+        """Winding heat capacity, ``tau_w / R_wh`` (J/K)."""
+        return self.thermal_time_constant_s / self.winding_housing_resistance_K_per_W
+
+    @property
+    def housing_capacitance_J_per_K(self) -> float:
+        """Housing heat capacity, ``tau_h / R_ha`` (J/K)."""
+        r_ha = self.thermal_resistance_K_per_W - self.winding_housing_resistance_K_per_W
+        return self.housing_time_constant_s / r_ha
 
     @property
     def no_load_speed_rad_per_s(self) -> float:
