@@ -176,6 +176,25 @@ class OnlineEstimator:
             0.5 * model.phase_rate_range_pct_per_s_[0],
             2.0 * model.phase_rate_range_pct_per_s_[1],
         )
+        # Heel-strike events from the cycles' event channel, when it is an observed channel: a
+        # rising crossing of the threshold the cycle segmentation uses, located on the prior.
+        ev = cfg.cycles.event_channel
+        self._event_idx = cfg.observed.index(ev) if ev in cfg.observed else None
+        if self._event_idx is not None and self.tracker.heel_strike_gain > 0:
+            prior_mean, _ = model.predict_prior(200)
+            curve = prior_mean[:, self._event_idx]
+            lo, hi = np.percentile(curve, [5, 95])
+            self._event_threshold = lo + cfg.cycles.event_threshold_fraction * (hi - lo)
+            # Hysteresis and a refractory time keep sensor noise from making extra strikes.
+            self._event_rearm = lo + 0.5 * cfg.cycles.event_threshold_fraction * (hi - lo)
+            self._event_refractory_k = int(
+                0.5 * 100.0 / self._rate_hi / self.sample_period_s
+            )
+            above = curve > self._event_threshold
+            rising = np.flatnonzero(above & ~np.roll(above, 1))
+            self._event_phase = float(rising[0] * 0.5) if rising.size else 0.0
+        else:
+            self._event_idx = None
         # Alpha-beta gains from per-time constants, so behaviour does not depend on the rate.
         alpha = self.tracker.phase_gain
         if phase_time_constant_s is not None:
@@ -230,6 +249,8 @@ class OnlineEstimator:
         self._n_forget = 0
         self._blocks = None
         self._last_dist = math.inf
+        self._event_above = True  # no strike until the signal has been below threshold
+        self._last_strike_k = -1
 
     def get_state(self) -> dict[str, np.ndarray]:
         """Everything that determines future outputs, as arrays (for FMU state)."""
@@ -244,6 +265,8 @@ class OnlineEstimator:
                     float(self._k),
                     float(self._n_forget),
                     self._last_dist,
+                    float(self._event_above),
+                    float(self._last_strike_k),
                 ]
             ),
         }
@@ -259,7 +282,7 @@ class OnlineEstimator:
         if (
             mean.shape != (self._n_w,)
             or cov.shape != (self._n_w, self._n_w)
-            or scalars.shape != (6,)
+            or scalars.shape != (8,)
         ):
             raise PIPValueError("set_state: arrays have the wrong shapes for this model")
         self.mean = mean.copy()
@@ -269,6 +292,8 @@ class OnlineEstimator:
         self._k = int(scalars[3])
         self._n_forget = int(scalars[4])
         self._last_dist = float(scalars[5])
+        self._event_above = bool(scalars[6])
+        self._last_strike_k = int(scalars[7])
         self._blocks = None
 
     # -- phase ----------------------------------------------------------------------------
@@ -309,6 +334,28 @@ class OnlineEstimator:
             status |= Status.PHASE_EXTRAPOLATED
         self._last_dist = dist
         return status, dist
+
+    def _heel_strike(self, value: float) -> None:
+        """Re-anchor phase and cadence on a heel strike of the event channel."""
+        if not math.isfinite(value):
+            return
+        if value < self._event_rearm:
+            self._event_above = False
+            return
+        if value <= self._event_threshold or self._event_above:
+            return
+        self._event_above = True
+        if self._last_strike_k >= 0 and self._k - self._last_strike_k < self._event_refractory_k:
+            return
+        if self._initialised:
+            innovation = (self._event_phase - self.phase_pct + 50.0) % 100.0 - 50.0
+            self.phase_pct = (self.phase_pct + self.tracker.heel_strike_gain * innovation) % 100.0
+            if self._last_strike_k >= 0:
+                stride_s = (self._k - self._last_strike_k) * self.sample_period_s
+                rate = 100.0 / stride_s
+                if self._rate_lo <= rate <= self._rate_hi:
+                    self.rate_pct_per_s += self.tracker.cadence_gain * (rate - self.rate_pct_per_s)
+        self._last_strike_k = self._k
 
     # -- filter ---------------------------------------------------------------------------
     def _forget(self) -> None:
@@ -381,6 +428,8 @@ class OnlineEstimator:
             raise PIPValueError(f"sample: expected shape ({self._n_obs},), got {x.shape}")
         update = self._k % self._update_every == 0
         status, dist = self._advance_phase(float(x[self._ia]), float(x[self._iv]), update)
+        if self._event_idx is not None:
+            self._heel_strike(float(x[self._event_idx]))
         self._k += 1
         if self._forget_mean is not None and self._k % self._forget_every == self._forget_offset:
             self._forget()

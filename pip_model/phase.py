@@ -162,20 +162,30 @@ class PhaseTrackerConfig:
         The gain is divided by ``1 + (spread / spread_scale_pct)**2``: in ambiguous cells the
         phase follows its rate rather than the table (0 disables this).
     heel_strike_gain : float
-        When the cycle's event channel is observed, a heel strike pulls the phase toward 0 by
-        this fraction of the innovation (0 disables; the paper's estimator uses none).
+        When the cycles' event channel (``[cycles] event_channel``, e.g. heel pressure) is
+        observed, a heel strike (rising threshold crossing) pulls the phase toward the phase of
+        that crossing in the prior by this fraction of the innovation, and the time between two
+        strikes updates the phase rate (0 disables; the paper's estimator uses none).
+    cadence_gain : float
+        Fraction by which the phase rate moves toward ``100 / stride time`` at each heel strike.
     """
 
     phase_gain: float = 0.05
     rate_gain: float = 0.2
     max_distance: float = 1.0
     spread_scale_pct: float = 1.5
-    heel_strike_gain: float = 0.0
+    heel_strike_gain: float = 0.5
+    cadence_gain: float = 0.5
 
     def __post_init__(self) -> None:
         if not 0 < self.phase_gain <= 1:
             raise PIPValueError(f"phase_gain: expected a value in (0, 1], got {self.phase_gain!r}")
         if self.rate_gain < 0:
             raise PIPValueError(f"rate_gain: expected >= 0, got {self.rate_gain!r}")
+        for name in ("heel_strike_gain", "cadence_gain"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise PIPValueError(
+                    f"{name}: expected a value in [0, 1], got {getattr(self, name)!r}"
+                )
         if self.max_distance <= 0:
             raise PIPValueError(f"max_distance: expected > 0, got {self.max_distance!r}")
