@@ -79,7 +79,7 @@ def _prosthesis_campaign(work: Path, n: int, stop_time_s: float) -> Path:
     spec = work / "campaign.toml"
     subjects = ", ".join(str(1001 + i) for i in range(max(1, n // 5)))
     spec.write_text(f"""
-system = "{(ROOT / 'systems' / 'prosthesis.toml').as_posix()}"
+system = "{(ROOT / "systems" / "prosthesis.toml").as_posix()}"
 stop_time_s = {stop_time_s}
 [grid]
 subjects = [{subjects}]
@@ -117,23 +117,34 @@ def main(argv: list[str] | None = None) -> int:
                 raise SystemExit(f"{res.n_error} scenarios failed: {errs[:3]}")
             sim = sum(r["metrics"]["wall_time_s"] for r in res.records)
             runs[str(workers)] = {
-                "workers": workers, "n_scenarios": res.n_executed,
-                "run_time_s": res.wall_time_s, "cluster_start_s": res.cluster_start_s,
+                "workers": workers,
+                "n_scenarios": res.n_executed,
+                "run_time_s": res.wall_time_s,
+                "cluster_start_s": res.cluster_start_s,
                 "total_time_s": total,
                 "scenarios_per_minute": res.n_executed / res.wall_time_s * 60,
                 "mean_scenario_elapsed_s": sum(r["elapsed_s"] for r in res.records) / n,
                 "mean_cosim_loop_s": sim / n,
             }
-            print(f"{workers} worker(s): {n} scenarios in {res.wall_time_s:.2f} s "
-                  f"({runs[str(workers)]['scenarios_per_minute']:.1f}/min; cluster start "
-                  f"{res.cluster_start_s:.2f} s)")
+            print(
+                f"{workers} worker(s): {n} scenarios in {res.wall_time_s:.2f} s "
+                f"({runs[str(workers)]['scenarios_per_minute']:.1f}/min; cluster start "
+                f"{res.cluster_start_s:.2f} s)"
+            )
     ratio = runs["2"]["scenarios_per_minute"] / runs["1"]["scenarios_per_minute"]
     result = {
-        "benchmark": "campaign", "system": "prosthesis" if use_prosthesis else "cosim test FMUs",
-        "stop_time_s": args.stop_time, "n_scenarios": n, "runs": runs,
-        "speedup_2_over_1": ratio, "target_speedup": 1.6, "meets_target": ratio >= 1.6,
-        "cpu_count": os.cpu_count(), "load_avg": os.getloadavg(),
-        "python": platform.python_version(), "machine": platform.machine(),
+        "benchmark": "campaign",
+        "system": "prosthesis" if use_prosthesis else "cosim test FMUs",
+        "stop_time_s": args.stop_time,
+        "n_scenarios": n,
+        "runs": runs,
+        "speedup_2_over_1": ratio,
+        "target_speedup": 1.6,
+        "meets_target": ratio >= 1.6,
+        "cpu_count": os.cpu_count(),
+        "load_avg": os.getloadavg(),
+        "python": platform.python_version(),
+        "machine": platform.machine(),
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")

@@ -61,8 +61,11 @@ to = "plant.u"
 def _fallback_system(tmp: Path) -> Path:
     fmus = ROOT / "tests" / "cosim" / "fmus"
     for script in ("cosimtest_step_source.py", "cosimtest_delay.py"):
-        subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(fmus / script),
-                        "-d", str(tmp)], check=True, capture_output=True)
+        subprocess.run(
+            [sys.executable, "-m", "pythonfmu", "build", "-f", str(fmus / script), "-d", str(tmp)],
+            check=True,
+            capture_output=True,
+        )
     path = tmp / "bench_system.toml"
     path.write_text(FALLBACK, encoding="utf-8")
     return path
@@ -81,8 +84,12 @@ def naive_master(system: SystemConfig) -> float:
         for name in plan.order:
             info = infos[name]
             d = extract(str(info.path), unzipdir=str(tmp / name))
-            fmu = FMU2Slave(guid=info.guid, unzipDirectory=d,
-                            modelIdentifier=info.model_identifier, instanceName=name)
+            fmu = FMU2Slave(
+                guid=info.guid,
+                unzipDirectory=d,
+                modelIdentifier=info.model_identifier,
+                instanceName=name,
+            )
             fmu.instantiate()
             fmus[name] = fmu
             fmu.setupExperiment(startTime=0.0)
@@ -96,11 +103,18 @@ def naive_master(system: SystemConfig) -> float:
             src = infos[c.source_component].variables[c.source_variable]
             dst = infos[c.target_component].variables[c.target_variable]
             conns[c.target_component].append(
-                (fmus[c.source_component], src, getattr(fmus[c.source_component],
-                                                        f"get{src.type}"),
-                 getattr(fmus[c.target_component], f"set{dst.type}"), dst))
-        rec = [(fmus[s.split(".", 1)[0]], infos[s.split(".", 1)[0]].variables[s.split(".", 1)[1]])
-               for s in plan.signals]
+                (
+                    fmus[c.source_component],
+                    src,
+                    getattr(fmus[c.source_component], f"get{src.type}"),
+                    getattr(fmus[c.target_component], f"set{dst.type}"),
+                    dst,
+                )
+            )
+        rec = [
+            (fmus[s.split(".", 1)[0]], infos[s.split(".", 1)[0]].variables[s.split(".", 1)[1]])
+            for s in plan.signals
+        ]
         dt = system.simulation.step_size_s
         n = system.simulation.n_steps
         t0 = time.perf_counter()
@@ -156,12 +170,16 @@ def main(argv: list[str] | None = None) -> int:
         "stop_time_s": sim_s,
         "n_components": len(best["components"]),
         "repeats": args.repeats,
-        "real_time_factor": {"best": best["real_time_factor"],
-                             "median": float(np.median([m["real_time_factor"] for m in runs])),
-                             "target_min": 5.0},
-        "master_overhead": {"best_run": best["master_overhead"],
-                            "median": float(np.median([m["master_overhead"] for m in runs])),
-                            "target_max": 1.25},
+        "real_time_factor": {
+            "best": best["real_time_factor"],
+            "median": float(np.median([m["real_time_factor"] for m in runs])),
+            "target_min": 5.0,
+        },
+        "master_overhead": {
+            "best_run": best["master_overhead"],
+            "median": float(np.median([m["master_overhead"] for m in runs])),
+            "target_max": 1.25,
+        },
         "wall_per_step_us": best["wall_time_s"] / best["n_steps"] * 1e6,
         "fmu_calls_per_step_us": best["fmu_call_time_s"] / best["n_steps"] * 1e6,
         "components": {n: c["do_step"] for n, c in best["components"].items()},
@@ -174,9 +192,21 @@ def main(argv: list[str] | None = None) -> int:
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
-    print(json.dumps({k: result[k] for k in ("real_time_factor", "master_overhead",
-                                             "wall_per_step_us", "fmu_calls_per_step_us",
-                                             "baseline_naive_fmpy_master")}, indent=2))
+    print(
+        json.dumps(
+            {
+                k: result[k]
+                for k in (
+                    "real_time_factor",
+                    "master_overhead",
+                    "wall_per_step_us",
+                    "fmu_calls_per_step_us",
+                    "baseline_naive_fmpy_master",
+                )
+            },
+            indent=2,
+        )
+    )
     print(f"wrote {args.out}")
     return 0
 

@@ -27,8 +27,11 @@ STEP_S = 0.001
 
 def _pct(ns: list[int]) -> dict[str, float]:
     us = np.asarray(ns, dtype=float) / 1e3
-    return {"p50_us": float(np.percentile(us, 50)), "p99_us": float(np.percentile(us, 99)),
-            "max_us": float(us.max())}
+    return {
+        "p50_us": float(np.percentile(us, 50)),
+        "p99_us": float(np.percentile(us, 99)),
+        "max_us": float(us.max()),
+    }
 
 
 def _instance(path: Path):
@@ -36,8 +39,12 @@ def _instance(path: Path):
     from fmpy.fmi2 import FMU2Slave
 
     md = read_model_description(str(path))
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
-                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bench")
+    fmu = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=extract(str(path)),
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="bench",
+    )
     fmu.instantiate()
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
@@ -64,8 +71,9 @@ def bench_fmu(path: Path, inputs: dict[str, np.ndarray], n: int) -> dict:
     fmu, vars_ = _instance(path)
     in_names = [k for k, v in vars_.items() if v.causality == "input"]
     in_vr = [vars_[k].valueReference for k in in_names]
-    out_vr = [v.valueReference for v in vars_.values()
-              if v.causality == "output" and v.type == "Real"]
+    out_vr = [
+        v.valueReference for v in vars_.values() if v.causality == "output" and v.type == "Real"
+    ]
     data = np.column_stack([inputs[k][:n] for k in in_names]) if in_names else None
     step_ns, total_ns = [], []
     clock = time.perf_counter_ns
@@ -82,8 +90,12 @@ def bench_fmu(path: Path, inputs: dict[str, np.ndarray], n: int) -> dict:
         total_ns.append(t3 - t0)
     fmu.fmi2FreeInstance(fmu.component)
     warm = n // 10
-    return {"doStep": _pct(step_ns[warm:]), "set_doStep_get": _pct(total_ns[warm:]),
-            "n_inputs": len(in_vr), "n_outputs": len(out_vr)}
+    return {
+        "doStep": _pct(step_ns[warm:]),
+        "set_doStep_get": _pct(total_ns[warm:]),
+        "n_inputs": len(in_vr),
+        "n_outputs": len(out_vr),
+    }
 
 
 def bench_estimator(model: Path, inputs: dict[str, np.ndarray], n: int) -> dict:
@@ -98,7 +110,7 @@ def bench_estimator(model: Path, inputs: dict[str, np.ndarray], n: int) -> dict:
         t0 = time.perf_counter_ns()
         est.step(x[k])
         ns.append(time.perf_counter_ns() - t0)
-    return _pct(ns[n // 10:])
+    return _pct(ns[n // 10 :])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -123,9 +135,11 @@ def main(argv: list[str] | None = None) -> int:
         "step_s": STEP_S,
         "steps": n,
         "results": results,
-        "target": {"PipController_doStep_p99_fraction_of_step_max": 0.1,
-                   "measured_fraction": p99 * 1e-6 / STEP_S,
-                   "met": p99 * 1e-6 / STEP_S <= 0.1},
+        "target": {
+            "PipController_doStep_p99_fraction_of_step_max": 0.1,
+            "measured_fraction": p99 * 1e-6 / STEP_S,
+            "met": p99 * 1e-6 / STEP_S <= 0.1,
+        },
     }
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "fmu_step.json"

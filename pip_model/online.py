@@ -26,6 +26,10 @@ if TYPE_CHECKING:  # pragma: no cover
     from pip_model.primitive import PeriodicInteractionPrimitive
 
 
+DEFERRED_COLUMNS = 48
+"""Columns of the deferred low-rank downdate buffer (6 updates of 8 observed channels)."""
+
+
 class Status(enum.IntFlag):
     """Bits of the estimator's status word."""
 
@@ -187,9 +191,7 @@ class OnlineEstimator:
             self._event_threshold = lo + cfg.cycles.event_threshold_fraction * (hi - lo)
             # Hysteresis and a refractory time keep sensor noise from making extra strikes.
             self._event_rearm = lo + 0.5 * cfg.cycles.event_threshold_fraction * (hi - lo)
-            self._event_refractory_k = int(
-                0.5 * 100.0 / self._rate_hi / self.sample_period_s
-            )
+            self._event_refractory_k = int(0.5 * 100.0 / self._rate_hi / self.sample_period_s)
             above = curve > self._event_threshold
             rising = np.flatnonzero(above & ~np.roll(above, 1))
             self._event_phase = float(rising[0] * 0.5) if rising.size else 0.0
@@ -241,7 +243,9 @@ class OnlineEstimator:
     def reset(self) -> None:
         """Back to the prior; phase unknown until the first usable lookup."""
         self.mean = self._prior_mean.copy()
-        self.cov = self._prior_cov.copy()
+        self._pb = self._prior_cov.copy()
+        self._wacc = np.zeros((self._n_w, DEFERRED_COLUMNS + self._n_obs))
+        self._m = 0
         self.phase_pct = 0.0
         self.rate_pct_per_s = 100.0 / self.model.mean_cycle_duration_s_
         self._initialised = False
@@ -256,7 +260,8 @@ class OnlineEstimator:
         """Everything that determines future outputs, as arrays (for FMU state)."""
         return {
             "mean": self.mean.copy(),
-            "cov": self.cov.copy(),
+            "cov": self._pb.copy(),
+            "deferred": self._wacc[:, : self._m].copy(),
             "scalars": np.array(
                 [
                     self.phase_pct,
@@ -276,6 +281,7 @@ class OnlineEstimator:
         try:
             mean = np.asarray(state["mean"], dtype=float)
             cov = np.asarray(state["cov"], dtype=float)
+            deferred = np.asarray(state["deferred"], dtype=float)
             scalars = np.asarray(state["scalars"], dtype=float)
         except KeyError as exc:
             raise PIPValueError(f"set_state: missing key {exc}") from None
@@ -283,10 +289,15 @@ class OnlineEstimator:
             mean.shape != (self._n_w,)
             or cov.shape != (self._n_w, self._n_w)
             or scalars.shape != (8,)
+            or deferred.ndim != 2
+            or deferred.shape[0] != self._n_w
+            or deferred.shape[1] > self._wacc.shape[1]
         ):
             raise PIPValueError("set_state: arrays have the wrong shapes for this model")
         self.mean = mean.copy()
-        self.cov = cov.copy()
+        self._pb = cov.copy()
+        self._m = deferred.shape[1]
+        self._wacc[:, : self._m] = deferred
         self.phase_pct, self.rate_pct_per_s = float(scalars[0]), float(scalars[1])
         self._initialised = bool(scalars[2])
         self._k = int(scalars[3])
@@ -295,6 +306,24 @@ class OnlineEstimator:
         self._event_above = bool(scalars[6])
         self._last_strike_k = int(scalars[7])
         self._blocks = None
+
+    @property
+    def cov(self) -> np.ndarray:
+        """Current weight covariance, shape (n_weights, n_weights) (a new array).
+
+        Internally ``P = P_base - W W^T`` with the last few updates' factors ``W`` kept apart
+        (deferred downdate, see :meth:`_fold`).
+        """
+        wa = self._wacc[:, : self._m]
+        return self._pb - wa @ wa.T
+
+    def _fold(self) -> None:
+        """Apply the deferred downdates to the base covariance: one syrk for several updates."""
+        if self._m:
+            wa = self._wacc[:, : self._m]
+            self._pb -= wa @ wa.T
+            self._m = 0
+            self._blocks = None
 
     # -- phase ----------------------------------------------------------------------------
     def _advance_phase(self, angle: float, velocity: float, correct: bool) -> tuple[int, float]:
@@ -362,14 +391,22 @@ class OnlineEstimator:
         """Relax toward the prior: exact OU step over ``_forget_every`` samples."""
         self.mean *= self._forget_mean
         self.mean += self._prior_mean_term
-        self.cov *= self._forget_cov
-        self.cov += self._prior_cov_term
+        self._pb *= self._forget_cov
+        self._pb += self._prior_cov_term
+        if self._m:
+            self._wacc[:, : self._m] *= self._forget_mean  # P - WW^T scales with W * lam
         self._n_forget += 1
 
     def _update(self, psi: np.ndarray, obs: np.ndarray, y: np.ndarray, r: np.ndarray) -> int:
         """In-place Joseph-form update on the observed rows ``obs`` (see filtering.py)."""
         b, c, n_w = self._b, self._c, self._n_w
-        u = (self.cov.reshape(-1, b) @ psi).reshape(n_w, c)[:, obs]  # P H^T, (n_w, o)
+        if self.joseph or self._m + len(obs) > self._wacc.shape[1]:
+            self._fold()
+        u = (self._pb.reshape(-1, b) @ psi).reshape(n_w, c)[:, obs]  # P_base H^T, (n_w, o)
+        if self._m:
+            wa = self._wacc[:, : self._m]
+            hw = psi @ wa.reshape(c, b, self._m)  # H W for every channel, (c, m)
+            u = u - wa @ hw[obs].T  # P H^T = P_base H^T - W (H W)^T
         hph = psi @ u.reshape(c, b, -1)[obs]  # (o, o)
         hm = self.mean.reshape(c, b)[obs] @ psi
         innovation = y - hm
@@ -397,12 +434,14 @@ class OnlineEstimator:
             # each term formed so that P stays exactly symmetric.
             x = gain @ u.T
             kl = gain @ chol
-            self.cov -= x
-            self.cov -= x.T
-            self.cov += kl @ kl.T
+            self._pb -= x
+            self._pb -= x.T
+            self._pb += kl @ kl.T
             return status
         # Symmetric square-root downdate (equal to Joseph for the optimal gain):
-        # W = U L^-T, P' = P - W W^T (a syrk: exactly symmetric), mean += W (L^-1 nu).
+        # W = U L^-T, P' = P - W W^T, mean += W (L^-1 nu). W is only appended to the deferred
+        # buffer here; P_base -= W W^T happens for several updates at once in _fold (one
+        # exactly symmetric syrk), so an update step reads P once and writes nothing n_w x n_w.
         o = u.shape[1]
         rhs = np.empty((o, n_w + 1), order="F")
         rhs[:, :n_w] = u.T
@@ -410,7 +449,8 @@ class OnlineEstimator:
         sol, info = dtrtrs(chol, rhs, lower=1, overwrite_b=1)  # (o, n_w + 1)
         wt = sol[:, :n_w]
         self.mean += sol[:, n_w] @ wt
-        self.cov -= wt.T @ wt
+        self._wacc[:, self._m : self._m + o] = wt.T
+        self._m += o
         return status
 
     # -- the step -------------------------------------------------------------------------
@@ -440,7 +480,10 @@ class OnlineEstimator:
             status |= Status.MISSING_INPUT
         psi = self._basis.scalar_values(self.phase_pct, self._psi)
         if not update:
-            pass  # between updates: predictions only (see update_period_s)
+            # Between updates: predictions only (see update_period_s); make room for the next
+            # update here so that no update step also pays for the fold.
+            if self._m + self._n_obs > self._wacc.shape[1]:
+                self._fold()
         elif self._initialised and (all_finite or finite.any()):
             self._blocks = None
             r = self._obs_noise
@@ -461,10 +504,13 @@ class OnlineEstimator:
         means = self.mean.reshape(self._c, self._b) @ psi2  # (C, 2)
         blocks = self._blocks
         if blocks is None:
-            blocks = self._blocks = self.cov.ravel()[self._diag_idx].reshape(
+            blocks = self._blocks = self._pb.ravel()[self._diag_idx].reshape(
                 self._c, self._b, self._b
             )
         var = np.sum((blocks @ psi2) * psi2, axis=1) + self._noise_var[:, None]  # (C, 2)
+        if self._m:
+            hw = psi2.T @ self._wacc[:, : self._m].reshape(self._c, self._b, self._m)  # (C,2,m)
+            var -= np.einsum("ckm,ckm->ck", hw, hw)
         sd = np.sqrt(np.maximum(var, 0.0))
         return StepResult(
             phase_pct=self.phase_pct,

@@ -135,3 +135,14 @@ def test_bad_arguments(small_model, small_config):
         est.step(np.zeros(2))
     with pytest.raises(NotFittedError, match="not fitted"):
         PeriodicInteractionPrimitive(small_config).start_estimator()
+
+
+def test_deferred_downdate_equals_joseph_form(small_model, small_test_recording):
+    x = small_test_recording.select(small_model.observed_names)[:400]
+    fast = small_model.start_estimator(sample_period_s=0.01)
+    joseph = small_model.start_estimator(sample_period_s=0.01, joseph=True)
+    for row in x:
+        a, b = fast.step(row), joseph.step(row)
+        assert np.allclose(a.mean, b.mean, rtol=1e-8, atol=1e-8)
+        assert np.allclose(a.sd, b.sd, rtol=1e-8, atol=1e-8)
+    assert np.allclose(fast.cov, joseph.cov, rtol=1e-8, atol=1e-8 * np.abs(joseph.cov).max())
