@@ -52,9 +52,9 @@ VARIANTS: dict[str, dict] = {
 
 def run(
     out: Path,
-    n_subjects: int = 3,
+    n_subjects: int = 5,
     duration_s: float = 60.0,
-    seed: int = 0,
+    seed: int = 7,
     speeds=(0.5, 0.7, 0.9, 1.1, 1.3),
     variants: list[str] | None = None,
 ) -> dict:
