@@ -17,15 +17,23 @@ from pythonfmu.enums import Fmi2Status
 
 from fmu_src.runtime import (
     CONTROLLER_STATUS_BITS,
+    PIP_STATUS_BITS,
     STATUS_ESTIMATOR_ERROR,
+    STATUS_FALLBACK,
     STATUS_INPUT_MISSING,
+    STATUS_PHASE_SENSORS_LOST,
     CommandLimiter,
+    fallback_weight,
     require,
     substeps,
 )
 
 MODEL_RESOURCE = "pip_controller_model.npz"
 _FMU = "PipController"
+_PHASE_EXTRAPOLATED = 1  # pip_model.online.Status.PHASE_EXTRAPOLATED
+# The estimator reports phase extrapolation only on its update samples (every training sample
+# period); PHASE_SENSORS_LOST is held this long after the last report so it does not flicker.
+_PHASE_LOST_HOLD_S = 0.025
 
 
 def _load_model(resources: str | None):
@@ -56,6 +64,7 @@ def _status_description() -> str:
     except (ImportError, TypeError):
         pass
     parts += [f"{v}={k}" for k, v in CONTROLLER_STATUS_BITS.items()]
+    parts += [f"{v}={k}" for k, v in PIP_STATUS_BITS.items()]
     return "Status/fault bit field (0 = nominal): " + ", ".join(parts)
 
 
@@ -81,6 +90,9 @@ class PipController(Fmi2Slave):
         control = pip.control_names[0]
         self._ctrl_idx = names.index(control)
         self._control = control
+        phase_ch = tuple(getattr(getattr(pip, "config", None), "phase", ()) or ())
+        self._phase_idx = np.array([self._obs_names.index(n) for n in phase_ch
+                                    if n in self._obs_names], dtype=np.intp)
 
         # parameters (fixed: set before exitInitializationMode)
         self.lookahead_s = 0.02
@@ -89,6 +101,9 @@ class PipController(Fmi2Slave):
         self.cmd_max_deg = 30.0
         self.cmd_max_rate_dps = 400.0
         self.sample_period_s = 0.001
+        self.gate_sigma = 6.0
+        self.fallback_sd_deg = 8.0
+        self._phase_lost_s = -math.inf  # time of the last phase-sensor loss (s)
 
         self._in = np.full(len(self._obs_names), np.nan)
         self._sample = np.empty_like(self._in)
@@ -116,6 +131,15 @@ class PipController(Fmi2Slave):
         self.register_variable(Real(
             "sample_period_s", description="Estimator sample period (s); the communication "
             "step must be an integer multiple of it", **par))
+        self.register_variable(Real(
+            "gate_sigma", description="Innovation gate (in innovation SDs), >= 0; a sensor "
+            "value further than this from the prediction is treated as missing; 0 = no gating",
+            **par))
+        self.register_variable(Real(
+            "fallback_sd_deg", description="SD-based fallback threshold (deg), >= 0: when the "
+            "predicted SD of the command exceeds it, the command is blended smoothly toward the "
+            "prior mean at the current phase (fully at twice the threshold); 0 = no fallback",
+            **par))
 
         for i, name in enumerate(self._obs_names):
             self.register_variable(Real(
@@ -127,7 +151,8 @@ class PipController(Fmi2Slave):
         out = dict(causality=Fmi2Causality.output)
         self.register_variable(Real(
             "ankle_angle_cmd_deg", description=f"Ankle-angle command (deg): lookahead mean of "
-            f"{control}, always finite and within limits",
+            f"{control} (blended toward the prior mean when its SD exceeds fallback_sd_deg), "
+            "always finite, within limits and slew-rate limited",
             getter=lambda: self._out[0], **out))
         self.register_variable(Real(
             "phase_pct", description="Estimated gait phase (%), 0..100",
@@ -179,9 +204,15 @@ class PipController(Fmi2Slave):
                 f"finite and < cmd_max_deg={self.cmd_max_deg!r}", self.cmd_min_deg)
         require(math.isfinite(self.cmd_max_rate_dps) and self.cmd_max_rate_dps > 0.0, _FMU,
                 "cmd_max_rate_dps", "finite and > 0 deg/s", self.cmd_max_rate_dps)
+        require(math.isfinite(self.gate_sigma) and self.gate_sigma >= 0.0, _FMU,
+                "gate_sigma", "finite and >= 0 (0 = no gating)", self.gate_sigma)
+        require(math.isfinite(self.fallback_sd_deg) and self.fallback_sd_deg >= 0.0, _FMU,
+                "fallback_sd_deg", "finite and >= 0 deg (0 = no fallback)",
+                self.fallback_sd_deg)
         self._estimator = self._pip.start_estimator(
             sample_period_s=float(self.sample_period_s), lookahead_s=float(self.lookahead_s),
-            noise_scale=float(self.noise_scale))
+            noise_scale=float(self.noise_scale), gate_sigma=float(self.gate_sigma))
+        self._phase_lost_s = -math.inf
         self._prior = self._prior_trajectory()
         start = self._prior_at(0.0)
         self._limiter = CommandLimiter(float(self.cmd_min_deg), float(self.cmd_max_deg),
@@ -219,6 +250,7 @@ class PipController(Fmi2Slave):
             for _ in range(n):
                 res = est.step(sample)
             raw = float(res.lookahead_mean[self._ctrl_idx])
+            raw_sd = float(res.lookahead_sd[self._ctrl_idx])
             phase = float(res.phase_pct)
             status |= int(res.status)
             np.take(res.mean, self._lat_idx, out=self._est)
@@ -226,11 +258,25 @@ class PipController(Fmi2Slave):
         except Exception as exc:  # keep the command safe whatever the estimator does
             self.log(f"{_FMU}: estimator failed at t={current_time!r} s: {exc!r}")
             raw = math.nan
+            raw_sd = math.nan
             phase = self._out[1]
             status |= STATUS_ESTIMATOR_ERROR
         if not math.isfinite(phase):
             phase = self._out[1]
-        fallback = self._prior_at(phase) if not math.isfinite(raw) else None
+        # Phase sensors lost: missing inputs now, or the estimator extrapolated the phase on
+        # one of its recent update samples (missing or implausible phase-sensor values).
+        if (status & _PHASE_EXTRAPOLATED
+                or (self._phase_idx.size and not self._finite[self._phase_idx].all())):
+            self._phase_lost_s = float(current_time)
+        if float(current_time) - self._phase_lost_s < _PHASE_LOST_HOLD_S:
+            status |= STATUS_PHASE_SENSORS_LOST
+        safe = self._prior_at(phase)
+        if math.isfinite(raw):
+            w = fallback_weight(raw_sd, float(self.fallback_sd_deg))
+            if w > 0.0:
+                raw = (1.0 - w) * raw + w * safe
+                status |= STATUS_FALLBACK
+        fallback = safe if not math.isfinite(raw) else None
         status |= self._limiter.apply(raw, step_size, fallback)
         self._out[0] = self._limiter.last_deg
         self._out[1] = phase
@@ -247,6 +293,7 @@ class PipController(Fmi2Slave):
             est_state = {k: np.array(v, copy=True) for k, v in est_state.items()}
         state["_pc_est"] = est_state
         state["_pc_last_cmd"] = self._limiter.last_deg if self._limiter is not None else None
+        state["_pc_phase_lost_s"] = self._phase_lost_s
         return state
 
     def _set_fmu_state(self, state):
@@ -254,6 +301,7 @@ class PipController(Fmi2Slave):
         arrays = state.pop("_pc_arrays")
         est_state = state.pop("_pc_est")
         last_cmd = state.pop("_pc_last_cmd")
+        self._phase_lost_s = state.pop("_pc_phase_lost_s", -math.inf)
         super()._set_fmu_state(state)
         self._in[:], self._est[:], self._sd[:], self._out[:] = arrays[:4]
         self._status = arrays[4]

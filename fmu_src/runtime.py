@@ -21,6 +21,14 @@ STATUS_INPUT_MISSING = 1 << 19
 STATUS_ESTIMATOR_ERROR = 1 << 20
 """The estimator raised during this step; the command was held."""
 
+# Bits 21-22 are the baseline controller's own (fmu_baseline_controller.py).
+STATUS_FALLBACK = 1 << 23
+"""PIP controller: the predicted SD of the command exceeded ``fallback_sd_deg``; the command
+was blended toward the safe default (prior mean of the control channel at the current phase)."""
+STATUS_PHASE_SENSORS_LOST = 1 << 24
+"""PIP controller: the phase sensors are missing or implausible (the estimator extrapolates the
+phase at the last cadence)."""
+
 CONTROLLER_STATUS_BITS: dict[str, int] = {
     "CMD_CLIPPED": STATUS_CMD_CLIPPED,
     "CMD_RATE_LIMITED": STATUS_CMD_RATE_LIMITED,
@@ -28,6 +36,31 @@ CONTROLLER_STATUS_BITS: dict[str, int] = {
     "INPUT_MISSING": STATUS_INPUT_MISSING,
     "ESTIMATOR_ERROR": STATUS_ESTIMATOR_ERROR,
 }
+
+PIP_STATUS_BITS: dict[str, int] = {
+    "FALLBACK": STATUS_FALLBACK,
+    "PHASE_SENSORS_LOST": STATUS_PHASE_SENSORS_LOST,
+}
+"""Bits only the PIP controller sets (on top of :data:`CONTROLLER_STATUS_BITS`)."""
+
+
+def fallback_weight(sd: float, threshold: float) -> float:
+    """Smooth blend weight toward the safe default, from the predicted SD of the command.
+
+    0 while ``sd <= threshold``, 1 from ``sd >= 2 * threshold``, a smoothstep in between (C1,
+    so the command does not jump). A non-finite ``sd`` gives 1; ``threshold <= 0`` disables
+    the fallback (always 0).
+    """
+    if not threshold > 0.0:
+        return 0.0
+    if not math.isfinite(sd):
+        return 1.0
+    x = (sd - threshold) / threshold
+    if x <= 0.0:
+        return 0.0
+    if x >= 1.0:
+        return 1.0
+    return x * x * (3.0 - 2.0 * x)
 
 
 class FmuParameterError(ValueError):
