@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from fmu_src.runtime import STATUS_PHASE_SENSORS_LOST
+from fmu_src.runtime import STATUS_FALLBACK, STATUS_PHASE_SENSORS_LOST, fallback_weight
 
 pytestmark = pytest.mark.fmu
 
@@ -77,14 +77,14 @@ def _toml_value(v: Any) -> str:
 
 
 def system_text(fmus: dict[str, Path], faults: Sequence[dict[str, Any]] = (),
-                stop_time_s: float = WALK_S) -> str:
+                stop_time_s: float = WALK_S, controller: dict[str, Any] | None = None) -> str:
     """A prosthesis system file (gait -> PIP controller -> actuator) with ``[[faults]]``."""
     from cosim.demo import _SENSORS, system_toml
 
     gait = {"subject_seed": UNSEEN_SEED, "speed_mps": SPEED_MPS, "speed_start_mps": SPEED_MPS,
             "speed_end_mps": SPEED_MPS, "noise_seed": 1}
     ctrl = {"lookahead_s": 0.02, "cmd_min_deg": CMD_MIN, "cmd_max_deg": CMD_MAX,
-            "cmd_max_rate_dps": 400.0}
+            "cmd_max_rate_dps": 400.0, **(controller or {})}
     plant = {"can_latency_s": 0.001, "can_jitter_s": 0.0, "can_loss_probability": 0.0,
              "spring_stiffness_Nm_per_rad": 600.0}
     text = system_toml("pip", str(fmus["PipController"].parent), gait, ctrl, plant,
@@ -95,12 +95,13 @@ def system_text(fmus: dict[str, Path], faults: Sequence[dict[str, Any]] = (),
     return text
 
 
-def run(s: Suite, faults: Sequence[dict[str, Any]] = ()):
-    """Run (cached per fault list) and return the RunResult."""
-    key = json.dumps(list(faults), sort_keys=True)
+def run(s: Suite, faults: Sequence[dict[str, Any]] = (),
+        controller: dict[str, Any] | None = None):
+    """Run (cached per fault list and controller parameters) and return the RunResult."""
+    key = json.dumps([list(faults), controller or {}], sort_keys=True)
     if key not in s.cache:
         path = s.root / f"system_{len(s.cache)}.toml"
-        path.write_text(system_text(s.fmus, faults), encoding="utf-8")
+        path.write_text(system_text(s.fmus, faults, controller=controller), encoding="utf-8")
         from cosim.master import run_system
 
         s.cache[key] = run_system(path, progress=False)
@@ -170,6 +171,28 @@ def test_quick_spikes_end_to_end(suite):
     clean, res = run(suite), run(suite, fault_entries("spikes"))
     assert_safe_command(clean)
     assert rmse(res) <= 1.5 * rmse(clean), (rmse(res), rmse(clean))
+
+
+def test_fallback_weight_is_smooth_and_bounded():
+    assert fallback_weight(1.0, 8.0) == 0.0 and fallback_weight(8.0, 8.0) == 0.0
+    assert fallback_weight(16.0, 8.0) == 1.0 and fallback_weight(math.nan, 8.0) == 1.0
+    assert fallback_weight(12.0, 8.0) == pytest.approx(0.5)
+    assert fallback_weight(1e9, 0.0) == 0.0  # 0 disables
+    w = [fallback_weight(x, 8.0) for x in np.linspace(7.0, 17.0, 101)]
+    assert np.all(np.diff(w) >= 0) and np.max(np.abs(np.diff(w))) < 0.02
+
+
+def test_quick_sd_fallback_engages(suite):
+    """A threshold below the predicted SD: FALLBACK is set and the command follows the prior."""
+    clean = run(suite)
+    res = run(suite, controller={"fallback_sd_deg": 1.0})
+    assert_safe_command(res)
+    t = res.time_s
+    fb = (res["controller.status"].astype(np.int64) & STATUS_FALLBACK) != 0
+    assert fb[t >= TRACK_START_S].mean() > 0.9
+    assert not ((clean["controller.status"].astype(np.int64) & STATUS_FALLBACK) != 0).any()
+    print(f"\nfallback everywhere: RMSE {rmse(res):.3f} deg vs PIP {rmse(clean):.3f} deg")
+    assert rmse(res) <= 3.0 * rmse(clean)
 
 
 # -- the faults suite -------------------------------------------------------------------------
