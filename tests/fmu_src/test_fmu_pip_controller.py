@@ -123,6 +123,9 @@ def test_fmu_state_restores_numpy_filter_state(built_fmus, walk):
         ("cmd_min_deg", 40.0, "cmd_min_deg must be finite and < cmd_max_deg=30.0, got 40.0"),
         ("cmd_max_rate_dps", 0.0, "cmd_max_rate_dps must be finite and > 0 deg/s, got 0.0"),
         ("noise_scale", math.nan, "noise_scale must be finite and > 0, got nan"),
+        ("gate_sigma", -1.0, "gate_sigma must be finite and >= 0 (0 = no gating), got -1.0"),
+        ("fallback_sd_deg", math.inf,
+         "fallback_sd_deg must be finite and >= 0 deg (0 = no fallback), got inf"),
     ],
 )
 def test_invalid_parameter_fails_initialization_with_message(built_fmus, name, value,
