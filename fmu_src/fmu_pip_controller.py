@@ -101,7 +101,7 @@ class PipController(Fmi2Slave):
         self.cmd_max_deg = 30.0
         self.cmd_max_rate_dps = 400.0
         self.sample_period_s = 0.001
-        self.gate_sigma = 6.0
+        self.gate_sigma = 5.0
         self.fallback_sd_deg = 8.0
         self._phase_lost_s = -math.inf  # time of the last phase-sensor loss (s)
 

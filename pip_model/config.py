@@ -33,14 +33,15 @@ class FilterConfig:
         Observation noise is multiplied by ``1 + distance_inflation * d**2``, ``d`` the lookup's
         distance (training SDs) to the nearest training sample.
     gate_sigma : float
-        An observed value whose innovation exceeds this many predicted SDs is treated as missing
-        (0 turns gating off).
+        An observed value whose innovation exceeds this many predicted SDs is treated as missing,
+        and implausible phase sensors are not looked up for up to one stride (0 turns gating
+        off; measured in README "Choices made by measurement").
     """
 
-    forgetting_tau_s: float = 1.0
+    forgetting_tau_s: float = 0.2
     forgetting_interval_s: float = 0.01
     distance_inflation: float = 25.0
-    gate_sigma: float = 0.0
+    gate_sigma: float = 5.0
 
     def __post_init__(self) -> None:
         for name in ("forgetting_tau_s", "distance_inflation", "gate_sigma"):

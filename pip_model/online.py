@@ -26,6 +26,15 @@ if TYPE_CHECKING:  # pragma: no cover
     from pip_model.primitive import PeriodicInteractionPrimitive
 
 
+PHASE_SENSOR_RECOVERY_S = 0.25
+"""Rejected phase sensors must look plausible this long before they are used again."""
+
+PHASE_GATE_UNCERTAINTY_PCT = 3.0
+"""Phase uncertainty assumed when gating the phase sensors (the tracker's typical error)."""
+
+HEEL_STRIKE_CONFIRM_PCT = 8.0
+"""A heel strike within this phase distance of the running phase confirms it (see gating)."""
+
 DEFERRED_COLUMNS = 48
 """Columns of the deferred low-rank downdate buffer (6 updates of 8 observed channels)."""
 
@@ -236,6 +245,8 @@ class OnlineEstimator:
             + np.arange(self._b)[None, None, :]
         ).ravel()
         self._all_obs = np.arange(self._n_obs)
+        self._max_phase_rejects = max(1, round(model.mean_cycle_duration_s_ / self._update_dt))
+        self._phase_ok_needed = max(1, round(PHASE_SENSOR_RECOVERY_S / self._update_dt))
         self._n_forget = 0
         self.reset()
 
@@ -255,6 +266,10 @@ class OnlineEstimator:
         self._last_dist = math.inf
         self._event_above = True  # no strike until the signal has been below threshold
         self._last_strike_k = -1
+        self._phase_pred = (0.0, math.inf, 0.0, math.inf)
+        self._phase_rejects = 0
+        self._phase_ok = 0
+        self._gate_grace = self._max_phase_rejects
 
     def get_state(self) -> dict[str, np.ndarray]:
         """Everything that determines future outputs, as arrays (for FMU state)."""
@@ -272,6 +287,10 @@ class OnlineEstimator:
                     self._last_dist,
                     float(self._event_above),
                     float(self._last_strike_k),
+                    float(self._phase_rejects),
+                    float(self._phase_ok),
+                    float(self._gate_grace),
+                    *self._phase_pred,
                 ]
             ),
         }
@@ -288,7 +307,7 @@ class OnlineEstimator:
         if (
             mean.shape != (self._n_w,)
             or cov.shape != (self._n_w, self._n_w)
-            or scalars.shape != (8,)
+            or scalars.shape != (15,)
             or deferred.ndim != 2
             or deferred.shape[0] != self._n_w
             or deferred.shape[1] > self._wacc.shape[1]
@@ -305,6 +324,10 @@ class OnlineEstimator:
         self._last_dist = float(scalars[5])
         self._event_above = bool(scalars[6])
         self._last_strike_k = int(scalars[7])
+        self._phase_rejects = int(scalars[8])
+        self._phase_ok = int(scalars[9])
+        self._gate_grace = int(scalars[10])
+        self._phase_pred = tuple(float(v) for v in scalars[11:15])
         self._blocks = None
 
     @property
@@ -378,6 +401,10 @@ class OnlineEstimator:
             return
         if self._initialised:
             innovation = (self._event_phase - self.phase_pct + 50.0) % 100.0 - 50.0
+            if self._phase_rejects and abs(innovation) < HEEL_STRIKE_CONFIRM_PCT:
+                # An independent sensor agrees with the running phase: the phase sensors that
+                # disagree with it stay rejected for another stride.
+                self._phase_rejects = 1
             self.phase_pct = (self.phase_pct + self.tracker.heel_strike_gain * innovation) % 100.0
             if self._last_strike_k >= 0:
                 stride_s = (self._k - self._last_strike_k) * self.sample_period_s
@@ -467,7 +494,40 @@ class OnlineEstimator:
         if x.shape != (self._n_obs,):
             raise PIPValueError(f"sample: expected shape ({self._n_obs},), got {x.shape}")
         update = self._k % self._update_every == 0
-        status, dist = self._advance_phase(float(x[self._ia]), float(x[self._iv]), update)
+        angle, velocity = float(x[self._ia]), float(x[self._iv])
+        status = 0
+        if update and self._gate_grace > 0:
+            self._gate_grace -= 1
+        elif update and self.gate_sigma > 0 and self._initialised:
+            # Plausibility of the phase sensors against the prediction. Once they disagree, they
+            # are not looked up (the phase runs on at its rate, re-anchored by heel strikes)
+            # until they agree again for a while - or until the disagreement has lasted a whole
+            # stride with no heel strike confirming the running phase, which means the phase,
+            # not the sensor, is wrong.
+            ma, sa, mv, sv = self._phase_pred
+            g = self.gate_sigma
+            plausible = abs(angle - ma) <= g * sa and abs(velocity - mv) <= g * sv
+            if not self._phase_rejects:
+                if not plausible:
+                    self._phase_rejects, self._phase_ok = 1, 0
+            else:
+                self._phase_rejects += 1
+                self._phase_ok = self._phase_ok + 1 if plausible else 0
+                if self._phase_ok >= self._phase_ok_needed:
+                    self._phase_rejects, self._phase_ok = 0, 0
+                elif self._phase_rejects > self._max_phase_rejects:
+                    # The running phase is wrong: restart it from the lookup, no gate for a
+                    # stride while it settles.
+                    self._phase_rejects, self._phase_ok = 0, 0
+                    self._initialised = False
+                    self._gate_grace = self._max_phase_rejects
+            if self._phase_rejects:
+                angle = velocity = math.nan
+                status |= Status.GATED
+                x = x.copy()  # never modify the caller's sample
+                x[self._ia] = x[self._iv] = math.nan  # nor condition on them
+        phase_status, dist = self._advance_phase(angle, velocity, update)
+        status |= phase_status
         if self._event_idx is not None:
             self._heel_strike(float(x[self._event_idx]))
         self._k += 1
@@ -512,6 +572,19 @@ class OnlineEstimator:
             hw = psi2.T @ self._wacc[:, : self._m].reshape(self._c, self._b, self._m)  # (C,2,m)
             var -= np.einsum("ckm,ckm->ck", hw, hw)
         sd = np.sqrt(np.maximum(var, 0.0))
+        if self.gate_sigma > 0:
+            # Gate width for the phase sensors: predictive SD plus the effect of a phase error
+            # of PHASE_GATE_UNCERTAINTY_PCT through the slope of their mean curves.
+            dpsi = self._basis.derivative(self.phase_pct)
+            w = self.mean.reshape(self._c, self._b)
+            slope_a = float(dpsi @ w[self._ia]) * PHASE_GATE_UNCERTAINTY_PCT
+            slope_v = float(dpsi @ w[self._iv]) * PHASE_GATE_UNCERTAINTY_PCT
+            self._phase_pred = (
+                float(means[self._ia, 0]),
+                math.hypot(float(sd[self._ia, 0]), slope_a),
+                float(means[self._iv, 0]),
+                math.hypot(float(sd[self._iv, 0]), slope_v),
+            )
         return StepResult(
             phase_pct=self.phase_pct,
             phase_rate_pct_per_s=self.rate_pct_per_s,
