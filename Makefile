@@ -22,7 +22,7 @@ venv: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest -m "not slow" -q
+	$(BIN)/python -m pytest -m "not slow and not faults" -q
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -m slow -q

@@ -227,18 +227,8 @@ def _fault_plan(system: SystemConfig) -> tuple[dict[str, list[Transform]],
                                                dict[str, dict[str, Any]]]:
     if not system.faults:
         return {}, {}
-    try:
-        import cosim.faults as faults_mod  # the fault-injection extension point (issue 6)
-    except ModuleNotFoundError as exc:
-        if exc.name != "cosim.faults":
-            raise
-        raise CosimValueError(
-            f"fault injection not available yet: the system has {len(system.faults)} "
-            "[[faults]] entries but the module cosim.faults does not exist"
-        ) from exc
-    if not hasattr(faults_mod, "build_transforms"):
-        raise CosimValueError("fault injection not available yet: cosim.faults has no "
-                              "build_transforms(faults, system)")
+    import cosim.faults as faults_mod  # lazily: only systems with [[faults]] need it
+
     transforms = {k: list(v) for k, v in
                   dict(faults_mod.build_transforms(system.faults, system)).items()}
     overrides: dict[str, dict[str, Any]] = {}

@@ -265,6 +265,8 @@ def test_phase_sensor_outage_keeps_walking_and_recovers(suite):
           f"after {lost[t >= 10.1].mean():.3f}")
     assert lost[during].all()
     assert not lost[(t >= TRACK_START_S) & (t < 8.0)].any()
-    assert not lost[t >= 10.1].any()
+    # Back in use within one stride: right after the outage the returning sensors may be held
+    # out (plausibility gating) until they agree with the running phase again.
+    assert not lost[t >= 10.0 + stride_s(clean)].any()
     assert out <= OUTAGE_BOUND * rmse(clean), (out, rmse(clean))
     assert after <= 1.10 * ref, (after, ref)

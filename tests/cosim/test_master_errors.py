@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
-
 import numpy as np
 import pytest
 
@@ -116,15 +114,6 @@ def test_connection_transforms_are_applied_between_get_and_set(write_system):
     assert seen == [(0, 0.0)] + [(k, k * 10_000_000 / 1e9) for k in range(10)]
     with pytest.raises(CosimValueError, match="feed no connection"):
         run_system(path, progress=False, transforms={"cnt.calls": [offset]})
-
-
-@pytest.mark.skipif(importlib.util.find_spec("cosim.faults") is not None,
-                    reason="cosim.faults exists: fault injection is implemented")
-def test_faults_refused_until_the_fault_module_exists(write_system, closed):
-    path = write_system(SYS + '[[faults]]\nsignal = "src.y"\nkind = "bias"\noffset = 1.0\n')
-    with pytest.raises(CosimValueError, match="fault injection not available yet"):
-        run_system(path, progress=False)
-    assert closed == []
 
 
 def test_missing_fmu_file(write_system):
