@@ -1,0 +1,79 @@
+import numpy as np
+import pytest
+
+from pip_model.config import PIPConfig
+from pip_model.errors import PIPFileError, PIPValueError
+from pip_model.io import Recording, read_recording, write_recording
+
+
+def test_csv_round_trip_keeps_nan_events_and_phase(tmp_path):
+    t = np.arange(5) * 0.01
+    data = np.array([[1.0, 2.0], [np.nan, 3.0], [4.0, 5.0], [6.0, 7.0], [8.0, 9.0]])
+    rec = Recording(t, data, ("a_deg", "b_dps"), np.array([1, 0, 0, 1, 0]), t * 10, "x")
+    path = write_recording(tmp_path / "r.csv", rec)
+    back = read_recording(path)
+    assert back.channel_names == ("a_deg", "b_dps")
+    assert np.allclose(back.time_s, t)
+    assert np.array_equal(np.isnan(back.data), np.isnan(data))
+    assert np.allclose(back.data[~np.isnan(data)], data[~np.isnan(data)])
+    assert np.array_equal(back.gait_event, rec.gait_event)
+    assert np.allclose(back.phase_pct, rec.phase_pct)
+
+
+def test_opensim_mot_is_read(tmp_path):
+    path = tmp_path / "walk.mot"
+    path.write_text(
+        "name walk\nnRows=3\nnColumns=3\ninDegrees=yes\nendheader\n"
+        "time\tankle_angle_deg\tknee_angle_deg\n0.00\t1.0\t2.0\n0.01\t1.5\t2.5\n0.02\t2.0\t3.0\n"
+    )
+    rec = read_recording(path)
+    assert rec.channel_names == ("ankle_angle_deg", "knee_angle_deg")
+    assert np.allclose(rec.channel("knee_angle_deg"), [2.0, 2.5, 3.0])
+
+
+@pytest.mark.parametrize(
+    "text,match",
+    [
+        ("a,b\n1,2\n", "no 'time_s' column"),
+        ("time_s,a\n0,1\n0,2\n", "strictly increasing"),
+        ("time_s,a\n0,x\n", "not a number"),
+        ("time_s,a\n0,1,2\n", "has 3 cells"),
+        ("time_s,a\n", "no data rows"),
+    ],
+)
+def test_bad_csv_files_name_the_problem(tmp_path, text, match):
+    path = tmp_path / "bad.csv"
+    path.write_text(text)
+    with pytest.raises(PIPFileError, match=match):
+        read_recording(path)
+
+
+def test_unknown_format_and_missing_file(tmp_path):
+    with pytest.raises(PIPFileError, match="unknown recording format"):
+        read_recording(tmp_path / "x.xlsx")
+    with pytest.raises(PIPFileError, match="not found"):
+        read_recording(tmp_path / "missing.csv")
+
+
+def test_config_needs_only_channels_and_validates(tmp_path):
+    path = tmp_path / "pip.toml"
+    path.write_text(
+        '[channels]\nobserved = ["a", "v", "p"]\nlatent = ["k"]\ncontrol = ["k"]\n'
+        'phase = ["a", "v"]\n'
+    )
+    cfg = PIPConfig.from_toml(path)
+    assert cfg.channel_names == ("a", "v", "p", "k") and cfg.n_basis == 15
+    assert PIPConfig.from_dict(cfg.to_dict()) == cfg
+    for text, match in [
+        ('[channels]\nobserved = ["a"]\nphase = ["a", "b"]\n', "channels.phase"),
+        ('[channels]\nobserved = ["a", "b"]\nphase = ["a", "b"]\ncontrol = ["z"]\n', "control"),
+        (
+            '[channels]\nobserved = ["a", "b"]\nphase = ["a", "b"]\n[model]\nn_basiss = 3\n',
+            "unknown keys",
+        ),
+        ('[channels]\nobserved = ["a", "b"]\nphase = ["a", "b"]\n[extra]\n', "unknown sections"),
+        ("not toml [", "not valid TOML"),
+    ]:
+        path.write_text(text)
+        with pytest.raises((PIPValueError, PIPFileError), match=match):
+            PIPConfig.from_toml(path)
