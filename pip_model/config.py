@@ -39,7 +39,7 @@ class FilterConfig:
     """
 
     forgetting_tau_s: float = 0.2
-    forgetting_interval_s: float = 0.01
+    forgetting_interval_s: float = 0.05
     distance_inflation: float = 25.0
     gate_sigma: float = 5.0
 

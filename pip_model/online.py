@@ -237,6 +237,8 @@ class OnlineEstimator:
             self._forget_mean = None
         self._psi = np.empty(self._b)
         self._psi_la = np.empty(self._b)
+        self._dpsi = np.empty(self._b)
+        self._slope_obs = np.zeros(self._n_obs)
         self._psi2 = np.empty((self._b, 2))
         diag = np.arange(self._c)
         self._diag_idx = (
@@ -429,17 +431,22 @@ class OnlineEstimator:
         b, c, n_w = self._b, self._c, self._n_w
         if self.joseph or self._m + len(obs) > self._wacc.shape[1]:
             self._fold()
-        u = (self._pb.reshape(-1, b) @ psi).reshape(n_w, c)[:, obs]  # P_base H^T, (n_w, o)
+        # Observed channels come first, so "all observed" is a slice (no fancy-index copies).
+        sel = slice(0, self._n_obs) if len(obs) == self._n_obs else obs
+        u = (self._pb.reshape(-1, b) @ psi).reshape(n_w, c)[:, sel]  # P_base H^T, (n_w, o)
         if self._m:
             wa = self._wacc[:, : self._m]
             hw = psi @ wa.reshape(c, b, self._m)  # H W for every channel, (c, m)
-            u = u - wa @ hw[obs].T  # P H^T = P_base H^T - W (H W)^T
-        hph = psi @ u.reshape(c, b, -1)[obs]  # (o, o)
-        hm = self.mean.reshape(c, b)[obs] @ psi
+            u -= wa @ hw[sel].T  # P H^T = P_base H^T - W (H W)^T
+        hph = psi @ u.reshape(c, b, -1)[sel]  # (o, o)
+        hm = self.mean.reshape(c, b)[sel] @ psi
         innovation = y - hm
         status = 0
         if self.gate_sigma > 0:
-            z = np.abs(innovation) / np.sqrt(np.diagonal(hph) + r)
+            # Innovation SD plus the effect of a phase error of PHASE_GATE_UNCERTAINTY_PCT
+            # through each channel's slope: steep channels must not be gated for being steep.
+            slope = self._slope_obs[sel]
+            z = np.abs(innovation) / np.sqrt(np.diagonal(hph) + r + slope * slope)
             keep = z <= self.gate_sigma
             if not keep.all():
                 status |= Status.GATED
@@ -539,6 +546,12 @@ class OnlineEstimator:
         if not all_finite:
             status |= Status.MISSING_INPUT
         psi = self._basis.scalar_values(self.phase_pct, self._psi)
+        if self.gate_sigma > 0:
+            # Slope of each observed channel's mean curve times the assumed phase uncertainty:
+            # used by both gates, so that steep channels are not gated for being steep.
+            dpsi = self._basis.scalar_derivative(self.phase_pct, psi, self._dpsi)
+            self._slope_obs = self.mean.reshape(self._c, self._b)[: self._n_obs] @ dpsi
+            self._slope_obs *= PHASE_GATE_UNCERTAINTY_PCT
         if not update:
             # Between updates: predictions only (see update_period_s); make room for the next
             # update here so that no update step also pays for the fold.
@@ -567,7 +580,8 @@ class OnlineEstimator:
             blocks = self._blocks = self._pb.ravel()[self._diag_idx].reshape(
                 self._c, self._b, self._b
             )
-        var = np.sum((blocks @ psi2) * psi2, axis=1) + self._noise_var[:, None]  # (C, 2)
+        bp = (blocks.reshape(-1, self._b) @ psi2).reshape(self._c, self._b, 2)
+        var = np.sum(bp * psi2, axis=1) + self._noise_var[:, None]  # (C, 2)
         if self._m:
             hw = psi2.T @ self._wacc[:, : self._m].reshape(self._c, self._b, self._m)  # (C,2,m)
             var -= np.einsum("ckm,ckm->ck", hw, hw)
@@ -575,10 +589,8 @@ class OnlineEstimator:
         if self.gate_sigma > 0:
             # Gate width for the phase sensors: predictive SD plus the effect of a phase error
             # of PHASE_GATE_UNCERTAINTY_PCT through the slope of their mean curves.
-            dpsi = self._basis.derivative(self.phase_pct)
-            w = self.mean.reshape(self._c, self._b)
-            slope_a = float(dpsi @ w[self._ia]) * PHASE_GATE_UNCERTAINTY_PCT
-            slope_v = float(dpsi @ w[self._iv]) * PHASE_GATE_UNCERTAINTY_PCT
+            slope_a = float(self._slope_obs[self._ia])
+            slope_v = float(self._slope_obs[self._iv])
             self._phase_pred = (
                 float(means[self._ia, 0]),
                 math.hypot(float(sd[self._ia, 0]), slope_a),
