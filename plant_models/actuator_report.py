@@ -1,10 +1,10 @@
 """Analysis report of the ankle actuator: JSON figures and Bode / step-response PNGs.
 
-Walking reference: ``plant_models.gait.simulate_walk`` when that module is available and its
-call succeeds; otherwise the normative mean ankle angle (``AnkleAngles X``) and moment
-(``AnkleMoment X``) at the ``Free`` speed class of Schwartz, Rozumalski & Trost (2008), J Biomech
-41:1639-1650 (mean = average of the two band values, 51 points over 0..100 %), repeated
-periodically at a 1.0 s stride, times a 75 kg body mass.
+Walking reference: the ground truth of ``plant_models.gait.simulate_walk`` (population-mean
+subject, 1.1 m/s), or, with ``use_gait=False``, the normative mean ankle angle
+(``AnkleAngles X``) and moment (``AnkleMoment X``) at the ``Free`` speed class of Schwartz,
+Rozumalski & Trost (2008), J Biomech 41:1639-1650 (mean = average of the two band values,
+51 points over 0..100 %), repeated periodically at a 1.0 s stride, times a 75 kg body mass.
 """
 
 from __future__ import annotations
@@ -41,19 +41,17 @@ def _normative_path() -> Path:
     )
 
 
-def _from_gait(duration_s: float, sample_rate_hz: float, body_mass_kg: float):
-    from plant_models import gait  # noqa: PLC0415  (optional, written in parallel)
+def _from_gait(duration_s: float, sample_rate_hz: float, speed_mps: float = 1.1):
+    """Ground truth of the population-mean subject walking at ``speed_mps``."""
+    from plant_models.gait import SpeedProfile, simulate_walk
+    from plant_models.population import Subject
 
-    subject = gait.Subject() if hasattr(gait, "Subject") else None
-    profile = gait.SpeedProfile()
-    rec = gait.simulate_walk(subject, profile, duration_s, sample_rate_hz)
-    names = list(rec.channel_names)
-    t = np.asarray(rec.time_s, dtype=float)
-    data = np.asarray(rec.data, dtype=float)
-    angle = data[:, names.index("ankle_angle_deg")]
-    moment = data[:, names.index("ankle_moment_Nmm_per_kg")]
-    mass = float(getattr(subject, "body_mass_kg", body_mass_kg))
-    return t, angle, moment * mass / 1000.0, "plant_models.gait.simulate_walk"
+    subject = Subject.mean_subject()
+    rec = simulate_walk(subject, SpeedProfile.constant(speed_mps), duration_s, sample_rate_hz)
+    angle = rec.channel("ankle_angle_deg")
+    load = rec.channel("load_torque_Nm")
+    return (rec.time_s, angle, load,
+            f"plant_models.gait.simulate_walk (mean subject, {speed_mps:g} m/s)")
 
 
 def walking_reference(
@@ -70,7 +68,8 @@ def walking_reference(
     stride_s : float
         Stride period of the normative fallback (s).
     use_gait : bool
-        Try :mod:`plant_models.gait` first.
+        Use :mod:`plant_models.gait` (the population-mean subject at 1.1 m/s); False uses the
+        Schwartz2008 "Free" mean curves with ``body_mass_kg`` and ``stride_s``.
 
     Returns
     -------
@@ -81,10 +80,7 @@ def walking_reference(
     source : str
     """
     if use_gait:
-        try:
-            return _from_gait(duration_s, sample_rate_hz, body_mass_kg)
-        except Exception:  # noqa: BLE001  (absent or different API: fall back, say so)
-            pass
+        return _from_gait(duration_s, sample_rate_hz)
     data = json.loads(_normative_path().read_text())["Schwartz2008"]["Free"]
     ang = np.asarray(data["AnkleAngles"]["X"], dtype=float)
     mom = np.asarray(data["AnkleMoment"]["X"], dtype=float)
