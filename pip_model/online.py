@@ -26,6 +26,10 @@ if TYPE_CHECKING:  # pragma: no cover
     from pip_model.primitive import PeriodicInteractionPrimitive
 
 
+PHASE_REJECT_STRIDES = 1.5
+"""Phase sensors disagreeing longer than this (in mean strides) without a confirming heel
+strike mean the running phase is wrong: it restarts from the lookup."""
+
 PHASE_SENSOR_RECOVERY_S = 0.25
 """Rejected phase sensors must look plausible this long before they are used again."""
 
@@ -247,7 +251,10 @@ class OnlineEstimator:
             + np.arange(self._b)[None, None, :]
         ).ravel()
         self._all_obs = np.arange(self._n_obs)
-        self._max_phase_rejects = max(1, round(model.mean_cycle_duration_s_ / self._update_dt))
+        # 1.5 strides, so that a heel strike (when that sensor works) always falls inside.
+        self._max_phase_rejects = max(
+            1, round(PHASE_REJECT_STRIDES * model.mean_cycle_duration_s_ / self._update_dt)
+        )
         self._phase_ok_needed = max(1, round(PHASE_SENSOR_RECOVERY_S / self._update_dt))
         self._n_forget = 0
         self.reset()
@@ -508,8 +515,8 @@ class OnlineEstimator:
         elif update and self.gate_sigma > 0 and self._initialised:
             # Plausibility of the phase sensors against the prediction. Once they disagree, they
             # are not looked up (the phase runs on at its rate, re-anchored by heel strikes)
-            # until they agree again for a while - or until the disagreement has lasted a whole
-            # stride with no heel strike confirming the running phase, which means the phase,
+            # until they agree again for a while - or until the disagreement has lasted 1.5
+            # strides with no heel strike confirming the running phase, which means the phase,
             # not the sensor, is wrong.
             ma, sa, mv, sv = self._phase_pred
             g = self.gate_sigma
