@@ -146,3 +146,22 @@ def test_deferred_downdate_equals_joseph_form(small_model, small_test_recording)
         assert np.allclose(a.mean, b.mean, rtol=1e-8, atol=1e-8)
         assert np.allclose(a.sd, b.sd, rtol=1e-8, atol=1e-8)
     assert np.allclose(fast.cov, joseph.cov, rtol=1e-8, atol=1e-8 * np.abs(joseph.cov).max())
+
+
+def test_implausible_phase_sensor_is_held_out_of_the_lookup(small_model, small_test_recording):
+    rec = small_test_recording
+    x = rec.select(small_model.observed_names)
+    ia = small_model.observed_names.index("angle")
+    faulty = x.copy()
+    window = slice(600, 700)  # one stride with the angle sensor stuck far off its curve
+    faulty[window, ia] = 10.0  # inside the range seen in training: the lookup accepts it
+    errs = {}
+    for gate in (0.0, 5.0):
+        est = small_model.start_estimator(sample_period_s=0.01, gate_sigma=gate)
+        res = [est.step(row) for row in faulty]
+        phase = np.array([r.phase_pct for r in res])
+        d = phase_difference(phase[window], rec.phase_pct[window])
+        errs[gate] = np.sqrt(np.mean(d**2))
+        if gate:
+            assert any(r.status & Status.GATED for r in res[600:700])
+    assert errs[5.0] < 3.0 < errs[0.0], errs
