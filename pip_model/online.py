@@ -16,8 +16,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.linalg.lapack import dpotrf, dtrtrs
+from scipy.special import i0e
 
-from pip_model.basis import PHASE_PERIOD_PCT, VonMisesBasis
+from pip_model.basis import ALPHA_RAD_PER_PCT, PHASE_PERIOD_PCT, VonMisesBasis
 from pip_model.errors import PIPValueError
 from pip_model.phase import PhaseTrackerConfig
 from pip_model.threads import limit_blas_threads
@@ -225,6 +226,7 @@ class OnlineEstimator:
         if not (np.isfinite(update_period_s) and update_period_s > 0):
             raise PIPValueError(f"update_period_s: expected > 0, got {update_period_s!r}")
         self._update_every = max(1, round(update_period_s / self.sample_period_s))
+        self._deferred_columns = DEFERRED_COLUMNS
         self._update_dt = self._update_every * self.sample_period_s
         self.update_period_s = self._update_dt
         # Forgetting applied every `_forget_every` samples with the exact OU factor, half-way
@@ -239,11 +241,14 @@ class OnlineEstimator:
             self._prior_mean_term = (1.0 - lam) * self._prior_mean
         else:
             self._forget_mean = None
-        self._psi = np.empty(self._b)
-        self._psi_la = np.empty(self._b)
         self._dpsi = np.empty(self._b)
+        self._ph2 = np.empty((2, 1))
+        self._arg2 = np.empty((2, self._b))
+        self._psi2t = np.empty((2, self._b))
+        self._centers = self._basis.centers_pct
+        self._basis_norm = 1.0 / (2.0 * math.pi * float(i0e(self._basis.kappa)))
+        self._dpsi_factor = -self._basis.kappa * ALPHA_RAD_PER_PCT
         self._slope_obs = np.zeros(self._n_obs)
-        self._psi2 = np.empty((self._b, 2))
         diag = np.arange(self._c)
         self._diag_idx = (
             (diag[:, None, None] * self._b + np.arange(self._b)[None, :, None]) * self._n_w
@@ -264,7 +269,7 @@ class OnlineEstimator:
         """Back to the prior; phase unknown until the first usable lookup."""
         self.mean = self._prior_mean.copy()
         self._pb = self._prior_cov.copy()
-        self._wacc = np.zeros((self._n_w, DEFERRED_COLUMNS + self._n_obs))
+        self._wacc = np.zeros((self._n_w, self._deferred_columns + self._n_obs))
         self._m = 0
         self.phase_pct = 0.0
         self.rate_pct_per_s = 100.0 / self.model.mean_cycle_duration_s_
@@ -356,6 +361,25 @@ class OnlineEstimator:
             self._pb -= wa @ wa.T
             self._m = 0
             self._blocks = None
+
+    def _basis_pair(self, lookahead_phase_pct: float) -> np.ndarray:
+        """Basis values at the current and the lookahead phase in one pass, shape (B, 2).
+
+        Same formula as :meth:`VonMisesBasis.values`; also leaves the angles in ``_arg2`` for
+        the derivative. One set of ufunc calls for both phases: this is the hot path.
+        """
+        ph = self._ph2
+        ph[0, 0] = self.phase_pct
+        ph[1, 0] = lookahead_phase_pct
+        arg, out = self._arg2, self._psi2t
+        np.subtract(ph, self._centers, out=arg)
+        arg *= ALPHA_RAD_PER_PCT
+        np.cos(arg, out=out)
+        out -= 1.0
+        out *= self._basis.kappa
+        np.exp(out, out=out)
+        out *= self._basis_norm
+        return out.T
 
     # -- phase ----------------------------------------------------------------------------
     def _advance_phase(self, angle: float, velocity: float, correct: bool) -> tuple[int, float]:
@@ -461,9 +485,7 @@ class OnlineEstimator:
                     return status | Status.NO_UPDATE
                 u, hph = u[:, keep], hph[np.ix_(keep, keep)]
                 innovation, r = innovation[keep], r[keep]
-        s = hph + np.diag(r)
-        s += s.T
-        s *= 0.5
+        s = hph + np.diag(r)  # dpotrf reads the lower triangle only
         # LAPACK directly: numpy/scipy wrappers cost more than these 8 x 8 factorisations.
         chol, info = dpotrf(s, lower=1, clean=1)  # S = L L^T
         if info != 0:
@@ -552,11 +574,14 @@ class OnlineEstimator:
         all_finite = bool(finite.all())
         if not all_finite:
             status |= Status.MISSING_INPUT
-        psi = self._basis.scalar_values(self.phase_pct, self._psi)
+        psi2 = self._basis_pair(self.phase_pct + self.rate_pct_per_s * self.lookahead_s)
+        psi = self._psi2t[0]
         if self.gate_sigma > 0:
             # Slope of each observed channel's mean curve times the assumed phase uncertainty:
             # used by both gates, so that steep channels are not gated for being steep.
-            dpsi = self._basis.scalar_derivative(self.phase_pct, psi, self._dpsi)
+            dpsi = np.sin(self._arg2[0], out=self._dpsi)
+            dpsi *= self._dpsi_factor
+            dpsi *= psi
             self._slope_obs = self.mean.reshape(self._c, self._b)[: self._n_obs] @ dpsi
             self._slope_obs *= PHASE_GATE_UNCERTAINTY_PCT
         if not update:
@@ -577,10 +602,6 @@ class OnlineEstimator:
                 status |= self._update(psi, self._all_obs[finite], x[finite], r[finite])
         else:
             status |= Status.NO_UPDATE
-        la_phase = self.phase_pct + self.rate_pct_per_s * self.lookahead_s
-        psi2 = self._psi2
-        psi2[:, 0] = psi
-        psi2[:, 1] = self._basis.scalar_values(la_phase, self._psi_la)
         means = self.mean.reshape(self._c, self._b) @ psi2  # (C, 2)
         blocks = self._blocks
         if blocks is None:
@@ -588,7 +609,8 @@ class OnlineEstimator:
                 self._c, self._b, self._b
             )
         bp = (blocks.reshape(-1, self._b) @ psi2).reshape(self._c, self._b, 2)
-        var = np.sum(bp * psi2, axis=1) + self._noise_var[:, None]  # (C, 2)
+        var = np.einsum("cbk,bk->ck", bp, psi2)  # (C, 2)
+        var += self._noise_var[:, None]
         if self._m:
             hw = psi2.T @ self._wacc[:, : self._m].reshape(self._c, self._b, self._m)  # (C,2,m)
             var -= np.einsum("ckm,ckm->ck", hw, hw)
