@@ -10,10 +10,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
-from pythonfmu.enums import Fmi2Status
+from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
 
-from fmu_src.runtime import require
+from fmu_src.runtime import GuardedSlave, require
 
 _FMU = "AnkleActuator"
 _OUTPUTS = (
@@ -24,8 +23,10 @@ _OUTPUTS = (
 )
 
 
-class AnkleActuator(Fmi2Slave):
+class AnkleActuator(GuardedSlave):
     """Series-elastic ankle actuator behind a CAN link."""
+
+    FMU_NAME = _FMU
 
     author = "pipcosim"
     description = ("Powered ankle actuator: motor, gearbox, series elastic spring, drive "
@@ -34,7 +35,6 @@ class AnkleActuator(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self._error = None  # why initialization failed (then every doStep is refused)
         self.ankle_angle_cmd_deg = 0.0
         self.load_torque_Nm = 0.0
         self.can_latency_s = 0.002
@@ -77,28 +77,6 @@ class AnkleActuator(Fmi2Slave):
             self.register_variable(Real(name, causality=Fmi2Causality.output, description=what,
                                         getter=lambda i=i: self._out[i]))
 
-
-    # pythonfmu 0.7 turns a Python exception into fmi2Fatal and then double-frees the instance
-    # in fmi2FreeInstance (a crash): exceptions therefore never leave these two methods. A bad
-    # parameter is logged at fmi2Error status and makes every doStep return fmi2Discard.
-    def exit_initialization_mode(self):
-        try:
-            self._configure()
-        except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
-            self._error = str(exc)
-            self.log(self._error, Fmi2Status.error)
-
-    def do_step(self, current_time, step_size):
-        if self._error is not None:
-            self.log(f"AnkleActuator: cannot step, initialization failed: {self._error}",
-                     Fmi2Status.error)
-            return False
-        try:
-            return self._step(current_time, step_size)
-        except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
-            self._error = f"step at t={current_time!r} s failed: {exc!r}"
-            self.log(f"AnkleActuator: {self._error}", Fmi2Status.error)
-            return False
 
     def _configure(self):
         from plant_models.actuator import AnkleActuator as Plant

@@ -17,13 +17,13 @@ import math
 from pathlib import Path
 
 import numpy as np
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
-from pythonfmu.enums import Fmi2Status
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Variability, Integer, Real
 
 from fmu_src.runtime import (
     CONTROLLER_STATUS_BITS,
     STATUS_INPUT_MISSING,
     CommandLimiter,
+    GuardedSlave,
     require,
 )
 
@@ -57,8 +57,10 @@ def _load_trajectory(resources: str | None) -> tuple[np.ndarray, float]:
     return traj, stride
 
 
-class BaselineController(Fmi2Slave):
+class BaselineController(GuardedSlave):
     """Heel-strike-triggered playback of the mean ankle trajectory."""
+
+    FMU_NAME = _FMU
 
     author = "pipcosim"
     description = ("Baseline ankle controller: heel-strike-triggered, time-indexed playback of "
@@ -67,7 +69,6 @@ class BaselineController(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self._error = None  # why initialization failed (then every doStep is refused)
         self._traj, nominal = _load_trajectory(self.resources)
         self.stride_duration_s = nominal
         self.adapt_stride_duration = True
@@ -125,28 +126,6 @@ class BaselineController(Fmi2Slave):
             + ", ".join(f"{v}={k}" for k, v in bits.items()),
             variability=Fmi2Variability.discrete, getter=lambda: self._status, **out))
 
-
-    # pythonfmu 0.7 turns a Python exception into fmi2Fatal and then double-frees the instance
-    # in fmi2FreeInstance (a crash): exceptions therefore never leave these two methods. A bad
-    # parameter is logged at fmi2Error status and makes every doStep return fmi2Discard.
-    def exit_initialization_mode(self):
-        try:
-            self._configure()
-        except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
-            self._error = str(exc)
-            self.log(self._error, Fmi2Status.error)
-
-    def do_step(self, current_time, step_size):
-        if self._error is not None:
-            self.log(f"BaselineController: cannot step, initialization failed: {self._error}",
-                     Fmi2Status.error)
-            return False
-        try:
-            return self._step(current_time, step_size)
-        except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
-            self._error = f"step at t={current_time!r} s failed: {exc!r}"
-            self.log(f"BaselineController: {self._error}", Fmi2Status.error)
-            return False
 
     def _configure(self):
         require(math.isfinite(self.stride_duration_s) and self.stride_duration_s > 0, _FMU,

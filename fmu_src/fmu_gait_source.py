@@ -15,18 +15,19 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
-from pythonfmu.enums import Fmi2Status
+from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
 
-from fmu_src.runtime import require, substeps
+from fmu_src.runtime import GuardedSlave, require, substeps
 from plant_models.channels import LATENT_CHANNELS, OBSERVED_CHANNELS
 
 _FMU = "GaitSource"
 _REAL_OUT = (*OBSERVED_CHANNELS, *LATENT_CHANNELS, "phase_pct", "load_torque_Nm")
 
 
-class GaitSource(Fmi2Slave):
+class GaitSource(GuardedSlave):
     """Synthetic walker: sensors, ground truth, phase, heel strikes and ankle load."""
+
+    FMU_NAME = _FMU
 
     author = "pipcosim"
     description = ("Synthetic walking human (plant_models.gait): 8 sensors, 6 latent "
@@ -35,7 +36,6 @@ class GaitSource(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self._error = None  # why initialization failed (then every doStep is refused)
         self.subject_seed = 0
         self.speed_mps = 1.1
         self.speed_start_mps = 1.1
@@ -89,28 +89,6 @@ class GaitSource(Fmi2Slave):
             description="1 if a heel strike happened in the last step, else 0",
             getter=lambda: self._event))
 
-
-    # pythonfmu 0.7 turns a Python exception into fmi2Fatal and then double-frees the instance
-    # in fmi2FreeInstance (a crash): exceptions therefore never leave these two methods. A bad
-    # parameter is logged at fmi2Error status and makes every doStep return fmi2Discard.
-    def exit_initialization_mode(self):
-        try:
-            self._configure()
-        except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
-            self._error = str(exc)
-            self.log(self._error, Fmi2Status.error)
-
-    def do_step(self, current_time, step_size):
-        if self._error is not None:
-            self.log(f"GaitSource: cannot step, initialization failed: {self._error}",
-                     Fmi2Status.error)
-            return False
-        try:
-            return self._step(current_time, step_size)
-        except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
-            self._error = f"step at t={current_time!r} s failed: {exc!r}"
-            self.log(f"GaitSource: {self._error}", Fmi2Status.error)
-            return False
 
     def _configure(self):
         from plant_models.gait import GaitStream, SpeedProfile

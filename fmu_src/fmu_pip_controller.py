@@ -12,8 +12,7 @@ import math
 from pathlib import Path
 
 import numpy as np
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
-from pythonfmu.enums import Fmi2Status
+from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
 
 from fmu_src.runtime import (
     CONTROLLER_STATUS_BITS,
@@ -23,6 +22,7 @@ from fmu_src.runtime import (
     STATUS_INPUT_MISSING,
     STATUS_PHASE_SENSORS_LOST,
     CommandLimiter,
+    GuardedSlave,
     fallback_weight,
     require,
     substeps,
@@ -68,8 +68,10 @@ def _status_description() -> str:
     return "Status/fault bit field (0 = nominal): " + ", ".join(parts)
 
 
-class PipController(Fmi2Slave):
+class PipController(GuardedSlave):
     """Predictive ankle-angle command from the PIP online estimator."""
+
+    FMU_NAME = _FMU
 
     author = "pipcosim"
     description = (
@@ -80,7 +82,6 @@ class PipController(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self._error = None  # why initialization failed (then every doStep is refused)
         self._pip = _load_model(self.resources)
         pip = self._pip
         names = list(pip.channel_names)
@@ -169,28 +170,6 @@ class PipController(Fmi2Slave):
             variability=Fmi2Variability.discrete, getter=lambda: self._status, **out))
 
     # -- lifecycle ---------------------------------------------------------------------------
-
-    # pythonfmu 0.7 turns a Python exception into fmi2Fatal and then double-frees the instance
-    # in fmi2FreeInstance (a crash): exceptions therefore never leave these two methods. A bad
-    # parameter is logged at fmi2Error status and makes every doStep return fmi2Discard.
-    def exit_initialization_mode(self):
-        try:
-            self._configure()
-        except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
-            self._error = str(exc)
-            self.log(self._error, Fmi2Status.error)
-
-    def do_step(self, current_time, step_size):
-        if self._error is not None:
-            self.log(f"PipController: cannot step, initialization failed: {self._error}",
-                     Fmi2Status.error)
-            return False
-        try:
-            return self._step(current_time, step_size)
-        except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
-            self._error = f"step at t={current_time!r} s failed: {exc!r}"
-            self.log(f"PipController: {self._error}", Fmi2Status.error)
-            return False
 
     def _configure(self):
         require(math.isfinite(self.lookahead_s) and self.lookahead_s >= 0.0, _FMU,

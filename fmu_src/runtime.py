@@ -9,6 +9,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from pythonfmu import Fmi2Slave
+from pythonfmu.enums import Fmi2Status
+
 # Status bits set by the controllers themselves (estimator flags use the low 16 bits).
 STATUS_CMD_CLIPPED = 1 << 16
 """The command was clipped to ``[cmd_min_deg, cmd_max_deg]``."""
@@ -61,6 +64,47 @@ def fallback_weight(sd: float, threshold: float) -> float:
     if x >= 1.0:
         return 1.0
     return x * x * (3.0 - 2.0 * x)
+
+
+class GuardedSlave(Fmi2Slave):
+    """Base of the project's FMUs: no Python exception ever reaches pythonfmu.
+
+    pythonfmu 0.7 turns a Python exception into fmi2Fatal and then double-frees the instance in
+    fmi2FreeInstance (a crash of the host). Subclasses implement ``_configure()`` (validate the
+    parameters and build the model, at exitInitializationMode) and ``_step(t, h)``; a failure of
+    either is logged at fmi2Error status, and every later doStep returns fmi2Discard.
+    """
+
+    FMU_NAME = "FMU"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._error = None  # why initialization (or a step) failed; then doStep is refused
+
+    def exit_initialization_mode(self):
+        try:
+            self._configure()
+        except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
+            self._error = str(exc)
+            self.log(self._error, Fmi2Status.error)
+
+    def do_step(self, current_time, step_size):
+        if self._error is not None:
+            self.log(f"{self.FMU_NAME}: cannot step, initialization failed: {self._error}",
+                     Fmi2Status.error)
+            return False
+        try:
+            return self._step(current_time, step_size)
+        except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
+            self._error = f"step at t={current_time!r} s failed: {exc!r}"
+            self.log(f"{self.FMU_NAME}: {self._error}", Fmi2Status.error)
+            return False
+
+    def _configure(self) -> None:  # pragma: no cover - every FMU overrides it
+        raise NotImplementedError
+
+    def _step(self, current_time: float, step_size: float) -> bool:  # pragma: no cover
+        raise NotImplementedError
 
 
 class FmuParameterError(ValueError):
