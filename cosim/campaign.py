@@ -53,6 +53,7 @@ latency), and, when those signals are recorded, the prosthesis columns ``est_mae
 
 from __future__ import annotations
 
+import atexit
 import csv
 import dataclasses
 import hashlib
@@ -61,6 +62,7 @@ import json
 import math
 import os
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Mapping, Sequence
@@ -404,11 +406,43 @@ def scenario_metrics(result: Any, system: SystemConfig) -> dict[str, Any]:
     return out
 
 
+_FINALIZATION_GUARD: list[bool] = []
+
+
+def _exit_without_finalization() -> None:
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
+
+
+def _guard_worker_exit() -> None:
+    """Skip interpreter finalization in a worker that ran pythonfmu FMUs off the main thread.
+
+    Measured: a pythonfmu FMU stepped from any non-main thread (dask runs tasks in a thread
+    pool) makes the process abort at interpreter exit with "free(): corrupted unsorted chunks",
+    after all results are delivered; from the main thread it does not. The worker's results are
+    sent and written by then, so its process exits directly instead. Only in a worker *child
+    process*: in the user's own process (threaded local cluster, tests) exiting this way would
+    skip their exit handlers and override their exit status.
+    """
+    import multiprocessing
+
+    if (
+        not _FINALIZATION_GUARD
+        and multiprocessing.parent_process() is not None
+        and threading.current_thread() is not threading.main_thread()
+    ):
+        atexit.register(_exit_without_finalization)
+        _FINALIZATION_GUARD.append(True)
+
+
 def run_scenario(sc: Mapping[str, Any]) -> dict[str, Any]:
     """Run one scenario (in a dask worker); never raises: failures come back as records with
     ``status = "error"`` and the error message."""
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from cosim.master import run_system
+
+    _guard_worker_exit()
 
     t0 = time.perf_counter()
     record: dict[str, Any] = {"id": sc["id"], "scenario": dict(sc), "status": "ok",
