@@ -1,10 +1,13 @@
 """The online estimator: phase from the lookup, Kalman conditioning of the weights, predictions.
 
-Per sample: (1) the phase tracker turns the lookup of (angle, angular velocity) into a smooth
-phase and phase rate; (2) the weight posterior relaxes toward the prior (forgetting) at a fixed
-interval; (3) the finite observed channels condition the weights (Joseph form, block structured,
-no dense ``H``, no inverse); (4) every channel is predicted at the current phase and at the
-lookahead phase with its SD.
+Per sample: (1) the phase advances at its rate; on update samples (the training sample
+period) the tracker corrects it toward the lookup of (angle, angular velocity), trusting
+ambiguous cells less, and implausible phase sensors are held out; a heel strike of the event
+channel re-anchors phase and cadence; (2) the weight posterior relaxes toward the prior
+(forgetting) at a fixed interval; (3) on update samples the finite, plausible observed
+channels condition the weights (block-structured: no dense ``H``, no inverse; a symmetric
+square-root downdate, deferred and folded every few updates, or the Joseph form on request);
+(4) every channel is predicted at the current phase and at the lookahead phase with its SD.
 """
 
 from __future__ import annotations
@@ -458,7 +461,7 @@ class OnlineEstimator:
         self._n_forget += 1
 
     def _update(self, psi: np.ndarray, obs: np.ndarray, y: np.ndarray, r: np.ndarray) -> int:
-        """In-place Joseph-form update on the observed rows ``obs`` (see filtering.py)."""
+        """Condition the weights on the observed rows ``obs``; returns status bits (in place)."""
         b, c, n_w = self._b, self._c, self._n_w
         if self.joseph or self._m + len(obs) > self._wacc.shape[1]:
             self._fold()
