@@ -81,6 +81,8 @@ def load_model(path: str | Path):
     path = Path(path)
     if not path.is_file():
         raise PIPFileError(f"model file not found: {path}")
+    if not zipfile.is_zipfile(path):
+        raise _fail(path, "not an .npz archive (no zip signature; truncated or another format?)")
     try:
         with np.load(path, allow_pickle=False) as npz:
             names = set(npz.files)
@@ -93,7 +95,13 @@ def load_model(path: str | Path):
             arrays = {a: npz[a] for a in ARRAYS}
     except PIPFileError:
         raise
-    except (zipfile.BadZipFile, OSError, EOFError, ValueError, KeyError) as exc:
+    except ValueError as exc:
+        if "pickle" in str(exc).lower():
+            raise _fail(path, "it contains pickled (object) arrays, which are never loaded") from (
+                None
+            )
+        raise _fail(path, f"cannot read it as .npz ({type(exc).__name__}: {exc})") from None
+    except (zipfile.BadZipFile, OSError, EOFError, KeyError) as exc:
         raise _fail(path, f"cannot read it as .npz ({type(exc).__name__}: {exc})") from None
     if header_raw.dtype != np.uint8 or header_raw.ndim != 1:
         raise _fail(path, "header_json is not a byte array")

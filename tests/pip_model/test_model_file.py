@@ -74,11 +74,11 @@ def test_wrong_version_truncated_and_non_npz_files(small_model, tmp_path):
     data = good.read_bytes()
     truncated = tmp_path / "trunc.npz"
     truncated.write_bytes(data[: len(data) // 2])
-    with pytest.raises(PIPFileError, match="cannot read it as .npz"):
+    with pytest.raises(PIPFileError, match="not an .npz archive|cannot read it as .npz"):
         PeriodicInteractionPrimitive.load(truncated)
     text = tmp_path / "text.npz"
     text.write_text("hello")
-    with pytest.raises(PIPFileError, match="not a valid PIP model file"):
+    with pytest.raises(PIPFileError, match="not an .npz archive"):
         PeriodicInteractionPrimitive.load(text)
     with pytest.raises(PIPFileError, match="model file not found"):
         PeriodicInteractionPrimitive.load(tmp_path / "missing.npz")
@@ -96,5 +96,5 @@ def test_pickled_object_arrays_are_refused(small_model, tmp_path):
     add_object(arrays)
     np.savez(bad, **arrays)  # writes a pickle inside the archive
     assert zipfile.is_zipfile(bad)
-    with pytest.raises(PIPFileError, match="not a valid PIP model file"):
+    with pytest.raises(PIPFileError, match="pickled .object. arrays, which are never loaded"):
         PeriodicInteractionPrimitive.load(bad)
