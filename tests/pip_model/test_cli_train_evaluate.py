@@ -1,0 +1,104 @@
+import json
+
+import numpy as np
+
+from cosim.cli import main
+from pip_model.io import write_recording
+from pip_model.synthetic import synthetic_recording
+
+
+def _config(tmp_path):
+    path = tmp_path / "pip.toml"
+    path.write_text(
+        '[channels]\nobserved = ["angle", "velocity", "obs0", "obs1"]\n'
+        'latent = ["lat0", "lat1"]\ncontrol = ["lat0"]\nphase = ["angle", "velocity"]\n'
+        '[model]\nn_basis = 10\n[cycles]\nevent_channel = "angle"\n'
+    )
+    return path
+
+
+def test_train_then_evaluate_with_the_baseline(tmp_path, capsys):
+    recs = []
+    for seed in range(4):
+        rec = synthetic_recording(seed, n_strides=15, n_observed_extra=2, n_latent=2)
+        recs.append(write_recording(tmp_path / f"r{seed}.csv", rec))
+    model = tmp_path / "m.npz"
+    assert (
+        main(
+            [
+                "train",
+                "--config",
+                str(_config(tmp_path)),
+                "--recordings",
+                *map(str, recs[:3]),
+                "--out",
+                str(model),
+            ]
+        )
+        == 0
+    )
+    out = capsys.readouterr().out
+    assert "cycles used: " in out and "fit residual" in out
+    report = json.loads((tmp_path / "m.npz.report.json").read_text())
+    assert report["n_cycles_used"] >= 40 and report["n_recordings"] == 3
+    result = tmp_path / "eval.json"
+    assert (
+        main(
+            [
+                "evaluate",
+                "--model",
+                str(model),
+                "--recordings",
+                str(recs[3]),
+                "--json",
+                str(result),
+                "--baseline",
+                "promp",
+                "--baseline-seconds",
+                "5",
+            ]
+        )
+        == 0
+    )
+    doc = json.loads(result.read_text())
+    for method in ("pip", "promp"):
+        assert set(doc[method]["mae"]) == {"angle", "velocity", "obs0", "obs1", "lat0", "lat1"}
+        assert doc[method]["phase_rmse_pct"] < 10
+        assert {"mean", "p50", "p99"} <= set(doc[method]["step_us"])
+    assert doc["pip"]["mae"]["lat0"] < 1.5  # amplitude ~15: conditioned, not the prior
+    assert np.isfinite(doc["promp"]["mae"]["lat0"])
+
+
+def test_bad_inputs_exit_2_with_a_message(tmp_path, capsys):
+    assert (
+        main(
+            [
+                "train",
+                "--config",
+                str(tmp_path / "none.toml"),
+                "--recordings",
+                "x.csv",
+                "--out",
+                str(tmp_path / "m.npz"),
+            ]
+        )
+        == 2
+    )
+    assert "config not found" in capsys.readouterr().err
+    bad = tmp_path / "bad.npz"
+    bad.write_text("not a model")
+    assert (
+        main(
+            [
+                "evaluate",
+                "--model",
+                str(bad),
+                "--recordings",
+                "x.csv",
+                "--json",
+                str(tmp_path / "e.json"),
+            ]
+        )
+        == 2
+    )
+    assert "not an .npz archive" in capsys.readouterr().err
