@@ -40,6 +40,13 @@ PHASE_SENSOR_RECOVERY_S = 0.25
 PHASE_GATE_UNCERTAINTY_PCT = 3.0
 """Phase uncertainty assumed when gating the phase sensors (the tracker's typical error)."""
 
+HEEL_STRIKE_MAX_INNOVATION_PCT = 30.0
+"""A heel strike this far (phase %) from the running phase is ignored while the phase sensors
+are trusted."""
+
+HEEL_STRIKE_DEBOUNCE_S = 0.005
+"""The event channel must stay above its threshold this long to count as a heel strike."""
+
 HEEL_STRIKE_CONFIRM_PCT = 8.0
 """A heel strike within this phase distance of the running phase confirms it (see gating)."""
 
@@ -208,6 +215,7 @@ class OnlineEstimator:
             self._event_threshold = lo + cfg.cycles.event_threshold_fraction * (hi - lo)
             # Hysteresis and a refractory time keep sensor noise from making extra strikes.
             self._event_rearm = lo + 0.5 * cfg.cycles.event_threshold_fraction * (hi - lo)
+            self._event_debounce = max(1, round(HEEL_STRIKE_DEBOUNCE_S / self.sample_period_s))
             self._event_refractory_k = int(0.5 * 100.0 / self._rate_hi / self.sample_period_s)
             above = curve > self._event_threshold
             rising = np.flatnonzero(above & ~np.roll(above, 1))
@@ -282,6 +290,7 @@ class OnlineEstimator:
         self._blocks = None
         self._last_dist = math.inf
         self._event_above = True  # no strike until the signal has been below threshold
+        self._event_count = 0
         self._last_strike_k = -1
         self._phase_pred = (0.0, math.inf, 0.0, math.inf)
         self._phase_rejects = 0
@@ -303,6 +312,7 @@ class OnlineEstimator:
                     float(self._n_forget),
                     self._last_dist,
                     float(self._event_above),
+                    float(self._event_count),
                     float(self._last_strike_k),
                     float(self._phase_rejects),
                     float(self._phase_ok),
@@ -324,7 +334,7 @@ class OnlineEstimator:
         if (
             mean.shape != (self._n_w,)
             or cov.shape != (self._n_w, self._n_w)
-            or scalars.shape != (15,)
+            or scalars.shape != (16,)
             or deferred.ndim != 2
             or deferred.shape[0] != self._n_w
             or deferred.shape[1] > self._wacc.shape[1]
@@ -340,11 +350,12 @@ class OnlineEstimator:
         self._n_forget = int(scalars[4])
         self._last_dist = float(scalars[5])
         self._event_above = bool(scalars[6])
-        self._last_strike_k = int(scalars[7])
-        self._phase_rejects = int(scalars[8])
-        self._phase_ok = int(scalars[9])
-        self._gate_grace = int(scalars[10])
-        self._phase_pred = tuple(float(v) for v in scalars[11:15])
+        self._event_count = int(scalars[7])
+        self._last_strike_k = int(scalars[8])
+        self._phase_rejects = int(scalars[9])
+        self._phase_ok = int(scalars[10])
+        self._gate_grace = int(scalars[11])
+        self._phase_pred = tuple(float(v) for v in scalars[12:16])
         self._blocks = None
 
     @property
@@ -429,14 +440,23 @@ class OnlineEstimator:
             return
         if value < self._event_rearm:
             self._event_above = False
+            self._event_count = 0
             return
         if value <= self._event_threshold or self._event_above:
+            return
+        # Debounce: a single spiking sample is not a heel strike.
+        self._event_count += 1
+        if self._event_count < self._event_debounce:
             return
         self._event_above = True
         if self._last_strike_k >= 0 and self._k - self._last_strike_k < self._event_refractory_k:
             return
         if self._initialised:
             innovation = (self._event_phase - self.phase_pct + 50.0) % 100.0 - 50.0
+            if abs(innovation) > HEEL_STRIKE_MAX_INNOVATION_PCT and not self._phase_rejects:
+                # Far from where the (trusted) phase sensors put the cycle: an implausible
+                # strike, e.g. a pressure spike. Accepted only while the phase sensors are out.
+                return
             if self._phase_rejects and abs(innovation) < HEEL_STRIKE_CONFIRM_PCT:
                 # An independent sensor agrees with the running phase: the phase sensors that
                 # disagree with it stay rejected for another stride.
