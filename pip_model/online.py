@@ -44,8 +44,9 @@ HEEL_STRIKE_MAX_INNOVATION_PCT = 30.0
 """A heel strike this far (phase %) from the running phase is ignored while the phase sensors
 are trusted."""
 
-HEEL_STRIKE_DEBOUNCE_S = 0.005
-"""The event channel must stay above its threshold this long to count as a heel strike."""
+HEEL_STRIKE_DEBOUNCE_S = 0.02
+"""The event channel must stay above its threshold this long (and at least two samples) to
+count as a heel strike: a single spiking sample is not one. The anchor allows for the delay."""
 
 HEEL_STRIKE_CONFIRM_PCT = 8.0
 """A heel strike within this phase distance of the running phase confirms it (see gating)."""
@@ -151,6 +152,9 @@ class OnlineEstimator:
         (tested), and both stay positive definite over a million steps (soak test).
     """
 
+    _MIN_DEBOUNCE = 2
+    """Samples the event channel must stay high, at any rate (see HEEL_STRIKE_DEBOUNCE_S)."""
+
     def __init__(
         self,
         model: PeriodicInteractionPrimitive,
@@ -215,7 +219,9 @@ class OnlineEstimator:
             self._event_threshold = lo + cfg.cycles.event_threshold_fraction * (hi - lo)
             # Hysteresis and a refractory time keep sensor noise from making extra strikes.
             self._event_rearm = lo + 0.5 * cfg.cycles.event_threshold_fraction * (hi - lo)
-            self._event_debounce = max(1, round(HEEL_STRIKE_DEBOUNCE_S / self.sample_period_s))
+            self._event_debounce = max(
+                self._MIN_DEBOUNCE, round(HEEL_STRIKE_DEBOUNCE_S / self.sample_period_s)
+            )
             self._event_refractory_k = int(0.5 * 100.0 / self._rate_hi / self.sample_period_s)
             above = curve > self._event_threshold
             rising = np.flatnonzero(above & ~np.roll(above, 1))
@@ -452,7 +458,11 @@ class OnlineEstimator:
         if self._last_strike_k >= 0 and self._k - self._last_strike_k < self._event_refractory_k:
             return
         if self._initialised:
-            innovation = (self._event_phase - self.phase_pct + 50.0) % 100.0 - 50.0
+            # The strike happened (debounce - 1) samples ago.
+            event_now = self._event_phase + (
+                self.rate_pct_per_s * (self._event_debounce - 1) * self.sample_period_s
+            )
+            innovation = (event_now - self.phase_pct + 50.0) % 100.0 - 50.0
             if abs(innovation) > HEEL_STRIKE_MAX_INNOVATION_PCT and not self._phase_rejects:
                 # Far from where the (trusted) phase sensors put the cycle: an implausible
                 # strike, e.g. a pressure spike. Accepted only while the phase sensors are out.
