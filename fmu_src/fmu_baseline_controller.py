@@ -22,8 +22,7 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Variability, Integer, Real
 from fmu_src.runtime import (
     CONTROLLER_STATUS_BITS,
     STATUS_INPUT_MISSING,
-    CommandLimiter,
-    GuardedSlave,
+    CommandLimitedSlave,
     require,
 )
 
@@ -57,7 +56,7 @@ def _load_trajectory(resources: str | None) -> tuple[np.ndarray, float]:
     return traj, stride
 
 
-class BaselineController(GuardedSlave):
+class BaselineController(CommandLimitedSlave):
     """Heel-strike-triggered playback of the mean ankle trajectory."""
 
     FMU_NAME = _FMU
@@ -75,9 +74,6 @@ class BaselineController(GuardedSlave):
         self.heel_strike_threshold_mbar = 100.0
         self.heel_strike_hysteresis_mbar = 60.0
         self.min_stride_s = 0.4
-        self.cmd_min_deg = -30.0
-        self.cmd_max_deg = 30.0
-        self.cmd_max_rate_dps = 400.0
         self.heel_pressure_mbar = math.nan
         self._out = [0.0, 0.0]  # command (deg), phase (%)
         self._status = STATUS_WAITING_FOR_HEEL_STRIKE
@@ -101,12 +97,7 @@ class BaselineController(GuardedSlave):
             "(mbar), >= 0", **par))
         self.register_variable(Real(
             "min_stride_s", description="Refractory time between heel strikes (s), > 0", **par))
-        self.register_variable(Real(
-            "cmd_min_deg", description="Lower command limit (deg), < cmd_max_deg", **par))
-        self.register_variable(Real("cmd_max_deg", description="Upper command limit (deg)",
-                                    **par))
-        self.register_variable(Real(
-            "cmd_max_rate_dps", description="Command slew-rate limit (deg/s), > 0", **par))
+        self._register_command_limits(par)
         self.register_variable(Real(
             "heel_pressure_mbar", causality=Fmi2Causality.input,
             description="Heel insole pressure (mbar); NaN/Inf = missing"))
@@ -137,14 +128,8 @@ class BaselineController(GuardedSlave):
                 "finite and >= 0 mbar", self.heel_strike_hysteresis_mbar)
         require(math.isfinite(self.min_stride_s) and self.min_stride_s > 0, _FMU,
                 "min_stride_s", "finite and > 0 s", self.min_stride_s)
-        require(math.isfinite(self.cmd_min_deg) and math.isfinite(self.cmd_max_deg)
-                and self.cmd_min_deg < self.cmd_max_deg, _FMU, "cmd_min_deg",
-                f"finite and < cmd_max_deg={self.cmd_max_deg!r}", self.cmd_min_deg)
-        require(math.isfinite(self.cmd_max_rate_dps) and self.cmd_max_rate_dps > 0.0, _FMU,
-                "cmd_max_rate_dps", "finite and > 0 deg/s", self.cmd_max_rate_dps)
         self._duration = float(self.stride_duration_s)
-        self._limiter = CommandLimiter(float(self.cmd_min_deg), float(self.cmd_max_deg),
-                                       float(self.cmd_max_rate_dps), self._at(0.0))
+        self._limiter = self._command_limiter(self._at(0.0))
         self._out[0] = self._limiter.last_deg
 
     def _at(self, phase_pct: float) -> float:

@@ -21,8 +21,7 @@ from fmu_src.runtime import (
     STATUS_FALLBACK,
     STATUS_INPUT_MISSING,
     STATUS_PHASE_SENSORS_LOST,
-    CommandLimiter,
-    GuardedSlave,
+    CommandLimitedSlave,
     fallback_weight,
     require,
     substeps,
@@ -68,7 +67,7 @@ def _status_description() -> str:
     return "Status/fault bit field (0 = nominal): " + ", ".join(parts)
 
 
-class PipController(GuardedSlave):
+class PipController(CommandLimitedSlave):
     """Predictive ankle-angle command from the PIP online estimator."""
 
     FMU_NAME = _FMU
@@ -98,9 +97,6 @@ class PipController(GuardedSlave):
         # parameters (fixed: set before exitInitializationMode)
         self.lookahead_s = 0.02
         self.noise_scale = 1.0
-        self.cmd_min_deg = -30.0
-        self.cmd_max_deg = 30.0
-        self.cmd_max_rate_dps = 400.0
         self.sample_period_s = 0.001
         self.gate_sigma = 5.0
         self.fallback_sd_deg = 8.0
@@ -123,12 +119,7 @@ class PipController(GuardedSlave):
         self.register_variable(Real(
             "noise_scale", description="Scale of the observation noise (dimensionless), > 0",
             **par))
-        self.register_variable(Real(
-            "cmd_min_deg", description="Lower command limit (deg), < cmd_max_deg", **par))
-        self.register_variable(Real(
-            "cmd_max_deg", description="Upper command limit (deg)", **par))
-        self.register_variable(Real(
-            "cmd_max_rate_dps", description="Command slew-rate limit (deg/s), > 0", **par))
+        self._register_command_limits(par)
         self.register_variable(Real(
             "sample_period_s", description="Estimator sample period (s); the communication "
             "step must be an integer multiple of it", **par))
@@ -178,11 +169,6 @@ class PipController(GuardedSlave):
                 "noise_scale", "finite and > 0", self.noise_scale)
         require(math.isfinite(self.sample_period_s) and self.sample_period_s > 0.0, _FMU,
                 "sample_period_s", "finite and > 0 s", self.sample_period_s)
-        require(math.isfinite(self.cmd_min_deg) and math.isfinite(self.cmd_max_deg)
-                and self.cmd_min_deg < self.cmd_max_deg, _FMU, "cmd_min_deg",
-                f"finite and < cmd_max_deg={self.cmd_max_deg!r}", self.cmd_min_deg)
-        require(math.isfinite(self.cmd_max_rate_dps) and self.cmd_max_rate_dps > 0.0, _FMU,
-                "cmd_max_rate_dps", "finite and > 0 deg/s", self.cmd_max_rate_dps)
         require(math.isfinite(self.gate_sigma) and self.gate_sigma >= 0.0, _FMU,
                 "gate_sigma", "finite and >= 0 (0 = no gating)", self.gate_sigma)
         require(math.isfinite(self.fallback_sd_deg) and self.fallback_sd_deg >= 0.0, _FMU,
@@ -194,8 +180,7 @@ class PipController(GuardedSlave):
         self._phase_lost_s = -math.inf
         self._prior = self._prior_trajectory()
         start = self._prior_at(0.0)
-        self._limiter = CommandLimiter(float(self.cmd_min_deg), float(self.cmd_max_deg),
-                                       float(self.cmd_max_rate_dps), start)
+        self._limiter = self._command_limiter(start)
         self._out[0] = self._limiter.last_deg
         self._out[1] = 0.0
 

@@ -107,6 +107,38 @@ class GuardedSlave(Fmi2Slave):
         raise NotImplementedError
 
 
+class CommandLimitedSlave(GuardedSlave):
+    """Base of the controllers: the command-limit parameters and the limiter built from them.
+
+    Subclasses call :meth:`_register_command_limits` in ``__init__`` (after the base's
+    ``__init__``) and :meth:`_command_limiter` in ``_configure``.
+    """
+
+    def _register_command_limits(self, par: dict) -> None:
+        from pythonfmu import Real
+
+        self.cmd_min_deg = -30.0
+        self.cmd_max_deg = 30.0
+        self.cmd_max_rate_dps = 400.0
+        self.register_variable(Real(
+            "cmd_min_deg", description="Lower command limit (deg), < cmd_max_deg", **par))
+        self.register_variable(Real(
+            "cmd_max_deg", description="Upper command limit (deg)", **par))
+        self.register_variable(Real(
+            "cmd_max_rate_dps", description="Command slew-rate limit (deg/s), > 0", **par))
+
+    def _command_limiter(self, start_deg: float) -> CommandLimiter:
+        """Validate the limits (clear errors naming the parameter) and build the limiter."""
+        fmu = self.FMU_NAME
+        require(math.isfinite(self.cmd_min_deg) and math.isfinite(self.cmd_max_deg)
+                and self.cmd_min_deg < self.cmd_max_deg, fmu, "cmd_min_deg",
+                f"finite and < cmd_max_deg={self.cmd_max_deg!r}", self.cmd_min_deg)
+        require(math.isfinite(self.cmd_max_rate_dps) and self.cmd_max_rate_dps > 0.0, fmu,
+                "cmd_max_rate_dps", "finite and > 0 deg/s", self.cmd_max_rate_dps)
+        return CommandLimiter(float(self.cmd_min_deg), float(self.cmd_max_deg),
+                              float(self.cmd_max_rate_dps), start_deg)
+
+
 class FmuParameterError(ValueError):
     """A parameter of an FMU has an invalid value (raised at exitInitializationMode)."""
 
