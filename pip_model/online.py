@@ -18,9 +18,11 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.linalg.lapack import dpotrf, dtrtrs
+from scipy.linalg.blas import dsyrk
+from scipy.linalg.lapack import dpotrf
 from scipy.special import i0e
 
+from pip_model import kalman_kernel
 from pip_model.basis import ALPHA_RAD_PER_PCT, PHASE_PERIOD_PCT, VonMisesBasis
 from pip_model.errors import PIPValueError
 from pip_model.phase import PhaseTrackerConfig
@@ -258,21 +260,14 @@ class OnlineEstimator:
             self._prior_mean_term = (1.0 - lam) * self._prior_mean
         else:
             self._forget_mean = None
-        self._dpsi = np.empty(self._b)
-        self._ph2 = np.empty((2, 1))
-        self._arg2 = np.empty((2, self._b))
-        self._psi2t = np.empty((2, self._b))
-        self._centers = self._basis.centers_pct
+        self._psi2 = np.empty((2, self._b))
+        self._centers = np.ascontiguousarray(self._basis.centers_pct, dtype=float)
+        self._kappa = float(self._basis.kappa)
         self._basis_norm = 1.0 / (2.0 * math.pi * float(i0e(self._basis.kappa)))
-        self._dpsi_factor = -self._basis.kappa * ALPHA_RAD_PER_PCT
         self._slope_obs = np.zeros(self._n_obs)
-        diag = np.arange(self._c)
-        self._diag_idx = (
-            (diag[:, None, None] * self._b + np.arange(self._b)[None, :, None]) * self._n_w
-            + diag[:, None, None] * self._b
-            + np.arange(self._b)[None, None, :]
-        ).ravel()
-        self._all_obs = np.arange(self._n_obs)
+        self._pred_mean = np.empty((self._c, 2))
+        self._pred_sd = np.empty((self._c, 2))
+        self._all_obs = np.arange(self._n_obs, dtype=np.int64)
         # 1.5 strides, so that a heel strike (when that sensor works) always falls inside.
         self._max_phase_rejects = max(
             1, round(PHASE_REJECT_STRIDES * model.mean_cycle_duration_s_ / self._update_dt)
@@ -286,14 +281,14 @@ class OnlineEstimator:
         """Back to the prior; phase unknown until the first usable lookup."""
         self.mean = self._prior_mean.copy()
         self._pb = self._prior_cov.copy()
-        self._wacc = np.zeros((self._n_w, self._deferred_columns + self._n_obs))
+        # Deferred downdate factors W^T, one per row (see _fold).
+        self._wt = np.zeros((self._deferred_columns + self._n_obs, self._n_w))
         self._m = 0
         self.phase_pct = 0.0
         self.rate_pct_per_s = 100.0 / self.model.mean_cycle_duration_s_
         self._initialised = False
         self._k = 0
         self._n_forget = 0
-        self._blocks = None
         self._last_dist = math.inf
         self._event_above = True  # no strike until the signal has been below threshold
         self._event_count = 0
@@ -308,7 +303,7 @@ class OnlineEstimator:
         return {
             "mean": self.mean.copy(),
             "cov": self._pb.copy(),
-            "deferred": self._wacc[:, : self._m].copy(),
+            "deferred": self._wt[: self._m].T.copy(),
             "scalars": np.array(
                 [
                     self.phase_pct,
@@ -343,13 +338,13 @@ class OnlineEstimator:
             or scalars.shape != (16,)
             or deferred.ndim != 2
             or deferred.shape[0] != self._n_w
-            or deferred.shape[1] > self._wacc.shape[1]
+            or deferred.shape[1] > self._wt.shape[0]
         ):
             raise PIPValueError("set_state: arrays have the wrong shapes for this model")
         self.mean = mean.copy()
         self._pb = cov.copy()
         self._m = deferred.shape[1]
-        self._wacc[:, : self._m] = deferred
+        self._wt[: self._m] = deferred.T
         self.phase_pct, self.rate_pct_per_s = float(scalars[0]), float(scalars[1])
         self._initialised = bool(scalars[2])
         self._k = int(scalars[3])
@@ -362,7 +357,6 @@ class OnlineEstimator:
         self._phase_ok = int(scalars[10])
         self._gate_grace = int(scalars[11])
         self._phase_pred = tuple(float(v) for v in scalars[12:16])
-        self._blocks = None
 
     @property
     def cov(self) -> np.ndarray:
@@ -371,35 +365,21 @@ class OnlineEstimator:
         Internally ``P = P_base - W W^T`` with the last few updates' factors ``W`` kept apart
         (deferred downdate, see :meth:`_fold`).
         """
-        wa = self._wacc[:, : self._m]
-        return self._pb - wa @ wa.T
+        wt = self._wt[: self._m]
+        return self._pb - wt.T @ wt
 
     def _fold(self) -> None:
-        """Apply the deferred downdates to the base covariance: one syrk for several updates."""
-        if self._m:
-            wa = self._wacc[:, : self._m]
-            self._pb -= wa @ wa.T
-            self._m = 0
-            self._blocks = None
+        """Apply the deferred downdates to the base covariance: one syrk for several updates.
 
-    def _basis_pair(self, lookahead_phase_pct: float) -> np.ndarray:
-        """Basis values at the current and the lookahead phase in one pass, shape (B, 2).
-
-        Same formula as :meth:`VonMisesBasis.values`; also leaves the angles in ``_arg2`` for
-        the derivative. One set of ufunc calls for both phases: this is the hot path.
+        In place on the upper triangle (BLAS), then mirrored, so ``P_base`` stays exactly
+        symmetric and no n_w x n_w temporary is allocated.
         """
-        ph = self._ph2
-        ph[0, 0] = self.phase_pct
-        ph[1, 0] = lookahead_phase_pct
-        arg, out = self._arg2, self._psi2t
-        np.subtract(ph, self._centers, out=arg)
-        arg *= ALPHA_RAD_PER_PCT
-        np.cos(arg, out=out)
-        out -= 1.0
-        out *= self._basis.kappa
-        np.exp(out, out=out)
-        out *= self._basis_norm
-        return out.T
+        if self._m:
+            wt = self._wt[: self._m]
+            # pb.T is the F-ordered view of the (symmetric) pb: its lower triangle is pb's upper.
+            dsyrk(-1.0, wt.T, beta=1.0, c=self._pb.T, trans=0, lower=1, overwrite_c=1)
+            kalman_kernel.mirror_upper_to_lower(self._pb)
+            self._m = 0
 
     # -- phase ----------------------------------------------------------------------------
     def _advance_phase(self, angle: float, velocity: float, correct: bool) -> tuple[int, float]:
@@ -482,34 +462,36 @@ class OnlineEstimator:
     # -- filter ---------------------------------------------------------------------------
     def _forget(self) -> None:
         """Relax toward the prior: exact OU step over ``_forget_every`` samples."""
-        self.mean *= self._forget_mean
-        self.mean += self._prior_mean_term
-        self._pb *= self._forget_cov
-        self._pb += self._prior_cov_term
-        if self._m:
-            self._wacc[:, : self._m] *= self._forget_mean  # P - WW^T scales with W * lam
+        kalman_kernel.forget(
+            self.mean, self._pb, self._wt, self._m, self._forget_mean, self._forget_cov,
+            self._prior_mean_term, self._prior_cov_term,
+        )  # fmt: skip
         self._n_forget += 1
 
     def _update(self, psi: np.ndarray, obs: np.ndarray, y: np.ndarray, r: np.ndarray) -> int:
-        """Condition the weights on the observed rows ``obs``; returns status bits (in place)."""
+        """Condition the weights on the observed rows ``obs``; returns status bits (in place).
+
+        The default path is the compiled square-root downdate
+        (:func:`pip_model.kalman_kernel.condition`); ``joseph=True`` runs the Joseph form in
+        numpy on the folded covariance, an independent implementation kept as the reference.
+        """
+        slope = self._slope_obs[obs]
+        if not self.joseph:
+            if self._m + len(obs) > self._wt.shape[0]:
+                self._fold()
+            status, self._m = kalman_kernel.condition(
+                self._pb, self._wt, self._m, self.mean, psi, obs, y, r, slope, self.gate_sigma
+            )
+            return status
+        self._fold()
         b, c, n_w = self._b, self._c, self._n_w
-        if self.joseph or self._m + len(obs) > self._wacc.shape[1]:
-            self._fold()
-        # Observed channels come first, so "all observed" is a slice (no fancy-index copies).
-        sel = slice(0, self._n_obs) if len(obs) == self._n_obs else obs
-        u = (self._pb.reshape(-1, b) @ psi).reshape(n_w, c)[:, sel]  # P_base H^T, (n_w, o)
-        if self._m:
-            wa = self._wacc[:, : self._m]
-            hw = psi @ wa.reshape(c, b, self._m)  # H W for every channel, (c, m)
-            u -= wa @ hw[sel].T  # P H^T = P_base H^T - W (H W)^T
-        hph = psi @ u.reshape(c, b, -1)[sel]  # (o, o)
-        hm = self.mean.reshape(c, b)[sel] @ psi
-        innovation = y - hm
+        u = (self._pb.reshape(-1, b) @ psi).reshape(n_w, c)[:, obs]  # P H^T, (n_w, o)
+        hph = psi @ u.reshape(c, b, -1)[obs]  # (o, o)
+        innovation = y - self.mean.reshape(c, b)[obs] @ psi
         status = 0
         if self.gate_sigma > 0:
             # Innovation SD plus the effect of a phase error of PHASE_GATE_UNCERTAINTY_PCT
             # through each channel's slope: steep channels must not be gated for being steep.
-            slope = self._slope_obs[sel]
             z = np.abs(innovation) / np.sqrt(np.diagonal(hph) + r + slope * slope)
             keep = z <= self.gate_sigma
             if not keep.all():
@@ -518,35 +500,19 @@ class OnlineEstimator:
                     return status | Status.NO_UPDATE
                 u, hph = u[:, keep], hph[np.ix_(keep, keep)]
                 innovation, r = innovation[keep], r[keep]
-        s = hph + np.diag(r)  # dpotrf reads the lower triangle only
-        # LAPACK directly: numpy/scipy wrappers cost more than these 8 x 8 factorisations.
+        s = hph + np.diag(r)
         chol, info = dpotrf(s, lower=1, clean=1)  # S = L L^T
         if info != 0:
             return status | Status.NO_UPDATE
-        if self.joseph:
-            gain = np.linalg.solve(s, u.T).T  # K = P H^T S^-1, (n_w, o)
-            self.mean += gain @ innovation
-            # Joseph form P' = (I - KH) P (I - KH)^T + K R K^T = P - K U^T - U K^T + (KL)(KL)^T,
-            # each term formed so that P stays exactly symmetric.
-            x = gain @ u.T
-            kl = gain @ chol
-            self._pb -= x
-            self._pb -= x.T
-            self._pb += kl @ kl.T
-            return status
-        # Symmetric square-root downdate (equal to Joseph for the optimal gain):
-        # W = U L^-T, P' = P - W W^T, mean += W (L^-1 nu). W is only appended to the deferred
-        # buffer here; P_base -= W W^T happens for several updates at once in _fold (one
-        # exactly symmetric syrk), so an update step reads P once and writes nothing n_w x n_w.
-        o = u.shape[1]
-        rhs = np.empty((o, n_w + 1), order="F")
-        rhs[:, :n_w] = u.T
-        rhs[:, n_w] = innovation
-        sol, info = dtrtrs(chol, rhs, lower=1, overwrite_b=1)  # (o, n_w + 1)
-        wt = sol[:, :n_w]
-        self.mean += sol[:, n_w] @ wt
-        self._wacc[:, self._m : self._m + o] = wt.T
-        self._m += o
+        gain = np.linalg.solve(s, u.T).T  # K = P H^T S^-1, (n_w, o)
+        self.mean += gain @ innovation
+        # Joseph form P' = (I - KH) P (I - KH)^T + K R K^T = P - K U^T - U K^T + (KL)(KL)^T,
+        # each term formed so that P stays exactly symmetric.
+        x = gain @ u.T
+        kl = gain @ chol
+        self._pb -= x
+        self._pb -= x.T
+        self._pb += kl @ kl.T
         return status
 
     # -- the step -------------------------------------------------------------------------
@@ -602,52 +568,41 @@ class OnlineEstimator:
         self._k += 1
         if self._forget_mean is not None and self._k % self._forget_every == self._forget_offset:
             self._forget()
-            self._blocks = None
         finite = np.isfinite(x)
         all_finite = bool(finite.all())
         if not all_finite:
             status |= Status.MISSING_INPUT
-        psi2 = self._basis_pair(self.phase_pct + self.rate_pct_per_s * self.lookahead_s)
-        psi = self._psi2t[0]
-        if self.gate_sigma > 0:
-            # Slope of each observed channel's mean curve times the assumed phase uncertainty:
-            # used by both gates, so that steep channels are not gated for being steep.
-            dpsi = np.sin(self._arg2[0], out=self._dpsi)
-            dpsi *= self._dpsi_factor
-            dpsi *= psi
-            self._slope_obs = self.mean.reshape(self._c, self._b)[: self._n_obs] @ dpsi
-            self._slope_obs *= PHASE_GATE_UNCERTAINTY_PCT
+        # Basis at the current and the lookahead phase; the observed channels' slopes times
+        # the assumed phase uncertainty widen both gates, so steep channels are not gated for
+        # being steep.
+        psi2 = self._psi2
+        kalman_kernel.basis_and_slope(
+            self.phase_pct, self.phase_pct + self.rate_pct_per_s * self.lookahead_s,
+            self._centers, self._kappa, ALPHA_RAD_PER_PCT, self._basis_norm, self.mean,
+            self._n_obs if self.gate_sigma > 0 else 0, PHASE_GATE_UNCERTAINTY_PCT,
+            psi2, self._slope_obs,
+        )  # fmt: skip
+        psi = psi2[0]
         if not update:
             # Between updates: predictions only (see update_period_s); make room for the next
             # update here so that no update step also pays for the fold.
-            if self._m + self._n_obs > self._wacc.shape[1]:
+            if self._m + self._n_obs > self._wt.shape[0]:
                 self._fold()
         elif self._initialised and (all_finite or finite.any()):
-            self._blocks = None
             r = self._obs_noise
             if math.isfinite(dist) and dist > 0:
                 r = r * (1.0 + self.distance_inflation * dist * dist)
                 if dist > 0.5 * self.tracker.max_distance:
                     status |= Status.PHASE_FAR
             if all_finite:
-                status |= self._update(psi, self._all_obs, x, r)
+                status |= self._update(psi, self._all_obs, np.ascontiguousarray(x), r)
             else:
                 status |= self._update(psi, self._all_obs[finite], x[finite], r[finite])
         else:
             status |= Status.NO_UPDATE
-        means = self.mean.reshape(self._c, self._b) @ psi2  # (C, 2)
-        blocks = self._blocks
-        if blocks is None:
-            blocks = self._blocks = self._pb.ravel()[self._diag_idx].reshape(
-                self._c, self._b, self._b
-            )
-        bp = (blocks.reshape(-1, self._b) @ psi2).reshape(self._c, self._b, 2)
-        var = np.einsum("cbk,bk->ck", bp, psi2)  # (C, 2)
-        var += self._noise_var[:, None]
-        if self._m:
-            hw = psi2.T @ self._wacc[:, : self._m].reshape(self._c, self._b, self._m)  # (C,2,m)
-            var -= np.einsum("ckm,ckm->ck", hw, hw)
-        sd = np.sqrt(np.maximum(var, 0.0))
+        means, sd = self._pred_mean, self._pred_sd
+        kalman_kernel.predict(self._pb, self._wt, self._m, self.mean, psi2, self._noise_var,
+                              means, sd)  # fmt: skip
         if self.gate_sigma > 0:
             # Gate width for the phase sensors: predictive SD plus the effect of a phase error
             # of PHASE_GATE_UNCERTAINTY_PCT through the slope of their mean curves.
@@ -662,10 +617,10 @@ class OnlineEstimator:
         return StepResult(
             phase_pct=self.phase_pct,
             phase_rate_pct_per_s=self.rate_pct_per_s,
-            mean=means[:, 0],
-            sd=sd[:, 0],
-            lookahead_mean=means[:, 1],
-            lookahead_sd=sd[:, 1],
+            mean=means[:, 0].copy(),
+            sd=sd[:, 0].copy(),
+            lookahead_mean=means[:, 1].copy(),
+            lookahead_sd=sd[:, 1].copy(),
             status=int(status),
         )
 

@@ -1,0 +1,261 @@
+"""Compiled kernels of the online estimator's hot path (numba, compiled once and cached).
+
+One online step makes a few dozen small array operations; as numpy calls each costs 1-3 us of
+dispatch for well under a microsecond of arithmetic. These kernels do the same arithmetic in
+loops over the block structure of ``H`` (channel ``c`` observes ``psi . w_c``), so a step is a
+handful of calls. The covariance is kept as ``P = P_base - W W^T``: an update appends its
+factor ``W`` (one column per kept observation) and :func:`fold` applies several at once.
+
+Array conventions (all float64, C-contiguous): ``pb`` (n_w, n_w) with ``n_w = C * B``
+channel-major; ``wt`` (capacity, n_w), the deferred factors ``W^T`` with the first ``m`` rows
+in use; ``psi2`` (2, B)
+basis values at the current and the lookahead phase.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+GATED = 16
+"""Status bit: at least one observation was rejected by the innovation gate."""
+NO_UPDATE = 8
+"""Status bit: no observation was usable, the posterior is unchanged."""
+
+# Reassociation lets LLVM vectorise the dot-product loops; NaN/Inf semantics stay IEEE.
+_FAST = {"reassoc", "contract"}
+
+
+@njit(cache=True, fastmath=_FAST)
+def basis_and_slope(
+    phase_pct, lookahead_phase_pct, centers_pct, kappa, alpha_rad_per_pct, norm,
+    mean, n_slope, slope_scale, psi2, slope_out,
+):  # fmt: skip
+    """Basis values at two phases and the phase slope of the first ``n_slope`` channels.
+
+    Parameters
+    ----------
+    phase_pct, lookahead_phase_pct : float
+    centers_pct : ndarray, shape (B,)
+    kappa, alpha_rad_per_pct, norm : float
+        Von Mises concentration, phase-to-angle factor and normalisation.
+    mean : ndarray, shape (C * B,)
+        Weight mean (for the slopes).
+    n_slope : int
+        Channels (the first ones) whose slope ``slope_scale * d(psi . w_c)/dphase`` is wanted.
+    psi2 : ndarray, shape (2, B)
+        Output: values at ``phase_pct`` (row 0) and ``lookahead_phase_pct`` (row 1).
+    slope_out : ndarray, shape (>= n_slope,)
+        Output: the slopes (deg per phase %, times ``slope_scale``).
+    """
+    b = centers_pct.shape[0]
+    dpsi = np.empty(b)
+    for j in range(b):
+        a0 = alpha_rad_per_pct * (phase_pct - centers_pct[j])
+        a1 = alpha_rad_per_pct * (lookahead_phase_pct - centers_pct[j])
+        v0 = norm * math.exp(kappa * (math.cos(a0) - 1.0))
+        psi2[0, j] = v0
+        psi2[1, j] = norm * math.exp(kappa * (math.cos(a1) - 1.0))
+        dpsi[j] = -kappa * alpha_rad_per_pct * math.sin(a0) * v0
+    for c in range(n_slope):
+        s = 0.0
+        for j in range(b):
+            s += mean[c * b + j] * dpsi[j]
+        slope_out[c] = slope_scale * s
+
+
+@njit(cache=True, fastmath=_FAST)
+def condition(pb, wt, m, mean, psi, obs, y, r, slope, gate_sigma):
+    """Kalman update of ``N(mean, pb - W W^T)`` on ``y_j = psi . w_{obs[j]} + e_j``.
+
+    Innovation-gated at ``gate_sigma`` (0 = off) with the innovation SD widened by ``slope``;
+    then the symmetric square-root downdate ``W_new = P H^T L^-T`` (``S = L L^T``) is appended
+    to the deferred factors and ``mean += W_new L^-1 nu``. The caller keeps room for
+    ``len(obs)`` more factors.
+
+    Parameters
+    ----------
+    pb : ndarray, shape (n_w, n_w)
+        Base covariance, symmetric (not modified).
+    wt : ndarray, shape (capacity, n_w)
+        Deferred factors ``W^T`` (one factor per row); rows ``m .. m + kept`` are written.
+    m : int
+        Rows of ``wt`` in use.
+    mean : ndarray, shape (n_w,)
+        Updated in place.
+    psi : ndarray, shape (B,)
+    obs : ndarray of int64, shape (o,)
+        Channel of each observation.
+    y, r, slope : ndarray, shape (o,)
+        Values, noise variances (> 0) and gate widening (same units as ``y``).
+    gate_sigma : float
+
+    Returns
+    -------
+    status : int
+        :data:`GATED` / :data:`NO_UPDATE` bits.
+    m : int
+        Factors in use after the update.
+    """
+    n_w = pb.shape[0]
+    b = psi.shape[0]
+    o = obs.shape[0]
+    # U^T = H P = H P_base - (H W) W^T, (o, n_w); P_base is symmetric, so a row of H P_base is
+    # a psi-weighted sum of contiguous rows of P_base.
+    ut = np.zeros((o, n_w))
+    for j in range(o):
+        base = obs[j] * b
+        for beta in range(b):
+            p = psi[beta]
+            for i in range(n_w):
+                ut[j, i] += p * pb[base + beta, i]
+        for k in range(m):
+            hw = 0.0
+            for beta in range(b):
+                hw += psi[beta] * wt[k, base + beta]
+            for i in range(n_w):
+                ut[j, i] -= hw * wt[k, i]
+    # Innovation, gated on its predictive SD (H P H^T + R + slope^2).
+    nu = np.empty(o)
+    keep = np.empty(o, dtype=np.int64)
+    q = 0
+    status = 0
+    for j in range(o):
+        base = obs[j] * b
+        s = 0.0
+        for beta in range(b):
+            s += mean[base + beta] * psi[beta]
+        nu[j] = y[j] - s
+        if gate_sigma > 0.0:
+            hph_jj = 0.0
+            for beta in range(b):
+                hph_jj += psi[beta] * ut[j, base + beta]
+            z = abs(nu[j]) / math.sqrt(hph_jj + r[j] + slope[j] * slope[j])
+            if not z <= gate_sigma:
+                status |= GATED
+                continue
+        keep[q] = j
+        q += 1
+    if q == 0:
+        return status | NO_UPDATE, m
+    # S = H P H^T + R over the kept rows, and its Cholesky factor L (lower).
+    chol = np.zeros((q, q))
+    for a in range(q):
+        ja = keep[a]
+        base_a = obs[ja] * b
+        for c in range(a + 1):
+            jc = keep[c]
+            s = 0.0
+            for beta in range(b):
+                s += psi[beta] * ut[jc, base_a + beta]
+            if a == c:
+                s += r[ja]
+            for t in range(c):
+                s -= chol[a, t] * chol[c, t]
+            if a == c:
+                if not s > 0.0:
+                    return status | NO_UPDATE, m
+                chol[a, a] = math.sqrt(s)
+            else:
+                chol[a, c] = s / chol[c, c]
+    # e = L^-1 nu and W_new^T = L^-1 U^T (forward substitution on whole rows), then
+    # mean += W_new e.
+    for a in range(q):
+        ja = keep[a]
+        s = nu[ja]
+        row = wt[m + a]
+        for i in range(n_w):
+            row[i] = ut[ja, i]
+        for t in range(a):
+            s -= chol[a, t] * nu[keep[t]]
+            lat = chol[a, t]
+            prev = wt[m + t]
+            for i in range(n_w):
+                row[i] -= lat * prev[i]
+        inv = 1.0 / chol[a, a]
+        for i in range(n_w):
+            row[i] *= inv
+        nu[ja] = s * inv
+        e = nu[ja]
+        for i in range(n_w):
+            mean[i] += e * row[i]
+    return status, m + q
+
+
+@njit(cache=True, fastmath=_FAST)
+def predict(pb, wt, m, mean, psi2, noise_var, out_mean, out_sd):
+    """Mean and SD of every channel at both phases of ``psi2`` (SD includes the noise).
+
+    Parameters
+    ----------
+    pb, wt, m, mean
+        The weight distribution ``N(mean, pb - W W^T)`` (see :func:`condition`).
+    psi2 : ndarray, shape (2, B)
+    noise_var : ndarray, shape (C,)
+    out_mean, out_sd : ndarray, shape (C, 2)
+        Outputs.
+    """
+    b = psi2.shape[1]
+    n_ch = noise_var.shape[0]
+    for ch in range(n_ch):
+        base = ch * b
+        for k in range(2):
+            mu = 0.0
+            v = 0.0
+            for beta in range(b):
+                mu += mean[base + beta] * psi2[k, beta]
+                t = 0.0
+                for gamma in range(b):
+                    t += pb[base + beta, base + gamma] * psi2[k, gamma]
+                v += psi2[k, beta] * t
+            for mm in range(m):
+                hw = 0.0
+                for beta in range(b):
+                    hw += psi2[k, beta] * wt[mm, base + beta]
+                v -= hw * hw
+            v += noise_var[ch]
+            out_mean[ch, k] = mu
+            out_sd[ch, k] = math.sqrt(v) if v > 0.0 else 0.0
+
+
+@njit(cache=True)
+def mirror_upper_to_lower(p):
+    """Copy the strict upper triangle of a square C-ordered matrix onto the lower one.
+
+    Parameters
+    ----------
+    p : ndarray, shape (n, n)
+        Modified in place; exactly symmetric afterwards.
+    """
+    n = p.shape[0]
+    for i in range(n):
+        for j in range(i):
+            p[i, j] = p[j, i]
+
+
+@njit(cache=True, fastmath=_FAST)
+def forget(mean, pb, wt, m, lam_mean, lam_cov, prior_mean_term, prior_cov_term):
+    """Exact OU relaxation toward the prior, in place.
+
+    ``mean = lam_mean * mean + prior_mean_term``, ``P = lam_cov * P + prior_cov_term`` with
+    ``P = pb - W W^T`` (so ``W`` scales by ``lam_mean = sqrt(lam_cov)``).
+
+    Parameters
+    ----------
+    mean : ndarray, shape (n_w,)
+    pb, prior_cov_term : ndarray, shape (n_w, n_w)
+    wt : ndarray, shape (capacity, n_w)
+    m : int
+    lam_mean, lam_cov : float
+    prior_mean_term : ndarray, shape (n_w,)
+    """
+    n_w = pb.shape[0]
+    for i in range(n_w):
+        mean[i] = lam_mean * mean[i] + prior_mean_term[i]
+        for j in range(n_w):
+            pb[i, j] = lam_cov * pb[i, j] + prior_cov_term[i, j]
+    for k in range(m):
+        for i in range(n_w):
+            wt[k, i] *= lam_mean

@@ -1,0 +1,133 @@
+"""The compiled kernels against independent numpy formulas (closed-form conditioning, etc.)."""
+
+import numpy as np
+import pytest
+from scipy.special import i0e
+
+from pip_model import kalman_kernel as kk
+from pip_model.basis import ALPHA_RAD_PER_PCT, VonMisesBasis
+from pip_model.filtering import gaussian_condition, observation_matrix
+
+N_CH, N_B = 5, 7
+N_W = N_CH * N_B
+
+
+def _problem(seed):
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(N_W, 3 * N_W))
+    cov = a @ a.T / (3 * N_W) + 0.1 * np.eye(N_W)
+    mean = rng.normal(size=N_W)
+    psi = VonMisesBasis(N_B).values(rng.uniform(0, 100))
+    return rng, cov, mean, psi
+
+
+def _condition_all(cov, mean, psi, obs, y, r, gate_sigma=0.0, capacity=32, rounds=1):
+    """Run the kernel ``rounds`` times on the same observation, fold, return (mean, cov)."""
+    pb, wt, m, mu = cov.copy(), np.zeros((capacity, N_W)), 0, mean.copy()
+    status = 0
+    for _ in range(rounds):
+        st, m = kk.condition(pb, wt, m, mu, psi, obs, y, r, np.zeros(len(obs)), gate_sigma)
+        status |= st
+    p_deferred = pb - wt[:m].T @ wt[:m]
+    kk_fold(pb, wt, m)
+    return mu, pb, p_deferred, status
+
+
+def kk_fold(pb, wt, m):
+    pb -= wt[:m].T @ wt[:m]
+    kk.mirror_upper_to_lower(pb)
+
+
+@pytest.mark.parametrize("obs", [[0, 1, 2], [4], [3, 0]])
+def test_condition_equals_closed_form(obs):
+    rng, cov, mean, psi = _problem(len(obs))
+    obs = np.asarray(obs, dtype=np.int64)
+    y, r = rng.normal(size=len(obs)), rng.uniform(0.1, 1.0, size=len(obs))
+    mu, _, p_deferred, status = _condition_all(cov, mean, psi, obs, y, r)
+    h = observation_matrix(psi, obs, N_CH)
+    ref_mean, ref_cov = gaussian_condition(mean, cov, h, y, np.diag(r))
+    assert status == 0
+    assert np.allclose(mu, ref_mean, atol=1e-10)
+    assert np.allclose(p_deferred, ref_cov, atol=1e-10)
+
+
+def test_repeated_updates_use_the_deferred_factors():
+    """A second update must see the first one's downdate (P = P_base - W W^T)."""
+    rng, cov, mean, psi = _problem(7)
+    obs = np.array([0, 2], dtype=np.int64)
+    y, r = rng.normal(size=2), np.array([0.3, 0.5])
+    mu, _, p_deferred, _ = _condition_all(cov, mean, psi, obs, y, r, rounds=3)
+    h = observation_matrix(psi, obs, N_CH)
+    ref_mean, ref_cov = mean, cov
+    for _ in range(3):
+        ref_mean, ref_cov = gaussian_condition(ref_mean, ref_cov, h, y, np.diag(r))
+    assert np.allclose(mu, ref_mean, atol=1e-9)
+    assert np.allclose(p_deferred, ref_cov, atol=1e-9)
+
+
+def test_gate_drops_outliers_and_all_outliers_change_nothing():
+    rng, cov, mean, psi = _problem(3)
+    obs = np.array([0, 1], dtype=np.int64)
+    y = np.array([psi @ mean[:N_B] + 0.1, 1e6])
+    r = np.array([0.2, 0.2])
+    mu, _, p_deferred, status = _condition_all(cov, mean, psi, obs, y, r, gate_sigma=5.0)
+    assert status == kk.GATED
+    h = observation_matrix(psi, obs[:1], N_CH)
+    ref_mean, ref_cov = gaussian_condition(mean, cov, h, y[:1], np.diag(r[:1]))
+    assert np.allclose(mu, ref_mean, atol=1e-10)
+    assert np.allclose(p_deferred, ref_cov, atol=1e-10)
+    mu, pb, _, status = _condition_all(cov, mean, psi, obs, np.array([1e6, -1e6]), r, 5.0)
+    assert status == kk.GATED | kk.NO_UPDATE
+    assert np.array_equal(mu, mean) and np.array_equal(pb, cov)
+
+
+def test_fold_is_exactly_symmetric():
+    rng, cov, mean, psi = _problem(11)
+    obs = np.arange(N_CH, dtype=np.int64)
+    _, pb, _, _ = _condition_all(cov, mean, psi, obs, rng.normal(size=N_CH), np.ones(N_CH))
+    assert np.array_equal(pb, pb.T)
+
+
+def test_predict_matches_dense_formula():
+    rng, cov, mean, psi = _problem(5)
+    basis = VonMisesBasis(N_B)
+    psi2 = basis.values(np.array([12.0, 57.0]))
+    wt = 0.05 * rng.normal(size=(4, N_W))
+    noise = rng.uniform(0.1, 1.0, size=N_CH)
+    out_mean, out_sd = np.empty((N_CH, 2)), np.empty((N_CH, 2))
+    kk.predict(cov, wt, 3, mean, np.ascontiguousarray(psi2), noise, out_mean, out_sd)
+    p = cov - wt[:3].T @ wt[:3]
+    for k in range(2):
+        h = observation_matrix(psi2[k], np.arange(N_CH), N_CH)
+        assert np.allclose(out_mean[:, k], h @ mean)
+        assert np.allclose(out_sd[:, k], np.sqrt(np.diag(h @ p @ h.T) + noise))
+
+
+def test_basis_and_slope_match_the_basis():
+    basis = VonMisesBasis(N_B)
+    rng = np.random.default_rng(2)
+    mean = rng.normal(size=N_W)
+    psi2, slope = np.empty((2, N_B)), np.empty(N_CH)
+    kk.basis_and_slope(
+        33.0, 99.5, np.ascontiguousarray(basis.centers_pct), float(basis.kappa),
+        ALPHA_RAD_PER_PCT, _norm(basis), mean, N_CH, 3.0, psi2, slope,
+    )  # fmt: skip
+    assert np.allclose(psi2, basis.values(np.array([33.0, 99.5])))
+    assert np.allclose(slope, 3.0 * mean.reshape(N_CH, N_B) @ basis.derivative(33.0))
+
+
+def _norm(basis):
+    return 1.0 / (2.0 * np.pi * float(i0e(basis.kappa)))
+
+
+def test_forget_is_the_ou_step_of_the_full_covariance():
+    rng, cov, mean, _ = _problem(9)
+    prior_mean, prior_cov = rng.normal(size=N_W), np.eye(N_W)
+    wt = 0.1 * rng.normal(size=(6, N_W))
+    p_before = cov - wt[:4].T @ wt[:4]
+    lam = 0.8
+    mu, pb = mean.copy(), cov.copy()
+    kk.forget(mu, pb, wt, 4, lam, lam * lam, (1 - lam) * prior_mean, (1 - lam**2) * prior_cov)
+    assert np.allclose(mu, lam * mean + (1 - lam) * prior_mean)
+    p_after = pb - wt[:4].T @ wt[:4]
+    assert np.allclose(p_after, lam**2 * p_before + (1 - lam**2) * prior_cov)
