@@ -99,7 +99,7 @@ class PipController(CommandLimitedSlave):
         self.noise_scale = 1.0
         self.sample_period_s = 0.001
         self.gate_sigma = 5.0
-        self.fallback_sd_deg = 8.0
+        self.fallback_sd_deg = 10.0
         self._phase_lost_s = -math.inf  # time of the last phase-sensor loss (s)
 
         self._in = np.full(len(self._obs_names), np.nan)

@@ -8,6 +8,11 @@ channel re-anchors phase and cadence; (2) the weight posterior relaxes toward th
 channels condition the weights (block-structured: no dense ``H``, no inverse; a symmetric
 square-root downdate, deferred and folded every few updates, or the Joseph form on request);
 (4) every channel is predicted at the current phase and at the lookahead phase with its SD.
+
+Steps (1) and the bookkeeping are Python; the arithmetic of (2)-(4) runs in the compiled
+kernels of :mod:`pip_model.kalman_kernel`, and the fold in one in-place BLAS ``syrk``. When
+updates are sparser than samples, each update's downdate is folded on the next sample, so the
+worst step costs one update or one fold, never both.
 """
 
 from __future__ import annotations
@@ -46,9 +51,14 @@ HEEL_STRIKE_MAX_INNOVATION_PCT = 30.0
 """A heel strike this far (phase %) from the running phase is ignored while the phase sensors
 are trusted."""
 
-HEEL_STRIKE_DEBOUNCE_S = 0.02
-"""The event channel must stay above its threshold this long (and at least two samples) to
-count as a heel strike: a single spiking sample is not one. The anchor allows for the delay."""
+HEEL_STRIKE_DEBOUNCE_S = 0.03
+"""The event channel must stay above its threshold this long (and at least three samples) to
+count as a heel strike: one or two spiking samples are not one (two consecutive spikes happen
+every few seconds at a 4 % spike rate and 100 Hz). The anchor allows for the delay."""
+
+STRIDE_PLAUSIBLE_FRACTION = 0.3
+"""A stride between two heel strikes updates the cadence only within this fraction of the
+current stride time: a missed or a false strike must not corrupt the phase rate."""
 
 HEEL_STRIKE_CONFIRM_PCT = 8.0
 """A heel strike within this phase distance of the running phase confirms it (see gating)."""
@@ -154,7 +164,7 @@ class OnlineEstimator:
         (tested), and both stay positive definite over a million steps (soak test).
     """
 
-    _MIN_DEBOUNCE = 2
+    _MIN_DEBOUNCE = 3
     """Samples the event channel must stay high, at any rate (see HEEL_STRIKE_DEBOUNCE_S)."""
 
     def __init__(
@@ -455,7 +465,10 @@ class OnlineEstimator:
             if self._last_strike_k >= 0:
                 stride_s = (self._k - self._last_strike_k) * self.sample_period_s
                 rate = 100.0 / stride_s
-                if self._rate_lo <= rate <= self._rate_hi:
+                plausible = abs(rate - self.rate_pct_per_s) <= (
+                    STRIDE_PLAUSIBLE_FRACTION * self.rate_pct_per_s
+                )
+                if plausible and self._rate_lo <= rate <= self._rate_hi:
                     self.rate_pct_per_s += self.tracker.cadence_gain * (rate - self.rate_pct_per_s)
         self._last_strike_k = self._k
 
@@ -584,9 +597,10 @@ class OnlineEstimator:
         )  # fmt: skip
         psi = psi2[0]
         if not update:
-            # Between updates: predictions only (see update_period_s); make room for the next
-            # update here so that no update step also pays for the fold.
-            if self._m + self._n_obs > self._wt.shape[0]:
+            # Between updates: predictions only (see update_period_s). The first step after an
+            # update folds its downdate, so that no update step pays for a fold and no step
+            # pays for several updates' folds (it bounds the worst step, not the mean).
+            if self._m:
                 self._fold()
         elif self._initialised and (all_finite or finite.any()):
             r = self._obs_noise

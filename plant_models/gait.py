@@ -372,10 +372,14 @@ class _Walker:
         self.seed = int(seed)
         self.key = [self.seed, subject.signature_seed, subject.subject_id]
         self.f = np.asarray(subject.factors)
-        rng = np.random.default_rng([*self.key, 1])
+        # The residual curve shapes and insole gains belong to the person, not the recording:
+        # drawn from the subject's seeds only, so one person walks alike at every speed and in
+        # every recording. Stride-to-stride variation and sensor noise are per recording.
+        rng = np.random.default_rng([subject.signature_seed, subject.subject_id, 1])
         n_coef = 2 * _N_RESID + 1
-        self.resid = rng.standard_normal((len(_VARS), n_coef)) / np.sqrt(_N_RESID + 1)
-        self.insole_resid = np.exp(0.12 * rng.standard_normal(4))
+        scale = subject.residual_scale
+        self.resid = scale * rng.standard_normal((len(_VARS), n_coef)) / np.sqrt(_N_RESID + 1)
+        self.insole_resid = np.exp(0.12 * scale * rng.standard_normal(4))
         self.phi0 = float(np.random.default_rng([*self.key, 5]).random())
         self.size_scale = (subject.body_mass_kg / 72.0) / (subject.leg_length_m / 0.9) ** 2
         self.cad_scale = float(np.exp(0.085 * (-0.5 * self.f[_F["stride_length"]]

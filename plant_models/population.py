@@ -66,6 +66,9 @@ class Subject:
         Gait-signature factor values (standard-normal units), in :data:`FACTOR_NAMES` order.
     signature_seed : int
         Seed of the person's independent per-channel residual shapes.
+    residual_scale : float
+        Scale of those residual shapes (and of the insole gain deviations): 1 for a person of
+        the population, 0 for the population average, which has no individual signature.
     """
 
     subject_id: int
@@ -73,6 +76,7 @@ class Subject:
     leg_length_m: float
     factors: tuple[float, ...]
     signature_seed: int
+    residual_scale: float = 1.0
 
     def __post_init__(self) -> None:
         if int(self.subject_id) != self.subject_id or self.subject_id < 0:
@@ -97,7 +101,12 @@ class Subject:
         object.__setattr__(self, "body_mass_kg", float(self.body_mass_kg))
         object.__setattr__(self, "leg_length_m", float(self.leg_length_m))
         object.__setattr__(self, "factors", f)
+        if not (np.isfinite(self.residual_scale) and 0.0 <= float(self.residual_scale) <= 3.0):
+            raise PlantValueError(
+                f"residual_scale: expected 0..3, got {self.residual_scale!r}"
+            )
         object.__setattr__(self, "signature_seed", int(self.signature_seed))
+        object.__setattr__(self, "residual_scale", float(self.residual_scale))
 
     def factor(self, name: str) -> float:
         """Value of one named factor."""
@@ -113,8 +122,10 @@ class Subject:
 
     @classmethod
     def mean_subject(cls, subject_id: int = 0) -> Subject:
-        """The population-average person (all factors zero)."""
-        return cls(subject_id, MASS_MEAN_KG, LEG_LENGTH_MEAN_M, (0.0,) * len(FACTOR_NAMES), 0)
+        """The population-average person (all factors and residual shapes zero)."""
+        return cls(
+            subject_id, MASS_MEAN_KG, LEG_LENGTH_MEAN_M, (0.0,) * len(FACTOR_NAMES), 0, 0.0
+        )
 
 
 def _draw_one(rng: np.random.Generator, subject_id: int) -> Subject:

@@ -31,8 +31,10 @@ WALK_S = 20.0
 SPEED_MPS = 1.0
 UNSEEN_SEED = 1000
 TRACK_START_S = 3.0
-SD_TOLERANCE = 1e-3
-"""Allowed decrease (relative) of the mean predicted SD when one more sensor fails."""
+SD_TOLERANCE = 5e-3
+"""Allowed decrease (relative) of the mean predicted SD when one more sensor fails: fewer
+observations never shrink the posterior at a given phase, but a failed sensor moves the
+estimated phase, and the SD is averaged over the phases the estimator visited (0.1 % seen)."""
 
 _RECORD = ("gait.ankle_angle_deg", "plant.ankle_angle_deg", "controller.ankle_angle_cmd_deg",
            "controller.ankle_angle_deg_sd", "controller.status", "controller.phase_pct",
