@@ -145,8 +145,8 @@ def _generate_data(out: Path, n_subjects: int, speeds: Sequence[float], duration
 
 def run_demo(out_dir: Path | str, duration_s: float = 60.0, seed: int = 0,
              progress: bool = True, *, walk_duration_s: float = 60.0,
-             speeds: Sequence[float] = SPEEDS_MPS, n_subjects: int = 5,
-             n_train_subjects: int = 3, ramp_mps: tuple[float, float] = (0.6, 1.3),
+             speeds: Sequence[float] = SPEEDS_MPS, n_subjects: int = 22,
+             n_train_subjects: int = 20, ramp_mps: tuple[float, float] = (0.6, 1.3),
              can_latency_s: float = 0.001, config_path: Path | str | None = None,
              plots: bool = True) -> dict[str, Any]:
     """Run the whole demo; returns the summary (also written to ``DIR/summary.json``).
@@ -163,6 +163,11 @@ def run_demo(out_dir: Path | str, duration_s: float = 60.0, seed: int = 0,
         Print stage headers, tqdm bars and the final table.
     walk_duration_s : float
         Length of the co-simulated ramp walk (s).
+    n_subjects, n_train_subjects : int
+        Subjects generated, and how many of them (the first) train the PIP. Between-subject
+        covariance is what the PIP conditions on, so it needs many people: on unseen walkers
+        the ankle error falls from 8.1 to 7.3 deg RMSE between 3 and 60 training subjects
+        (``benchmarks/measure_ankle_floor.py``).
     """
     from pip_model.config import PIPConfig
     from pip_model.primitive import PeriodicInteractionPrimitive

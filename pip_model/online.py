@@ -303,6 +303,11 @@ class OnlineEstimator:
         self._event_above = True  # no strike until the signal has been below threshold
         self._event_count = 0
         self._last_strike_k = -1
+        # Acquisition: until the cadence has been measured, heel strikes anchor the phase fully;
+        # the first measured stride sets the cadence fully (the prior's mean cadence can be
+        # 30 % off at the ends of the speed range); later ones are blended in with the gains.
+        self._anchored = False
+        self._cadence_known = False
         self._phase_pred = (0.0, math.inf, 0.0, math.inf)
         self._phase_rejects = 0
         self._phase_ok = 0
@@ -325,6 +330,8 @@ class OnlineEstimator:
                     float(self._event_above),
                     float(self._event_count),
                     float(self._last_strike_k),
+                    float(self._anchored),
+                    float(self._cadence_known),
                     float(self._phase_rejects),
                     float(self._phase_ok),
                     float(self._gate_grace),
@@ -345,7 +352,7 @@ class OnlineEstimator:
         if (
             mean.shape != (self._n_w,)
             or cov.shape != (self._n_w, self._n_w)
-            or scalars.shape != (16,)
+            or scalars.shape != (18,)
             or deferred.ndim != 2
             or deferred.shape[0] != self._n_w
             or deferred.shape[1] > self._wt.shape[0]
@@ -363,10 +370,12 @@ class OnlineEstimator:
         self._event_above = bool(scalars[6])
         self._event_count = int(scalars[7])
         self._last_strike_k = int(scalars[8])
-        self._phase_rejects = int(scalars[9])
-        self._phase_ok = int(scalars[10])
-        self._gate_grace = int(scalars[11])
-        self._phase_pred = tuple(float(v) for v in scalars[12:16])
+        self._anchored = bool(scalars[9])
+        self._cadence_known = bool(scalars[10])
+        self._phase_rejects = int(scalars[11])
+        self._phase_ok = int(scalars[12])
+        self._gate_grace = int(scalars[13])
+        self._phase_pred = tuple(float(v) for v in scalars[14:18])
 
     @property
     def cov(self) -> np.ndarray:
@@ -461,15 +470,20 @@ class OnlineEstimator:
                 # An independent sensor agrees with the running phase: the phase sensors that
                 # disagree with it stay rejected for another stride.
                 self._phase_rejects = 1
-            self.phase_pct = (self.phase_pct + self.tracker.heel_strike_gain * innovation) % 100.0
+            acquired = self._anchored and self._cadence_known
+            gain = self.tracker.heel_strike_gain if acquired else 1.0
+            self.phase_pct = (self.phase_pct + gain * innovation) % 100.0
+            self._anchored = True
             if self._last_strike_k >= 0:
                 stride_s = (self._k - self._last_strike_k) * self.sample_period_s
                 rate = 100.0 / stride_s
-                plausible = abs(rate - self.rate_pct_per_s) <= (
+                plausible = not self._cadence_known or abs(rate - self.rate_pct_per_s) <= (
                     STRIDE_PLAUSIBLE_FRACTION * self.rate_pct_per_s
                 )
                 if plausible and self._rate_lo <= rate <= self._rate_hi:
-                    self.rate_pct_per_s += self.tracker.cadence_gain * (rate - self.rate_pct_per_s)
+                    gain = self.tracker.cadence_gain if self._cadence_known else 1.0
+                    self.rate_pct_per_s += gain * (rate - self.rate_pct_per_s)
+                    self._cadence_known = True
         self._last_strike_k = self._k
 
     # -- filter ---------------------------------------------------------------------------
@@ -568,6 +582,7 @@ class OnlineEstimator:
                     # stride while it settles.
                     self._phase_rejects, self._phase_ok = 0, 0
                     self._initialised = False
+                    self._anchored = False
                     self._gate_grace = self._max_phase_rejects
             if self._phase_rejects:
                 angle = velocity = math.nan

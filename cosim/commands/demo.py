@@ -11,8 +11,9 @@ HELP = "generate data, train PIP, build FMUs, co-simulate PIP vs baseline; repor
 DESCRIPTION = """\
 The main job, end to end (a few minutes on 2 cores):
 
-  1. data: 5 synthetic subjects x 0.5 0.7 0.9 1.1 1.3 m/s (--train-duration-s each) -> DIR/data
-  2. train: PIP (configs/pip.toml) on 3 of the subjects -> DIR/model.npz
+  1. data: --subjects synthetic subjects x 0.5 0.7 0.9 1.1 1.3 m/s (--train-duration-s
+     each) -> DIR/data
+  2. train: PIP (configs/pip.toml) on --train-subjects of them -> DIR/model.npz
   3. build: the four FMUs -> DIR/fmus
   4. co-simulate an unseen subject walking --walk-duration-s with the speed ramping
      0.6 -> 1.3 m/s, with the PIP and with the baseline controller, 1 ms CAN latency
@@ -36,6 +37,11 @@ def add_parser(parser: argparse.ArgumentParser) -> None:
                         help="population seed; the unseen walker is subject_seed 1000+SEED (0)")
     parser.add_argument("--train-duration-s", "--duration-s", dest="train_duration_s",
                         type=float, default=60.0, help="seconds per training recording (60)")
+    parser.add_argument("--subjects", type=int, default=22,
+                        help="synthetic subjects generated (22)")
+    parser.add_argument("--train-subjects", type=int, default=20,
+                        help="of those, subjects the PIP is trained on; the rest are held out "
+                        "(20). The co-simulated walker is unseen either way")
     parser.add_argument("--walk-duration-s", type=float, default=60.0,
                         help="seconds of the co-simulated ramp walk (60)")
     parser.add_argument("--quiet", action="store_true",
@@ -47,7 +53,8 @@ def run(args: argparse.Namespace) -> int:
     from cosim.demo import run_demo
 
     summary = run_demo(args.out, duration_s=args.train_duration_s, seed=args.seed,
-                       progress=not args.quiet, walk_duration_s=args.walk_duration_s)
+                       progress=not args.quiet, walk_duration_s=args.walk_duration_s,
+                       n_subjects=args.subjects, n_train_subjects=args.train_subjects)
     if args.quiet:
         brief = {k: {"tracking_rmse_deg": v["tracking"]["rmse"],
                      "real_time_factor": v["real_time_factor"],

@@ -14,7 +14,7 @@ def test_demo_quick(tmp_path):
 
     out = tmp_path / "demo"
     summary = run_demo(out, duration_s=20.0, seed=0, progress=False, walk_duration_s=5.0,
-                       speeds=(0.7, 1.1), plots=True)
+                       speeds=(0.7, 1.1), plots=True, n_subjects=4, n_train_subjects=3)
     assert (out / "report.md").is_file()
     assert (out / "model.npz").is_file()
     data = json.loads((out / "summary.json").read_text())

@@ -71,3 +71,20 @@ def test_pressure_spikes_make_no_heel_strikes(walker_model, spiky_walk, monkeypa
     assert undefended > 3.0 * defended, (defended, undefended)
     clean_rmse = _phase_rmse(walker_model, clean, clean)
     assert defended < 1.5 * clean_rmse, (defended, clean_rmse)
+
+
+def test_acquisition_sets_cadence_and_phase_within_two_strides(walker_model):
+    """Started on a slow walker (the prior's mean cadence is 50 % fast), the first measured
+    stride sets the cadence and, until then, heel strikes anchor the phase fully: the second
+    stride is already tracked (blending both in at the steady-state gains: 14 % RMSE)."""
+    rec = simulate_walk(draw_subject(77), SpeedProfile.constant(0.5), 12.0, 100.0, seed=2)
+    est = walker_model.start_estimator(sample_period_s=0.01)
+    steps = [est.step(row) for row in rec.select(walker_model.observed_names)]
+    hs = np.flatnonzero(rec.gait_event)
+    true_rate = 100.0 / (np.diff(hs[:4]).mean() * 0.01)
+    prior_rate = 100.0 / walker_model.mean_cycle_duration_s_
+    assert prior_rate > 1.3 * true_rate  # a real acquisition problem
+    second = slice(hs[1], hs[2])
+    err = phase_difference(np.array([s.phase_pct for s in steps[second]]), rec.phase_pct[second])
+    assert np.sqrt(np.mean(err**2)) < 8.0
+    assert abs(steps[hs[2]].phase_rate_pct_per_s - true_rate) < 0.04 * true_rate
