@@ -462,15 +462,17 @@ class OnlineEstimator:
                 self.rate_pct_per_s * (self._event_debounce - 1) * self.sample_period_s
             )
             innovation = (event_now - self.phase_pct + 50.0) % 100.0 - 50.0
-            if abs(innovation) > HEEL_STRIKE_MAX_INNOVATION_PCT and not self._phase_rejects:
+            acquired = self._anchored and self._cadence_known
+            far = abs(innovation) > HEEL_STRIKE_MAX_INNOVATION_PCT
+            if far and acquired and not self._phase_rejects:
                 # Far from where the (trusted) phase sensors put the cycle: an implausible
-                # strike, e.g. a pressure spike. Accepted only while the phase sensors are out.
+                # strike, e.g. a pressure spike. Accepted only while the phase sensors are out,
+                # or while the cadence is still unknown (then the running phase is no reference).
                 return
             if self._phase_rejects and abs(innovation) < HEEL_STRIKE_CONFIRM_PCT:
                 # An independent sensor agrees with the running phase: the phase sensors that
                 # disagree with it stay rejected for another stride.
                 self._phase_rejects = 1
-            acquired = self._anchored and self._cadence_known
             gain = self.tracker.heel_strike_gain if acquired else 1.0
             self.phase_pct = (self.phase_pct + gain * innovation) % 100.0
             self._anchored = True
