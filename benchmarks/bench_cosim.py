@@ -137,6 +137,20 @@ def naive_master(system: SystemConfig) -> float:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+def _controller_p99(runs: list[dict]) -> dict | None:
+    """p99 of the ``controller`` component's doStep in each run, and as a fraction of the step."""
+    if not all("controller" in m["components"] for m in runs):
+        return None
+    p99 = [m["components"]["controller"]["do_step"]["p99_us"] for m in runs]
+    step_us = runs[0]["step_size_s"] * 1e6
+    return {
+        "p99_us_per_run": p99,
+        "median_p99_us": float(np.median(p99)),
+        "median_fraction_of_step": float(np.median(p99)) / step_us,
+        "target_fraction_max": 0.1,
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--system", type=Path, default=ROOT / "systems" / "prosthesis.toml")
@@ -180,6 +194,7 @@ def main(argv: list[str] | None = None) -> int:
             "median": float(np.median([m["master_overhead"] for m in runs])),
             "target_max": 1.25,
         },
+        "controller_do_step_p99": _controller_p99(runs),
         "wall_per_step_us": best["wall_time_s"] / best["n_steps"] * 1e6,
         "fmu_calls_per_step_us": best["fmu_call_time_s"] / best["n_steps"] * 1e6,
         "components": {n: c["do_step"] for n, c in best["components"].items()},

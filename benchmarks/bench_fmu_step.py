@@ -118,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--model", required=True, type=Path)
     parser.add_argument("--out", type=Path, default=Path("out/bench"))
-    parser.add_argument("--steps", type=int, default=5000)
+    parser.add_argument("--steps", type=int, default=30000,
+                        help="doSteps per FMU (30000: p99 from 270 tail samples)")
     args = parser.parse_args(argv)
     from fmu_src.build_all import build_all_fmus
 

@@ -185,7 +185,7 @@ def condition(pb, wt, m, mean, psi, obs, y, r, slope, gate_sigma):
 
 
 @njit(cache=True, fastmath=_FAST)
-def predict(pb, wt, m, mean, psi2, noise_var, out_mean, out_sd):
+def predict(pb, wt, m, mean, psi2, noise_var, out):
     """Mean and SD of every channel at both phases of ``psi2`` (SD includes the noise).
 
     Parameters
@@ -194,8 +194,8 @@ def predict(pb, wt, m, mean, psi2, noise_var, out_mean, out_sd):
         The weight distribution ``N(mean, pb - W W^T)`` (see :func:`condition`).
     psi2 : ndarray, shape (2, B)
     noise_var : ndarray, shape (C,)
-    out_mean, out_sd : ndarray, shape (C, 2)
-        Outputs.
+    out : ndarray, shape (4, C)
+        Output rows: mean and SD at ``psi2[0]``, mean and SD at ``psi2[1]``.
     """
     b = psi2.shape[1]
     n_ch = noise_var.shape[0]
@@ -216,8 +216,8 @@ def predict(pb, wt, m, mean, psi2, noise_var, out_mean, out_sd):
                     hw += psi2[k, beta] * wt[mm, base + beta]
                 v -= hw * hw
             v += noise_var[ch]
-            out_mean[ch, k] = mu
-            out_sd[ch, k] = math.sqrt(v) if v > 0.0 else 0.0
+            out[2 * k, ch] = mu
+            out[2 * k + 1, ch] = math.sqrt(v) if v > 0.0 else 0.0
 
 
 @njit(cache=True)
@@ -259,3 +259,24 @@ def forget(mean, pb, wt, m, lam_mean, lam_cov, prior_mean_term, prior_cov_term):
     for k in range(m):
         for i in range(n_w):
             wt[k, i] *= lam_mean
+
+
+def warm_up() -> None:
+    """Call every kernel once on tiny arrays of the production types.
+
+    The first call of a kernel in a process loads its machine code (or compiles it, once per
+    machine): tens of milliseconds that must not land in a real-time step. The estimator calls
+    this at construction, which for the FMU is initialisation, not the first doStep.
+    """
+    n_b, n_w = 2, 4
+    pb = np.eye(n_w)
+    wt = np.zeros((4, n_w))
+    mean = np.zeros(n_w)
+    psi2 = np.empty((2, n_b))
+    slope = np.zeros(1)
+    basis_and_slope(0.0, 1.0, np.array([0.0, 50.0]), 1.0, 0.1, 1.0, mean, 1, 1.0, psi2, slope)
+    obs = np.zeros(1, dtype=np.int64)
+    _, m = condition(pb, wt, 0, mean, psi2[0], obs, np.zeros(1), np.ones(1), slope, 5.0)
+    predict(pb, wt, m, mean, psi2, np.ones(2), np.empty((4, 2)))
+    mirror_upper_to_lower(pb)
+    forget(mean, pb, wt, m, 1.0, 1.0, mean, pb)

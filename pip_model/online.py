@@ -19,8 +19,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from scipy.linalg.blas import dsyrk
@@ -63,6 +62,10 @@ current stride time: a missed or a false strike must not corrupt the phase rate.
 HEEL_STRIKE_CONFIRM_PCT = 8.0
 """A heel strike within this phase distance of the running phase confirms it (see gating)."""
 
+FOLD_BATCH_FACTORS = 16
+"""When updates are sparser than samples, the deferred factors are folded on the sample after
+the update that brings them to at least this many (two updates of 8 observed channels)."""
+
 DEFERRED_COLUMNS = 48
 """Columns of the deferred low-rank downdate buffer (6 updates of 8 observed channels)."""
 
@@ -83,9 +86,8 @@ class Status(enum.IntFlag):
     """At least one observation was rejected by innovation gating."""
 
 
-@dataclass(frozen=True)
-class StepResult:
-    """One estimator step.
+class StepResult(NamedTuple):
+    """One estimator step (immutable; a named tuple because it is made on every sample).
 
     Attributes
     ----------
@@ -189,6 +191,7 @@ class OnlineEstimator:
             if not (np.isfinite(value) and ok):
                 raise PIPValueError(f"{name}: expected a finite value in range, got {value!r}")
         limit_blas_threads()
+        kalman_kernel.warm_up()
         self.joseph = bool(joseph)
         cfg = model.config
         fcfg = cfg.filter
@@ -203,7 +206,7 @@ class OnlineEstimator:
         self.distance_inflation = (
             fcfg.distance_inflation if distance_inflation is None else distance_inflation
         )
-        self.gate_sigma = fcfg.gate_sigma if gate_sigma is None else gate_sigma
+        self.gate_sigma = float(fcfg.gate_sigma if gate_sigma is None else gate_sigma)
         self._basis = model.basis_
         self._b = cfg.n_basis
         self._c = model.n_channels
@@ -275,8 +278,6 @@ class OnlineEstimator:
         self._kappa = float(self._basis.kappa)
         self._basis_norm = 1.0 / (2.0 * math.pi * float(i0e(self._basis.kappa)))
         self._slope_obs = np.zeros(self._n_obs)
-        self._pred_mean = np.empty((self._c, 2))
-        self._pred_sd = np.empty((self._c, 2))
         self._all_obs = np.arange(self._n_obs, dtype=np.int64)
         # 1.5 strides, so that a heel strike (when that sensor works) always falls inside.
         self._max_phase_rejects = max(
@@ -598,8 +599,11 @@ class OnlineEstimator:
         self._k += 1
         if self._forget_mean is not None and self._k % self._forget_every == self._forget_offset:
             self._forget()
-        finite = np.isfinite(x)
-        all_finite = bool(finite.all())
+        # One reduction decides the common case; the mask only when something is missing.
+        all_finite = math.isfinite(float(x.sum()))
+        if not all_finite:
+            finite = np.isfinite(x)
+            all_finite = bool(finite.all())  # else only the sum overflowed
         if not all_finite:
             status |= Status.MISSING_INPUT
         # Basis at the current and the lookahead phase; the observed channels' slopes times
@@ -614,10 +618,11 @@ class OnlineEstimator:
         )  # fmt: skip
         psi = psi2[0]
         if not update:
-            # Between updates: predictions only (see update_period_s). The first step after an
-            # update folds its downdate, so that no update step pays for a fold and no step
-            # pays for several updates' folds (it bounds the worst step, not the mean).
-            if self._m:
+            # Between updates: predictions only (see update_period_s). The step after every
+            # second update folds their downdates, so that no update step pays for a fold
+            # (a fold costs about the same for 8 or 16 factors, so batching two halves the
+            # number of costly steps).
+            if self._m >= FOLD_BATCH_FACTORS or self._m + self._n_obs > self._wt.shape[0]:
                 self._fold()
         elif self._initialised and (all_finite or finite.any()):
             r = self._obs_noise
@@ -631,27 +636,28 @@ class OnlineEstimator:
                 status |= self._update(psi, self._all_obs[finite], x[finite], r[finite])
         else:
             status |= Status.NO_UPDATE
-        means, sd = self._pred_mean, self._pred_sd
-        kalman_kernel.predict(self._pb, self._wt, self._m, self.mean, psi2, self._noise_var,
-                              means, sd)  # fmt: skip
+        # Rows: mean and SD now, mean and SD at the lookahead; a new array each step, so a
+        # result stays valid after later steps.
+        out = np.empty((4, self._c))
+        kalman_kernel.predict(self._pb, self._wt, self._m, self.mean, psi2, self._noise_var, out)
         if self.gate_sigma > 0:
             # Gate width for the phase sensors: predictive SD plus the effect of a phase error
             # of PHASE_GATE_UNCERTAINTY_PCT through the slope of their mean curves.
             slope_a = float(self._slope_obs[self._ia])
             slope_v = float(self._slope_obs[self._iv])
             self._phase_pred = (
-                float(means[self._ia, 0]),
-                math.hypot(float(sd[self._ia, 0]), slope_a),
-                float(means[self._iv, 0]),
-                math.hypot(float(sd[self._iv, 0]), slope_v),
+                float(out[0, self._ia]),
+                math.hypot(float(out[1, self._ia]), slope_a),
+                float(out[0, self._iv]),
+                math.hypot(float(out[1, self._iv]), slope_v),
             )
         return StepResult(
             phase_pct=self.phase_pct,
             phase_rate_pct_per_s=self.rate_pct_per_s,
-            mean=means[:, 0].copy(),
-            sd=sd[:, 0].copy(),
-            lookahead_mean=means[:, 1].copy(),
-            lookahead_sd=sd[:, 1].copy(),
+            mean=out[0],
+            sd=out[1],
+            lookahead_mean=out[2],
+            lookahead_sd=out[3],
             status=int(status),
         )
 

@@ -94,8 +94,9 @@ def test_predict_matches_dense_formula():
     psi2 = basis.values(np.array([12.0, 57.0]))
     wt = 0.05 * rng.normal(size=(4, N_W))
     noise = rng.uniform(0.1, 1.0, size=N_CH)
-    out_mean, out_sd = np.empty((N_CH, 2)), np.empty((N_CH, 2))
-    kk.predict(cov, wt, 3, mean, np.ascontiguousarray(psi2), noise, out_mean, out_sd)
+    out = np.empty((4, N_CH))
+    kk.predict(cov, wt, 3, mean, np.ascontiguousarray(psi2), noise, out)
+    out_mean, out_sd = out[0::2].T, out[1::2].T
     p = cov - wt[:3].T @ wt[:3]
     for k in range(2):
         h = observation_matrix(psi2[k], np.arange(N_CH), N_CH)
