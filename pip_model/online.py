@@ -247,9 +247,18 @@ class OnlineEstimator:
         alpha = self.tracker.phase_gain
         if phase_time_constant_s is not None:
             alpha = 1.0 - math.exp(-self.sample_period_s / phase_time_constant_s)
-        self._alpha = alpha
         self._spread_scale = self.tracker.spread_scale_pct
-        self._beta = self.tracker.rate_gain * alpha * alpha / (2.0 - alpha) if alpha < 1 else 0.0
+        # Two gain pairs: the lookup's own, and a smaller one while heel strikes anchor the
+        # phase (phase_gain = 1, the paper's raw lookup, stays raw).
+        anchored_gain = self.tracker.anchored_phase_gain
+        alpha_anchored = alpha if alpha >= 1 or anchored_gain is None else min(alpha, anchored_gain)
+        self._gains = tuple(
+            (a, self.tracker.rate_gain * a * a / (2.0 - a) if a < 1 else 0.0)
+            for a in (alpha, alpha_anchored)
+        )
+        self._anchor_window_k = round(
+            PHASE_REJECT_STRIDES * model.mean_cycle_duration_s_ / self.sample_period_s
+        )
         # Kalman updates at the training data's sample period by default: the noise model was
         # learned per training sample, and repeating a held (ZOH) sensor value at a faster rate
         # would count the same information several times.
@@ -430,9 +439,13 @@ class OnlineEstimator:
             trust = 1.0
             if self._spread_scale:
                 trust = 1.0 / (1.0 + (spread / self._spread_scale) ** 2)
-            self.phase_pct = (predicted + trust * self._alpha * innovation) % 100.0
-            if self._beta:
-                rate = self.rate_pct_per_s + trust * self._beta * innovation / self._update_dt
+            anchored = (
+                self._last_strike_k >= 0 and self._k - self._last_strike_k <= self._anchor_window_k
+            )
+            alpha, beta = self._gains[1] if anchored else self._gains[0]
+            self.phase_pct = (predicted + trust * alpha * innovation) % 100.0
+            if beta:
+                rate = self.rate_pct_per_s + trust * beta * innovation / self._update_dt
                 self.rate_pct_per_s = min(max(rate, self._rate_lo), self._rate_hi)
         else:
             self.phase_pct = predicted % 100.0

@@ -168,6 +168,12 @@ class PhaseTrackerConfig:
         strikes updates the phase rate (0 disables; the paper's estimator uses none).
     cadence_gain : float
         Fraction by which the phase rate moves toward ``100 / stride time`` at each heel strike.
+    anchored_phase_gain : float, optional
+        ``phase_gain`` while heel strikes anchor the phase (one accepted within the last 1.5
+        mean strides), in (0, 1]; default: ``phase_gain``. With a precise event such as heel
+        pressure, the strikes can carry the phase and the lookup, biased by each person's own
+        segment angles, be trusted less; when the event sensor fails, the tracker falls back
+        to ``phase_gain``. ``configs/pip.toml`` sets it for the insoles (measured, README).
     """
 
     phase_gain: float = 0.05
@@ -176,10 +182,16 @@ class PhaseTrackerConfig:
     spread_scale_pct: float = 1.5
     heel_strike_gain: float = 0.5
     cadence_gain: float = 0.5
+    anchored_phase_gain: float | None = None
 
     def __post_init__(self) -> None:
-        if not 0 < self.phase_gain <= 1:
-            raise PIPValueError(f"phase_gain: expected a value in (0, 1], got {self.phase_gain!r}")
+        for name in ("phase_gain", "anchored_phase_gain"):
+            if name == "anchored_phase_gain" and self.anchored_phase_gain is None:
+                continue
+            if not 0 < getattr(self, name) <= 1:
+                raise PIPValueError(
+                    f"{name}: expected a value in (0, 1], got {getattr(self, name)!r}"
+                )
         if self.rate_gain < 0:
             raise PIPValueError(f"rate_gain: expected >= 0, got {self.rate_gain!r}")
         for name in ("heel_strike_gain", "cadence_gain"):
