@@ -47,6 +47,9 @@ VARIANTS: dict[str, dict] = {
     "basis_12": {"cfg": {"n_basis": 12}},
     "basis_20": {"cfg": {"n_basis": 20}},
     "no_heel_strike_anchor": {"cfg_tracker": {"heel_strike_gain": 0.0, "cadence_gain": 0.0}},
+    "lookup_gain_while_anchored": {
+        "cfg_tracker": {"anchored_phase_gain": None, "heel_strike_gain": 0.5}
+    },
     "paper_raw_lookup": {
         "cfg_tracker": {
             "phase_gain": 1.0,
