@@ -166,7 +166,7 @@ def run_demo(out_dir: Path | str, duration_s: float = 60.0, seed: int = 0,
     n_subjects, n_train_subjects : int
         Subjects generated, and how many of them (the first) train the PIP. Between-subject
         covariance is what the PIP conditions on, so it needs many people: on unseen walkers
-        the ankle error falls from 8.1 to 7.3 deg RMSE between 3 and 60 training subjects
+        the ankle error falls from 8.0 to 7.1 deg RMSE between 3 and 60 training subjects
         (``benchmarks/measure_ankle_floor.py``).
     """
     from pip_model.config import PIPConfig
