@@ -439,8 +439,10 @@ class OnlineEstimator:
             trust = 1.0
             if self._spread_scale:
                 trust = 1.0 / (1.0 + (spread / self._spread_scale) ** 2)
+            # The anchored (smaller) gain once acquisition is over and a strike is recent.
             anchored = (
-                self._last_strike_k >= 0 and self._k - self._last_strike_k <= self._anchor_window_k
+                self._cadence_known
+                and self._k - self._last_strike_k <= self._anchor_window_k
             )
             alpha, beta = self._gains[1] if anchored else self._gains[0]
             self.phase_pct = (predicted + trust * alpha * innovation) % 100.0
