@@ -110,18 +110,10 @@ def simulate(subject, profile: SpeedProfile, duration_s: float, seed: int):
     Phi, t : ndarray, shape (n,)
         Continuous stride count and time of every sample.
     """
-    cfg = SensorConfig()
-    walker = gait._Walker(subject, profile, 1.0 / RATE_HZ, cfg, seed)
-    n = int(np.ceil(duration_s * RATE_HZ - 1e-9))
-    tables, events, carry, c = [], [], walker.initial_carry(), 0
-    while c * walker.chunk_n < n:
-        tab, ev, carry = walker.chunk(c, carry)
-        tables.append(tab)
-        events.append(ev)
-        c += 1
-    table = np.vstack(tables)[:n]
+    walker = gait._Walker(subject, profile, 1.0 / RATE_HZ, SensorConfig(), seed)
+    table, events = gait._run_walker(walker, int(np.ceil(duration_s * RATE_HZ - 1e-9)))
     nc = len(CHANNEL_NAMES)
-    rec = Recording(table[:, nc], table[:, :nc], CHANNEL_NAMES, np.concatenate(events)[:n],
+    rec = Recording(table[:, nc], table[:, :nc], CHANNEL_NAMES, events,
                     table[:, nc + 1], f"subject {subject.subject_id} {profile.describe()}")
     return rec, walker, table[:, nc + 2], table[:, nc]
 

@@ -552,6 +552,27 @@ def _check_duration(duration_s) -> float:
     return float(duration_s)
 
 
+def _run_walker(walker: _Walker, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The first ``n`` samples of a walker, chunk by chunk.
+
+    Returns
+    -------
+    table : ndarray, shape (n, len(CHANNEL_NAMES) + 3)
+        :data:`CHANNEL_NAMES`, then time (s), phase (%) and the continuous stride count.
+    events : ndarray, shape (n,)
+        1 at heel strikes.
+    """
+    tables, events = [], []
+    carry = walker.initial_carry()
+    c = 0
+    while c * walker.chunk_n < n:
+        tab, ev, carry = walker.chunk(c, carry)
+        tables.append(tab)
+        events.append(ev)
+        c += 1
+    return np.vstack(tables)[:n], np.concatenate(events)[:n]
+
+
 def simulate_walk(subject: Subject, speed_profile: SpeedProfile, duration_s: float,
                   sample_rate_hz: float = 100.0, sensor_config: SensorConfig | None = None,
                   seed: int = 0) -> Recording:
@@ -581,17 +602,7 @@ def simulate_walk(subject: Subject, speed_profile: SpeedProfile, duration_s: flo
         raise PlantValueError(f"sample_rate_hz: expected 20..1e5 Hz, got {sample_rate_hz!r}")
     cfg = SensorConfig() if sensor_config is None else sensor_config
     walker = _Walker(subject, speed_profile, 1.0 / sample_rate_hz, cfg, seed)
-    n = int(np.ceil(duration_s * sample_rate_hz - 1e-9))
-    tables, events = [], []
-    carry = walker.initial_carry()
-    c = 0
-    while c * walker.chunk_n < n:
-        tab, ev, carry = walker.chunk(c, carry)
-        tables.append(tab)
-        events.append(ev)
-        c += 1
-    table = np.vstack(tables)[:n]
-    ev = np.concatenate(events)[:n]
+    table, ev = _run_walker(walker, int(np.ceil(duration_s * sample_rate_hz - 1e-9)))
     nc = len(CHANNEL_NAMES)
     return Recording(
         time_s=table[:, nc],
