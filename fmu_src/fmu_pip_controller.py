@@ -103,7 +103,6 @@ class PipController(CommandLimitedSlave):
         self._phase_lost_s = -math.inf  # time of the last phase-sensor loss (s)
 
         self._in = np.full(len(self._obs_names), np.nan)
-        self._sample = np.empty_like(self._in)
         self._finite = np.zeros(self._in.shape, dtype=bool)
         self._est = np.full(len(self._lat_names), np.nan)
         self._sd = np.full(len(self._lat_names), np.nan)
@@ -203,16 +202,14 @@ class PipController(CommandLimitedSlave):
 
     def _step(self, current_time, step_size):
         n = substeps(step_size, self.sample_period_s, _FMU)
-        sample = self._sample
-        # NaN/Inf are missing data: copy only the finite inputs onto a NaN background.
+        # NaN/Inf are missing data; the estimator drops them itself (and never modifies its
+        # input), so the inputs go in as they are.
         np.isfinite(self._in, out=self._finite)
-        sample.fill(math.nan)
-        np.copyto(sample, self._in, where=self._finite)
         status = 0 if self._finite.all() else STATUS_INPUT_MISSING
         est = self._estimator
         try:
             for _ in range(n):
-                res = est.step(sample)
+                res = est.step(self._in)
             raw = float(res.lookahead_mean[self._ctrl_idx])
             raw_sd = float(res.lookahead_sd[self._ctrl_idx])
             phase = float(res.phase_pct)

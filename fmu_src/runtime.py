@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from pythonfmu import Fmi2Slave
+from pythonfmu import Fmi2Slave, Real
 from pythonfmu.enums import Fmi2Status
 
 # Status bits set by the controllers themselves (estimator flags use the low 16 bits).
@@ -115,8 +115,6 @@ class CommandLimitedSlave(GuardedSlave):
     """
 
     def _register_command_limits(self, par: dict) -> None:
-        from pythonfmu import Real
-
         self.cmd_min_deg = -30.0
         self.cmd_max_deg = 30.0
         self.cmd_max_rate_dps = 400.0

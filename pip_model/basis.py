@@ -56,6 +56,11 @@ class VonMisesBasis:
         object.__setattr__(self, "_norm", 1.0 / (2.0 * np.pi * i0e(kappa)))
 
     @property
+    def normalisation(self) -> float:
+        """The factor ``1 / (2 pi i0e(kappa))`` in front of every basis value."""
+        return float(self._norm)
+
+    @property
     def centers_pct(self) -> np.ndarray:
         """Centres of the functions in % of the cycle, shape (n_basis,)."""
         return self._centers_pct.copy()
@@ -89,24 +94,6 @@ class VonMisesBasis:
         arg = ALPHA_RAD_PER_PCT * (phase[..., None] - self._centers_pct)
         psi = self._norm * np.exp(self.kappa * (np.cos(arg) - 1.0))
         return -self.kappa * ALPHA_RAD_PER_PCT * np.sin(arg) * psi
-
-    def scalar_derivative(self, phase_pct: float, psi: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """Fast path of :meth:`derivative` for one phase, given ``psi = values(phase_pct)``.
-
-        Parameters
-        ----------
-        phase_pct : float
-        psi : ndarray, shape (n_basis,)
-            The basis values at ``phase_pct``.
-        out : ndarray, shape (n_basis,)
-            Preallocated result.
-        """
-        np.subtract(phase_pct, self._centers_pct, out=out)
-        out *= ALPHA_RAD_PER_PCT
-        np.sin(out, out=out)
-        out *= -self.kappa * ALPHA_RAD_PER_PCT
-        out *= psi
-        return out
 
     def scalar_values(self, phase_pct: float, out: np.ndarray) -> np.ndarray:
         """Fast path for one phase into a preallocated ``out`` of shape (n_basis,)."""

@@ -11,8 +11,8 @@ square-root downdate, deferred and folded every few updates, or the Joseph form 
 
 Steps (1) and the bookkeeping are Python; the arithmetic of (2)-(4) runs in the compiled
 kernels of :mod:`pip_model.kalman_kernel`, and the fold in one in-place BLAS ``syrk``. When
-updates are sparser than samples, each update's downdate is folded on the next sample, so the
-worst step costs one update or one fold, never both.
+updates are sparser than samples, the downdates are folded on a sample between updates (every
+second update), so no step pays for both an update and a fold.
 """
 
 from __future__ import annotations
@@ -24,7 +24,6 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 from scipy.linalg.blas import dsyrk
 from scipy.linalg.lapack import dpotrf
-from scipy.special import i0e
 
 from pip_model import kalman_kernel
 from pip_model.basis import ALPHA_RAD_PER_PCT, PHASE_PERIOD_PCT, VonMisesBasis
@@ -267,7 +266,6 @@ class OnlineEstimator:
         if not (np.isfinite(update_period_s) and update_period_s > 0):
             raise PIPValueError(f"update_period_s: expected > 0, got {update_period_s!r}")
         self._update_every = max(1, round(update_period_s / self.sample_period_s))
-        self._deferred_columns = DEFERRED_COLUMNS
         self._update_dt = self._update_every * self.sample_period_s
         self.update_period_s = self._update_dt
         # Forgetting applied every `_forget_every` samples with the exact OU factor, half-way
@@ -285,7 +283,7 @@ class OnlineEstimator:
         self._psi2 = np.empty((2, self._b))
         self._centers = np.ascontiguousarray(self._basis.centers_pct, dtype=float)
         self._kappa = float(self._basis.kappa)
-        self._basis_norm = 1.0 / (2.0 * math.pi * float(i0e(self._basis.kappa)))
+        self._basis_norm = self._basis.normalisation
         self._slope_obs = np.zeros(self._n_obs)
         self._all_obs = np.arange(self._n_obs, dtype=np.int64)
         # 1.5 strides, so that a heel strike (when that sensor works) always falls inside.
@@ -302,7 +300,7 @@ class OnlineEstimator:
         self.mean = self._prior_mean.copy()
         self._pb = self._prior_cov.copy()
         # Deferred downdate factors W^T, one per row (see _fold).
-        self._wt = np.zeros((self._deferred_columns + self._n_obs, self._n_w))
+        self._wt = np.zeros((DEFERRED_COLUMNS + self._n_obs, self._n_w))
         self._m = 0
         self.phase_pct = 0.0
         self.rate_pct_per_s = 100.0 / self.model.mean_cycle_duration_s_
@@ -623,13 +621,15 @@ class OnlineEstimator:
             status |= Status.MISSING_INPUT
         # Basis at the current and the lookahead phase; the observed channels' slopes times
         # the assumed phase uncertainty widen both gates, so steep channels are not gated for
-        # being steep.
+        # being steep. The gates act on update samples only: their inputs (slopes, and the
+        # phase sensors' prediction for the next sample) are needed on an update sample and on
+        # the sample before one, not in between.
+        gating = self.gate_sigma > 0 and (update or self._k % self._update_every == 0)
         psi2 = self._psi2
         kalman_kernel.basis_and_slope(
             self.phase_pct, self.phase_pct + self.rate_pct_per_s * self.lookahead_s,
             self._centers, self._kappa, ALPHA_RAD_PER_PCT, self._basis_norm, self.mean,
-            self._n_obs if self.gate_sigma > 0 else 0, PHASE_GATE_UNCERTAINTY_PCT,
-            psi2, self._slope_obs,
+            self._n_obs if gating else 0, PHASE_GATE_UNCERTAINTY_PCT, psi2, self._slope_obs,
         )  # fmt: skip
         psi = psi2[0]
         if not update:
@@ -655,7 +655,7 @@ class OnlineEstimator:
         # result stays valid after later steps.
         out = np.empty((4, self._c))
         kalman_kernel.predict(self._pb, self._wt, self._m, self.mean, psi2, self._noise_var, out)
-        if self.gate_sigma > 0:
+        if gating:
             # Gate width for the phase sensors: predictive SD plus the effect of a phase error
             # of PHASE_GATE_UNCERTAINTY_PCT through the slope of their mean curves.
             slope_a = float(self._slope_obs[self._ia])

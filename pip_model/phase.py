@@ -185,13 +185,13 @@ class PhaseTrackerConfig:
     anchored_phase_gain: float | None = None
 
     def __post_init__(self) -> None:
-        for name in ("phase_gain", "anchored_phase_gain"):
-            if name == "anchored_phase_gain" and self.anchored_phase_gain is None:
-                continue
-            if not 0 < getattr(self, name) <= 1:
-                raise PIPValueError(
-                    f"{name}: expected a value in (0, 1], got {getattr(self, name)!r}"
-                )
+        if not 0 < self.phase_gain <= 1:
+            raise PIPValueError(f"phase_gain: expected a value in (0, 1], got {self.phase_gain!r}")
+        anchored = self.anchored_phase_gain
+        if anchored is not None and not 0 < anchored <= 1:
+            raise PIPValueError(
+                f"anchored_phase_gain: expected a value in (0, 1], got {anchored!r}"
+            )
         if self.rate_gain < 0:
             raise PIPValueError(f"rate_gain: expected >= 0, got {self.rate_gain!r}")
         for name in ("heel_strike_gain", "cadence_gain"):
