@@ -103,10 +103,15 @@ class PipController(CommandLimitedSlave):
         self._phase_lost_s = -math.inf  # time of the last phase-sensor loss (s)
 
         self._in = np.full(len(self._obs_names), np.nan)
-        self._finite = np.zeros(self._in.shape, dtype=bool)
-        self._est = np.full(len(self._lat_names), np.nan)
-        self._sd = np.full(len(self._lat_names), np.nan)
+        # The latest prediction of every channel at the current phase, shape (n_channels,):
+        # the estimator's own result arrays (new ones every step), read by the output getters,
+        # so a step copies nothing that the host does not read.
+        self._mean_ch = np.full(len(names), np.nan)
+        self._sd_ch = np.full(len(names), np.nan)
         self._out = np.zeros(2)  # command (deg), phase (%)
+        self._step_size_s = math.nan  # the last communication step seen, and its samples
+        self._n_samples = 1
+        self._fallback_sd = 0.0
         self._status = 0
         self._estimator = None
         self._limiter = None
@@ -148,13 +153,13 @@ class PipController(CommandLimitedSlave):
         self.register_variable(Real(
             "phase_pct", description="Estimated gait phase (%), 0..100",
             getter=lambda: self._out[1], **out))
-        for j, name in enumerate(self._lat_names):
+        for name, c in zip(self._lat_names, self._lat_idx.tolist()):
             self.register_variable(Real(
                 f"{name}_est", description=f"Posterior mean of {name} at the current phase",
-                getter=lambda j=j: self._est[j], **out))
+                getter=lambda c=c: self._mean_ch[c], **out))
             self.register_variable(Real(
                 f"{name}_sd", description=f"Posterior standard deviation of {name}",
-                getter=lambda j=j: self._sd[j], **out))
+                getter=lambda c=c: self._sd_ch[c], **out))
         self.register_variable(Integer(
             "status", description=_status_description(),
             variability=Fmi2Variability.discrete, getter=lambda: self._status, **out))
@@ -175,8 +180,11 @@ class PipController(CommandLimitedSlave):
                 self.fallback_sd_deg)
         self._estimator = self._pip.start_estimator(
             sample_period_s=float(self.sample_period_s), lookahead_s=float(self.lookahead_s),
-            noise_scale=float(self.noise_scale), gate_sigma=float(self.gate_sigma))
+            noise_scale=float(self.noise_scale), gate_sigma=float(self.gate_sigma),
+            # Only what the outputs read: the latent channels now, the command channel ahead.
+            predict_channels=self._lat_names, lookahead_channels=(self._control,))
         self._phase_lost_s = -math.inf
+        self._fallback_sd = float(self.fallback_sd_deg)
         self._prior = self._prior_trajectory()
         start = self._prior_at(0.0)
         self._limiter = self._command_limiter(start)
@@ -201,21 +209,24 @@ class PipController(CommandLimitedSlave):
         return float(traj[k])
 
     def _step(self, current_time, step_size):
-        n = substeps(step_size, self.sample_period_s, _FMU)
+        if step_size != self._step_size_s:  # validated once per distinct step size
+            self._n_samples = substeps(step_size, self.sample_period_s, _FMU)
+            self._step_size_s = step_size
         # NaN/Inf are missing data; the estimator drops them itself (and never modifies its
-        # input), so the inputs go in as they are.
-        np.isfinite(self._in, out=self._finite)
-        status = 0 if self._finite.all() else STATUS_INPUT_MISSING
+        # input), so the inputs go in as they are. One sum decides the common case.
+        x = self._in
+        all_finite = math.isfinite(float(x.sum())) or bool(np.isfinite(x).all())
+        status = 0 if all_finite else STATUS_INPUT_MISSING
         est = self._estimator
         try:
-            for _ in range(n):
-                res = est.step(self._in)
+            for _ in range(self._n_samples):
+                res = est.step(x)
             raw = float(res.lookahead_mean[self._ctrl_idx])
             raw_sd = float(res.lookahead_sd[self._ctrl_idx])
-            phase = float(res.phase_pct)
-            status |= int(res.status)
-            np.take(res.mean, self._lat_idx, out=self._est)
-            np.take(res.sd, self._lat_idx, out=self._sd)
+            phase = res.phase_pct
+            status |= res.status
+            self._mean_ch = res.mean
+            self._sd_ch = res.sd
         except Exception as exc:  # keep the command safe whatever the estimator does
             self.log(f"{_FMU}: estimator failed at t={current_time!r} s: {exc!r}")
             raw = math.nan
@@ -226,14 +237,16 @@ class PipController(CommandLimitedSlave):
             phase = self._out[1]
         # Phase sensors lost: missing inputs now, or the estimator extrapolated the phase on
         # one of its recent update samples (missing or implausible phase-sensor values).
-        if (status & _PHASE_EXTRAPOLATED
-                or (self._phase_idx.size and not self._finite[self._phase_idx].all())):
+        if status & _PHASE_EXTRAPOLATED or (
+            not all_finite and self._phase_idx.size
+            and not np.isfinite(x[self._phase_idx]).all()
+        ):
             self._phase_lost_s = float(current_time)
         if float(current_time) - self._phase_lost_s < _PHASE_LOST_HOLD_S:
             status |= STATUS_PHASE_SENSORS_LOST
         safe = self._prior_at(phase)
         if math.isfinite(raw):
-            w = fallback_weight(raw_sd, float(self.fallback_sd_deg))
+            w = fallback_weight(raw_sd, self._fallback_sd)
             if w > 0.0:
                 raw = (1.0 - w) * raw + w * safe
                 status |= STATUS_FALLBACK
@@ -247,7 +260,7 @@ class PipController(CommandLimitedSlave):
     # -- FMU state ---------------------------------------------------------------------------
     def _get_fmu_state(self):
         state = super()._get_fmu_state()
-        state["_pc_arrays"] = (self._in.copy(), self._est.copy(), self._sd.copy(),
+        state["_pc_arrays"] = (self._in.copy(), self._mean_ch.copy(), self._sd_ch.copy(),
                                self._out.copy(), self._status)
         est_state = self._estimator.get_state() if self._estimator is not None else None
         if est_state is not None:
@@ -264,7 +277,8 @@ class PipController(CommandLimitedSlave):
         last_cmd = state.pop("_pc_last_cmd")
         self._phase_lost_s = state.pop("_pc_phase_lost_s", -math.inf)
         super()._set_fmu_state(state)
-        self._in[:], self._est[:], self._sd[:], self._out[:] = arrays[:4]
+        self._in[:], self._out[:] = arrays[0], arrays[3]
+        self._mean_ch, self._sd_ch = arrays[1].copy(), arrays[2].copy()
         self._status = arrays[4]
         if est_state is not None and self._estimator is not None:
             self._estimator.set_state({k: np.array(v, copy=True) for k, v in est_state.items()})

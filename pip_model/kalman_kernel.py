@@ -185,8 +185,8 @@ def condition(pb, wt, m, mean, psi, obs, y, r, slope, gate_sigma):
 
 
 @njit(cache=True, fastmath=_FAST)
-def predict(pb, wt, m, mean, psi2, noise_var, out):
-    """Mean and SD of every channel at both phases of ``psi2`` (SD includes the noise).
+def predict(pb, wt, m, mean, psi2, noise_var, out, folded_blocks, wanted):
+    """Mean and SD of the wanted channels at both phases of ``psi2`` (SD includes the noise).
 
     Parameters
     ----------
@@ -195,13 +195,24 @@ def predict(pb, wt, m, mean, psi2, noise_var, out):
     psi2 : ndarray, shape (2, B)
     noise_var : ndarray, shape (C,)
     out : ndarray, shape (4, C)
-        Output rows: mean and SD at ``psi2[0]``, mean and SD at ``psi2[1]``.
+        Output rows: mean and SD at ``psi2[0]``, mean and SD at ``psi2[1]``; NaN for the
+        channels not wanted at that phase.
+    folded_blocks : int
+        Channels ``< folded_blocks`` have had the ``m`` factors folded into their blocks of
+        ``pb`` already (a fold in progress, see :func:`fold_blocks`); 0 = none.
+    wanted : ndarray of bool, shape (2, C)
+        Channels to predict at ``psi2[0]`` (row 0) and ``psi2[1]`` (row 1).
     """
     b = psi2.shape[1]
     n_ch = noise_var.shape[0]
     for ch in range(n_ch):
         base = ch * b
+        m_ch = m if ch >= folded_blocks else 0
         for k in range(2):
+            if not wanted[k, ch]:
+                out[2 * k, ch] = np.nan
+                out[2 * k + 1, ch] = np.nan
+                continue
             mu = 0.0
             v = 0.0
             for beta in range(b):
@@ -210,7 +221,7 @@ def predict(pb, wt, m, mean, psi2, noise_var, out):
                 for gamma in range(b):
                     t += pb[base + beta, base + gamma] * psi2[k, gamma]
                 v += psi2[k, beta] * t
-            for mm in range(m):
+            for mm in range(m_ch):
                 hw = 0.0
                 for beta in range(b):
                     hw += psi2[k, beta] * wt[mm, base + beta]
@@ -218,6 +229,115 @@ def predict(pb, wt, m, mean, psi2, noise_var, out):
             v += noise_var[ch]
             out[2 * k, ch] = mu
             out[2 * k + 1, ch] = math.sqrt(v) if v > 0.0 else 0.0
+
+
+@njit(cache=True, fastmath=_FAST)
+def fold_blocks(pb, wt, m, b, block0, block1):
+    """Fold the deferred factors into the block columns ``block0 .. block1 - 1`` of ``pb``.
+
+    ``pb[i, j] -= sum_k wt[k, i] wt[k, j]`` for every ``i <= j`` with ``j`` in those block
+    columns, each entry computed once and mirrored to ``pb[j, i]``, so ``pb`` stays exactly
+    symmetric. Folding the block columns in increasing order, in any number of calls, folds the
+    whole matrix: after block columns ``0 .. n - 1`` every entry with both indices below
+    ``n * b`` is folded (what :func:`predict` needs to know), and nothing else is.
+
+    Parameters
+    ----------
+    pb : ndarray, shape (n_w, n_w)
+        Base covariance, modified in place.
+    wt : ndarray, shape (capacity, n_w)
+        Deferred factors ``W^T``; rows ``0 .. m - 1`` are folded (not modified).
+    m : int
+    b : int
+        Block size (basis functions per channel).
+    block0, block1 : int
+        Block columns to fold, ``0 <= block0 <= block1 <= n_w / b``.
+    """
+    acc = np.empty(pb.shape[0])
+    for j in range(block0 * b, block1 * b):
+        for i in range(j + 1):
+            acc[i] = 0.0
+        for k in range(m):
+            row = wt[k]
+            wj = row[j]
+            for i in range(j + 1):
+                acc[i] += row[i] * wj
+        # Row j's segment is contiguous; its mirror, column j, is written once per entry.
+        for i in range(j + 1):
+            v = pb[j, i] - acc[i]
+            pb[j, i] = v
+            pb[i, j] = v
+
+
+def balanced_fold_chunks(n_blocks: int, n_chunks: int) -> tuple[tuple[int, int], ...]:
+    """Split block columns ``0 .. n_blocks - 1`` into contiguous chunks of similar cost.
+
+    Block column ``j`` of the upper triangle holds ``j + 1`` blocks, so equal numbers of block
+    columns would not be equal work. The chunks are the greedy partition under the smallest
+    cost cap that needs no more than ``n_chunks`` of them (the optimal contiguous partition).
+
+    Returns
+    -------
+    chunks : tuple of (block0, block1)
+        At most ``n_chunks`` non-empty chunks covering ``0 .. n_blocks`` in order.
+    """
+    if n_blocks < 1:
+        return ()
+    costs = [j + 1 for j in range(n_blocks)]
+
+    def greedy(cap: int) -> list[tuple[int, int]]:
+        chunks, start, load = [], 0, 0
+        for j, cost in enumerate(costs):
+            if load + cost > cap and j > start:
+                chunks.append((start, j))
+                start, load = j, 0
+            load += cost
+        chunks.append((start, n_blocks))
+        return chunks
+
+    n_chunks = max(1, int(n_chunks))
+    cap = max(max(costs), -(-sum(costs) // n_chunks))
+    while len(greedy(cap)) > n_chunks:
+        cap += 1
+    return tuple(greedy(cap))
+
+
+@njit(cache=True, fastmath=_FAST)
+def between_updates(
+    x, phase_pct, lookahead_phase_pct, centers_pct, kappa, alpha_rad_per_pct, norm,
+    mean, n_slope, slope_scale, psi2, slope_out,
+    pb, wt, m, b, fold0, fold1, folded_blocks, noise_var, out, wanted,
+):  # fmt: skip
+    """A whole sample between updates in one call: basis, a fold chunk, predictions.
+
+    :func:`basis_and_slope`, then :func:`fold_blocks` for block columns ``fold0 .. fold1 - 1``
+    (none when equal), then :func:`predict` with ``folded_blocks`` (the fold's progress after
+    the chunk). One call instead of three, because outside a tight loop each call into
+    compiled code costs more than its arithmetic here.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n_observed,)
+        The sample (only checked for finiteness).
+    (the rest)
+        As in the three kernels.
+
+    Returns
+    -------
+    bool
+        True when every value of ``x`` is finite.
+    """
+    basis_and_slope(
+        phase_pct, lookahead_phase_pct, centers_pct, kappa, alpha_rad_per_pct, norm,
+        mean, n_slope, slope_scale, psi2, slope_out,
+    )  # fmt: skip
+    if fold1 > fold0:
+        fold_blocks(pb, wt, m, b, fold0, fold1)
+    predict(pb, wt, m, mean, psi2, noise_var, out, folded_blocks, wanted)
+    for i in range(x.shape[0]):
+        if not math.isfinite(x[i]):
+            return False
+    return True
 
 
 @njit(cache=True)
@@ -277,6 +397,11 @@ def warm_up() -> None:
     basis_and_slope(0.0, 1.0, np.array([0.0, 50.0]), 1.0, 0.1, 1.0, mean, 1, 1.0, psi2, slope)
     obs = np.zeros(1, dtype=np.int64)
     _, m = condition(pb, wt, 0, mean, psi2[0], obs, np.zeros(1), np.ones(1), slope, 5.0)
-    predict(pb, wt, m, mean, psi2, np.ones(2), np.empty((4, 2)))
+    predict(pb, wt, m, mean, psi2, np.ones(2), np.empty((4, 2)), 0, np.ones((2, 2), np.bool_))
+    fold_blocks(pb, wt, m, n_b, 0, 1)
+    between_updates(
+        np.zeros(1), 0.0, 1.0, np.array([0.0, 50.0]), 1.0, 0.1, 1.0, mean, 1, 1.0, psi2, slope,
+        pb, wt, m, n_b, 0, 1, 1, np.ones(2), np.empty((4, 2)), np.ones((2, 2), np.bool_),
+    )  # fmt: skip
     mirror_upper_to_lower(pb)
     forget(mean, pb, wt, m, 1.0, 1.0, mean, pb)

@@ -10,15 +10,18 @@ square-root downdate, deferred and folded every few updates, or the Joseph form 
 (4) every channel is predicted at the current phase and at the lookahead phase with its SD.
 
 Steps (1) and the bookkeeping are Python; the arithmetic of (2)-(4) runs in the compiled
-kernels of :mod:`pip_model.kalman_kernel`, and the fold in one in-place BLAS ``syrk``. When
-updates are sparser than samples, the downdates are folded on a sample between updates (every
-second update), so no step pays for both an update and a fold.
+kernels of :mod:`pip_model.kalman_kernel`. When updates are sparser than samples, each
+update's downdate is folded in block-column chunks of similar cost over the samples before the
+next update, so no step pays for a whole fold and every update starts from a folded ``P``;
+when every sample is an update, several updates' downdates are folded at once by one in-place
+BLAS ``syrk``.
 """
 
 from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -61,12 +64,9 @@ current stride time: a missed or a false strike must not corrupt the phase rate.
 HEEL_STRIKE_CONFIRM_PCT = 8.0
 """A heel strike within this phase distance of the running phase confirms it (see gating)."""
 
-FOLD_BATCH_FACTORS = 16
-"""When updates are sparser than samples, the deferred factors are folded on the sample after
-the update that brings them to at least this many (two updates of 8 observed channels)."""
-
 DEFERRED_COLUMNS = 48
-"""Columns of the deferred low-rank downdate buffer (6 updates of 8 observed channels)."""
+"""Columns of the deferred low-rank downdate buffer (6 updates of 8 observed channels); when
+every sample is an update, the buffer is folded when the next update would not fit."""
 
 
 class Status(enum.IntFlag):
@@ -138,6 +138,17 @@ def trajectory_bands(
     return mean, np.sqrt(np.maximum(var, 0.0))
 
 
+def _channel_indices(model: PeriodicInteractionPrimitive, names: Sequence[str]) -> list[int]:
+    """Indices of channel names in the model, with a clear error for an unknown one."""
+    known = list(model.channel_names)
+    if isinstance(names, str):
+        raise PIPValueError(f"channels: expected a sequence of names, got the string {names!r}")
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise PIPValueError(f"channels: unknown {unknown}; the model has {known}")
+    return [known.index(n) for n in names]
+
+
 class OnlineEstimator:
     """Sample-by-sample phase estimation and Kalman conditioning of a fitted PIP.
 
@@ -163,6 +174,10 @@ class OnlineEstimator:
         Use the Joseph-form covariance update instead of the (default, faster) symmetric
         square-root downdate ``P - W W^T``; both are exactly symmetric and agree to round-off
         (tested), and both stay positive definite over a million steps (soak test).
+    predict_channels, lookahead_channels : sequence of str, optional
+        Channel names to predict at the current and at the lookahead phase (default: all).
+        The others are NaN in :class:`StepResult`; a host that reads a few channels (the
+        controller FMU: the latent ones now, the command channel ahead) saves the rest.
     """
 
     _MIN_DEBOUNCE = 3
@@ -181,6 +196,8 @@ class OnlineEstimator:
         phase_time_constant_s: float | None = None,
         joseph: bool = False,
         update_period_s: float | None = None,
+        predict_channels: Sequence[str] | None = None,
+        lookahead_channels: Sequence[str] | None = None,
     ):
         for name, value, ok in (
             ("sample_period_s", sample_period_s, sample_period_s > 0),
@@ -280,6 +297,15 @@ class OnlineEstimator:
             self._prior_mean_term = (1.0 - lam) * self._prior_mean
         else:
             self._forget_mean = None
+        # Channels predicted at the current phase (row 0) and the lookahead (row 1); the
+        # gating samples add the phase sensors, whose prediction the gate needs.
+        self._wanted = np.ones((2, self._c), dtype=bool)
+        for row, names in enumerate((predict_channels, lookahead_channels)):
+            if names is not None:
+                self._wanted[row] = False
+                self._wanted[row, _channel_indices(model, names)] = True
+        self._wanted_gating = self._wanted.copy()
+        self._wanted_gating[0, [self._ia, self._iv]] = True
         self._psi2 = np.empty((2, self._b))
         self._centers = np.ascontiguousarray(self._basis.centers_pct, dtype=float)
         self._kappa = float(self._basis.kappa)
@@ -291,6 +317,12 @@ class OnlineEstimator:
             1, round(PHASE_REJECT_STRIDES * model.mean_cycle_duration_s_ / self._update_dt)
         )
         self._phase_ok_needed = max(1, round(PHASE_SENSOR_RECOVERY_S / self._update_dt))
+        # The samples between two updates fold the first one's downdate, a chunk each.
+        self._fold_chunks = (
+            kalman_kernel.balanced_fold_chunks(self._c, self._update_every - 1)
+            if self._update_every > 1 and not self.joseph
+            else ()
+        )
         self._n_forget = 0
         self.reset()
 
@@ -302,6 +334,8 @@ class OnlineEstimator:
         # Deferred downdate factors W^T, one per row (see _fold).
         self._wt = np.zeros((DEFERRED_COLUMNS + self._n_obs, self._n_w))
         self._m = 0
+        self._fold_at = -1  # next chunk of a fold in progress; -1 = none
+        self._folded_blocks = 0  # block columns of pb the deferred factors are folded into
         self.phase_pct = 0.0
         self.rate_pct_per_s = 100.0 / self.model.mean_cycle_duration_s_
         self._initialised = False
@@ -344,6 +378,7 @@ class OnlineEstimator:
                     float(self._phase_ok),
                     float(self._gate_grace),
                     *self._phase_pred,
+                    float(self._fold_at),
                 ]
             ),
         }
@@ -360,7 +395,7 @@ class OnlineEstimator:
         if (
             mean.shape != (self._n_w,)
             or cov.shape != (self._n_w, self._n_w)
-            or scalars.shape != (18,)
+            or scalars.shape != (19,)
             or deferred.ndim != 2
             or deferred.shape[0] != self._n_w
             or deferred.shape[1] > self._wt.shape[0]
@@ -384,6 +419,11 @@ class OnlineEstimator:
         self._phase_ok = int(scalars[12])
         self._gate_grace = int(scalars[13])
         self._phase_pred = tuple(float(v) for v in scalars[14:18])
+        fold_at = int(scalars[18])
+        if not -1 <= fold_at < max(len(self._fold_chunks), 1) or (fold_at >= 0 and not self._m):
+            raise PIPValueError(f"set_state: fold progress {fold_at} is invalid for this model")
+        self._fold_at = fold_at
+        self._folded_blocks = self._fold_chunks[fold_at - 1][1] if fold_at > 0 else 0
 
     @property
     def cov(self) -> np.ndarray:
@@ -393,20 +433,39 @@ class OnlineEstimator:
         (deferred downdate, see :meth:`_fold`).
         """
         wt = self._wt[: self._m]
-        return self._pb - wt.T @ wt
+        downdate = wt.T @ wt
+        n0 = self._folded_blocks * self._b  # a fold in progress has done this corner
+        downdate[:n0, :n0] = 0.0
+        return self._pb - downdate
 
     def _fold(self) -> None:
-        """Apply the deferred downdates to the base covariance: one syrk for several updates.
+        """Apply all the deferred downdates to the base covariance now.
 
-        In place on the upper triangle (BLAS), then mirrored, so ``P_base`` stays exactly
-        symmetric and no n_w x n_w temporary is allocated.
+        A fold in progress is finished by the chunk kernel; otherwise one in-place BLAS syrk on
+        the upper triangle, then mirrored. Either way ``P_base`` stays exactly symmetric and no
+        n_w x n_w temporary is allocated.
         """
-        if self._m:
+        if self._fold_at >= 0:
+            kalman_kernel.fold_blocks(
+                self._pb, self._wt, self._m, self._b, self._folded_blocks, self._c
+            )
+        elif self._m:
             wt = self._wt[: self._m]
             # pb.T is the F-ordered view of the (symmetric) pb: its lower triangle is pb's upper.
             dsyrk(-1.0, wt.T, beta=1.0, c=self._pb.T, trans=0, lower=1, overwrite_c=1)
             kalman_kernel.mirror_upper_to_lower(self._pb)
+        self._m = 0
+        self._fold_at = -1
+        self._folded_blocks = 0
+
+    def _fold_chunk_done(self, b1: int) -> None:
+        """Book a chunk of a fold in progress as folded (block columns up to ``b1``)."""
+        self._fold_at += 1
+        self._folded_blocks = b1
+        if self._fold_at == len(self._fold_chunks):
             self._m = 0
+            self._fold_at = -1
+            self._folded_blocks = 0
 
     # -- phase ----------------------------------------------------------------------------
     def _advance_phase(self, angle: float, velocity: float, correct: bool) -> tuple[int, float]:
@@ -520,7 +579,7 @@ class OnlineEstimator:
         """
         slope = self._slope_obs[obs]
         if not self.joseph:
-            if self._m + len(obs) > self._wt.shape[0]:
+            if self._fold_at >= 0 or self._m + len(obs) > self._wt.shape[0]:
                 self._fold()
             status, self._m = kalman_kernel.condition(
                 self._pb, self._wt, self._m, self.mean, psi, obs, y, r, slope, self.gate_sigma
@@ -612,13 +671,6 @@ class OnlineEstimator:
         self._k += 1
         if self._forget_mean is not None and self._k % self._forget_every == self._forget_offset:
             self._forget()
-        # One reduction decides the common case; the mask only when something is missing.
-        all_finite = math.isfinite(float(x.sum()))
-        if not all_finite:
-            finite = np.isfinite(x)
-            all_finite = bool(finite.all())  # else only the sum overflowed
-        if not all_finite:
-            status |= Status.MISSING_INPUT
         # Basis at the current and the lookahead phase; the observed channels' slopes times
         # the assumed phase uncertainty widen both gates, so steep channels are not gated for
         # being steep. The gates act on update samples only: their inputs (slopes, and the
@@ -626,35 +678,62 @@ class OnlineEstimator:
         # the sample before one, not in between.
         gating = self.gate_sigma > 0 and (update or self._k % self._update_every == 0)
         psi2 = self._psi2
-        kalman_kernel.basis_and_slope(
-            self.phase_pct, self.phase_pct + self.rate_pct_per_s * self.lookahead_s,
-            self._centers, self._kappa, ALPHA_RAD_PER_PCT, self._basis_norm, self.mean,
-            self._n_obs if gating else 0, PHASE_GATE_UNCERTAINTY_PCT, psi2, self._slope_obs,
-        )  # fmt: skip
-        psi = psi2[0]
-        if not update:
-            # Between updates: predictions only (see update_period_s). The step after every
-            # second update folds their downdates, so that no update step pays for a fold
-            # (a fold costs about the same for 8 or 16 factors, so batching two halves the
-            # number of costly steps).
-            if self._m >= FOLD_BATCH_FACTORS or self._m + self._n_obs > self._wt.shape[0]:
-                self._fold()
-        elif self._initialised and (all_finite or finite.any()):
-            r = self._obs_noise
-            if math.isfinite(dist) and dist > 0:
-                r = r * (1.0 + self.distance_inflation * dist * dist)
-                if dist > 0.5 * self.tracker.max_distance:
-                    status |= Status.PHASE_FAR
-            if all_finite:
-                status |= self._update(psi, self._all_obs, np.ascontiguousarray(x), r)
-            else:
-                status |= self._update(psi, self._all_obs[finite], x[finite], r[finite])
-        else:
-            status |= Status.NO_UPDATE
+        lookahead_phase = self.phase_pct + self.rate_pct_per_s * self.lookahead_s
+        n_slope = self._n_obs if gating else 0
+        wanted = self._wanted_gating if gating else self._wanted
         # Rows: mean and SD now, mean and SD at the lookahead; a new array each step, so a
         # result stays valid after later steps.
         out = np.empty((4, self._c))
-        kalman_kernel.predict(self._pb, self._wt, self._m, self.mean, psi2, self._noise_var, out)
+        if not update:
+            # Between updates: predictions, and a chunk of the last update's fold, in one call.
+            b0 = b1 = 0
+            folded = self._folded_blocks
+            if self._fold_at >= 0:
+                b0, b1 = self._fold_chunks[self._fold_at]
+                folded = b1
+            all_finite = kalman_kernel.between_updates(
+                x, self.phase_pct, lookahead_phase, self._centers, self._kappa,
+                ALPHA_RAD_PER_PCT, self._basis_norm, self.mean, n_slope,
+                PHASE_GATE_UNCERTAINTY_PCT, psi2, self._slope_obs,
+                self._pb, self._wt, self._m, self._b, b0, b1, folded,
+                self._noise_var, out, wanted,
+            )  # fmt: skip
+            if b1:
+                self._fold_chunk_done(b1)
+            if not all_finite:
+                status |= Status.MISSING_INPUT
+        else:
+            # One reduction decides the common case; the mask only when something is missing.
+            all_finite = math.isfinite(float(x.sum()))
+            if not all_finite:
+                finite = np.isfinite(x)
+                all_finite = bool(finite.all())  # else only the sum overflowed
+            if not all_finite:
+                status |= Status.MISSING_INPUT
+            kalman_kernel.basis_and_slope(
+                self.phase_pct, lookahead_phase, self._centers, self._kappa, ALPHA_RAD_PER_PCT,
+                self._basis_norm, self.mean, n_slope, PHASE_GATE_UNCERTAINTY_PCT, psi2,
+                self._slope_obs,
+            )  # fmt: skip
+            psi = psi2[0]
+            if self._initialised and (all_finite or finite.any()):
+                r = self._obs_noise
+                if math.isfinite(dist) and dist > 0:
+                    r = r * (1.0 + self.distance_inflation * dist * dist)
+                    if dist > 0.5 * self.tracker.max_distance:
+                        status |= Status.PHASE_FAR
+                if all_finite:
+                    status |= self._update(psi, self._all_obs, np.ascontiguousarray(x), r)
+                else:
+                    status |= self._update(psi, self._all_obs[finite], x[finite], r[finite])
+                if self._fold_chunks and self._m:
+                    self._fold_at = 0  # folded over the samples up to the next update
+            else:
+                status |= Status.NO_UPDATE
+            kalman_kernel.predict(
+                self._pb, self._wt, self._m, self.mean, psi2, self._noise_var, out,
+                self._folded_blocks, wanted,
+            )  # fmt: skip
         if gating:
             # Gate width for the phase sensors: predictive SD plus the effect of a phase error
             # of PHASE_GATE_UNCERTAINTY_PCT through the slope of their mean curves.

@@ -10,6 +10,7 @@ from pip_model.filtering import gaussian_condition, observation_matrix
 
 N_CH, N_B = 5, 7
 N_W = N_CH * N_B
+ALL = np.ones((2, N_CH), dtype=bool)
 
 
 def _problem(seed):
@@ -95,13 +96,71 @@ def test_predict_matches_dense_formula():
     wt = 0.05 * rng.normal(size=(4, N_W))
     noise = rng.uniform(0.1, 1.0, size=N_CH)
     out = np.empty((4, N_CH))
-    kk.predict(cov, wt, 3, mean, np.ascontiguousarray(psi2), noise, out)
+    kk.predict(cov, wt, 3, mean, np.ascontiguousarray(psi2), noise, out, 0, ALL)
     out_mean, out_sd = out[0::2].T, out[1::2].T
     p = cov - wt[:3].T @ wt[:3]
     for k in range(2):
         h = observation_matrix(psi2[k], np.arange(N_CH), N_CH)
         assert np.allclose(out_mean[:, k], h @ mean)
         assert np.allclose(out_sd[:, k], np.sqrt(np.diag(h @ p @ h.T) + noise))
+
+
+def test_fold_in_chunks_equals_the_dense_downdate_and_stays_symmetric():
+    rng, cov, _, _ = _problem(13)
+    wt = 0.1 * rng.normal(size=(9, N_W))
+    m = 7
+    expected = cov - wt[:m].T @ wt[:m]
+    chunks = kk.balanced_fold_chunks(N_CH, 3)
+    assert chunks[0][0] == 0 and chunks[-1][1] == N_CH and len(chunks) <= 3
+    assert all(a[1] == b[0] for a, b in zip(chunks, chunks[1:]))
+    pb = cov.copy()
+    for b0, b1 in chunks:
+        kk.fold_blocks(pb, wt, m, N_B, b0, b1)
+        n1 = b1 * N_B
+        # Folded: every entry with both indices below the chunk's end; nothing else.
+        assert np.allclose(pb[:n1, :n1], expected[:n1, :n1], atol=1e-12)
+        if n1 < N_W:
+            assert np.array_equal(pb[n1:, n1:], cov[n1:, n1:])
+        assert np.array_equal(pb, pb.T)
+    assert np.allclose(pb, expected, atol=1e-12)
+
+
+def test_predict_during_a_fold_counts_each_factor_once():
+    rng, cov, mean, _ = _problem(17)
+    psi2 = np.ascontiguousarray(VonMisesBasis(N_B).values(np.array([40.0, 45.0])))
+    wt = 0.05 * rng.normal(size=(4, N_W))
+    noise = np.ones(N_CH)
+    ref, out = np.empty((4, N_CH)), np.empty((4, N_CH))
+    kk.predict(cov, wt, 4, mean, psi2, noise, ref, 0, ALL)
+    pb = cov.copy()
+    kk.fold_blocks(pb, wt, 4, N_B, 0, 2)
+    kk.predict(pb, wt, 4, mean, psi2, noise, out, 2, ALL)
+    assert np.allclose(out, ref, atol=1e-12)
+
+
+def test_predict_leaves_unwanted_channels_nan_and_the_others_unchanged():
+    rng, cov, mean, _ = _problem(19)
+    psi2 = np.ascontiguousarray(VonMisesBasis(N_B).values(np.array([10.0, 90.0])))
+    wt = 0.05 * rng.normal(size=(2, N_W))
+    ref, out = np.empty((4, N_CH)), np.empty((4, N_CH))
+    kk.predict(cov, wt, 2, mean, psi2, np.ones(N_CH), ref, 0, ALL)
+    wanted = np.zeros((2, N_CH), dtype=bool)
+    wanted[0, [1, 3]] = True
+    wanted[1, 4] = True
+    kk.predict(cov, wt, 2, mean, psi2, np.ones(N_CH), out, 0, wanted)
+    rows = np.repeat(wanted, 2, axis=0)
+    assert np.array_equal(out[rows], ref[rows])
+    assert np.isnan(out[~rows]).all()
+
+
+@pytest.mark.parametrize("n_blocks, n_chunks", [(14, 9), (14, 1), (5, 20), (1, 3)])
+def test_fold_chunks_cover_the_blocks_with_balanced_cost(n_blocks, n_chunks):
+    chunks = kk.balanced_fold_chunks(n_blocks, n_chunks)
+    assert [b for c in chunks for b in range(*c)] == list(range(n_blocks))
+    assert len(chunks) <= n_chunks
+    cost = [sum(j + 1 for j in range(*c)) for c in chunks]
+    # No chunk costs more than the larger of the last block column and a fair share + 1 column.
+    assert max(cost) <= max(n_blocks, -(-n_blocks * (n_blocks + 1) // 2 // n_chunks) + n_blocks)
 
 
 def test_basis_and_slope_match_the_basis():

@@ -148,6 +148,47 @@ def test_deferred_downdate_equals_joseph_form(small_model, small_test_recording)
     assert np.allclose(fast.cov, joseph.cov, rtol=1e-8, atol=1e-8 * np.abs(joseph.cov).max())
 
 
+def test_folds_spread_between_updates_equal_joseph_form(small_model, small_test_recording):
+    """At 1 kHz with 100 Hz updates, each update's downdate is folded in chunks over the samples
+    before the next one; outputs on every sample, mid-fold included, equal the Joseph form."""
+    x = np.repeat(small_test_recording.select(small_model.observed_names)[:150], 10, axis=0)
+    fast = small_model.start_estimator(sample_period_s=0.001, update_period_s=0.01)
+    joseph = small_model.start_estimator(
+        sample_period_s=0.001, update_period_s=0.01, joseph=True
+    )
+    assert len(fast._fold_chunks) > 1
+    seen_mid_fold = False
+    for row in x:
+        a, b = fast.step(row), joseph.step(row)
+        seen_mid_fold |= fast._fold_at > 0
+        assert np.allclose(a.mean, b.mean, rtol=1e-8, atol=1e-8)
+        assert np.allclose(a.sd, b.sd, rtol=1e-8, atol=1e-8)
+        assert np.allclose(a.lookahead_sd, b.lookahead_sd, rtol=1e-8, atol=1e-8)
+    assert seen_mid_fold
+    assert np.allclose(fast.cov, joseph.cov, rtol=1e-8, atol=1e-8 * np.abs(joseph.cov).max())
+    assert np.array_equal(fast._pb, fast._pb.T)
+
+
+def test_state_restored_in_the_middle_of_a_fold_continues_exactly(
+    small_model, small_test_recording
+):
+    x = np.repeat(small_test_recording.select(small_model.observed_names)[:60], 10, axis=0)
+    est = small_model.start_estimator(sample_period_s=0.001, update_period_s=0.01)
+    k = 0
+    while not (k > 100 and est._fold_at > 0):
+        est.step(x[k])
+        k += 1
+    state = est.get_state()
+    first = [est.step(row).sd.copy() for row in x[k : k + 40]]
+    twin = small_model.start_estimator(sample_period_s=0.001, update_period_s=0.01)
+    twin.set_state(state)
+    second = [twin.step(row).sd.copy() for row in x[k : k + 40]]
+    assert np.array_equal(np.array(first), np.array(second))
+    bad = dict(state, scalars=np.r_[state["scalars"][:18], 99.0])
+    with pytest.raises(PIPValueError, match="fold progress"):
+        twin.set_state(bad)
+
+
 def test_implausible_phase_sensor_is_held_out_of_the_lookup(small_model, small_test_recording):
     rec = small_test_recording
     x = rec.select(small_model.observed_names)
@@ -165,3 +206,23 @@ def test_implausible_phase_sensor_is_held_out_of_the_lookup(small_model, small_t
         if gate:
             assert any(r.status & Status.GATED for r in res[600:700])
     assert errs[5.0] < 3.0 < errs[0.0], errs
+
+
+def test_predicting_fewer_channels_leaves_the_rest_unchanged(small_model, small_test_recording):
+    x = small_test_recording.select(small_model.observed_names)[:200]
+    names = list(small_model.channel_names)
+    now, ahead = names[-2:], names[-1:]
+    full = small_model.start_estimator(sample_period_s=0.01, lookahead_s=0.03)
+    few = small_model.start_estimator(
+        sample_period_s=0.01, lookahead_s=0.03, predict_channels=now, lookahead_channels=ahead
+    )
+    for row in x:
+        a, b = full.step(row), few.step(row)
+        assert a.phase_pct == b.phase_pct
+        assert np.array_equal(a.mean[-2:], b.mean[-2:]) and np.array_equal(a.sd[-2:], b.sd[-2:])
+        assert np.array_equal(a.lookahead_mean[-1:], b.lookahead_mean[-1:])
+        # The phase sensors' prediction is made on gating samples (the gate needs it).
+        others = [i for i, n in enumerate(names[:-2]) if n not in small_model.config.phase]
+        assert np.isnan(b.mean[others]).all() and np.isnan(b.lookahead_sd[:-1]).all()
+    with pytest.raises(PIPValueError, match="unknown"):
+        small_model.start_estimator(predict_channels=["no_such_channel"])
