@@ -664,10 +664,20 @@ class OnlineEstimator:
                 status |= Status.GATED
                 x = x.copy()  # never modify the caller's sample
                 x[self._ia] = x[self._iv] = math.nan  # nor condition on them
-        phase_status, dist = self._advance_phase(angle, velocity, update)
-        status |= phase_status
+        if self._initialised and not update:  # between updates: the phase runs at its rate
+            self.phase_pct = (self.phase_pct + self.rate_pct_per_s * self.sample_period_s) % 100.0
+            dist = self._last_dist
+        else:
+            phase_status, dist = self._advance_phase(angle, velocity, update)
+            status |= phase_status
         if self._event_idx is not None:
-            self._heel_strike(float(x[self._event_idx]))
+            ev = float(x[self._event_idx])
+            # Only a change of the detector's state needs the full check (on most samples, none;
+            # NaN compares false and is skipped, as the check itself would).
+            if (ev < self._event_rearm and (self._event_above or self._event_count)) or (
+                ev > self._event_threshold and not self._event_above
+            ):
+                self._heel_strike(ev)
         self._k += 1
         if self._forget_mean is not None and self._k % self._forget_every == self._forget_offset:
             self._forget()
