@@ -153,7 +153,7 @@ class PipController(CommandLimitedSlave):
         self.register_variable(Real(
             "phase_pct", description="Estimated gait phase (%), 0..100",
             getter=lambda: self._out[1], **out))
-        for name, c in zip(self._lat_names, self._lat_idx.tolist()):
+        for name, c in zip(self._lat_names, self._lat_idx.tolist(), strict=True):
             self.register_variable(Real(
                 f"{name}_est", description=f"Posterior mean of {name} at the current phase",
                 getter=lambda c=c: self._mean_ch[c], **out))

@@ -112,7 +112,7 @@ def test_fold_in_chunks_equals_the_dense_downdate_and_stays_symmetric():
     expected = cov - wt[:m].T @ wt[:m]
     chunks = kk.balanced_fold_chunks(N_CH, 3)
     assert chunks[0][0] == 0 and chunks[-1][1] == N_CH and len(chunks) <= 3
-    assert all(a[1] == b[0] for a, b in zip(chunks, chunks[1:]))
+    assert all(a[1] == b[0] for a, b in zip(chunks[:-1], chunks[1:], strict=True))
     pb = cov.copy()
     for b0, b1 in chunks:
         kk.fold_blocks(pb, wt, m, N_B, b0, b1)
