@@ -104,6 +104,24 @@ def test_covariance_spd_over_a_million_steps(small_model, small_test_recording):
     assert np.all(np.isfinite(est.mean))
 
 
+@pytest.mark.slow
+def test_covariance_spd_over_a_million_samples_with_spread_folds(
+    small_model, small_test_recording
+):
+    x = small_test_recording.select(small_model.observed_names)
+    # 1 kHz with 100 Hz updates: 100,000 updates, each folded in chunks between updates.
+    est = small_model.start_estimator(sample_period_s=0.001, update_period_s=0.01)
+    assert len(est._fold_chunks) > 1
+    n = 0
+    while n < 1_000_000:
+        for row in x:
+            est.step(row)
+        n += x.shape[0]
+    assert np.array_equal(est._pb, est._pb.T)  # also mid-fold: entries fold with their mirror
+    np.linalg.cholesky(0.5 * (est.cov + est.cov.T))
+    assert np.all(np.isfinite(est.mean))
+
+
 def test_lookahead_predicts_the_future(small_model, small_test_recording):
     rec = small_test_recording
     x = rec.select(small_model.observed_names)
