@@ -100,6 +100,8 @@ class PipController(CommandLimitedSlave):
         self.sample_period_s = 0.001
         self.gate_sigma = 5.0
         self.fallback_sd_deg = 10.0
+        self.cmd_smoothing_s = 0.0
+        self._smooth_deg = math.nan  # state of the command low-pass (deg); NaN = not started
         self._phase_lost_s = -math.inf  # time of the last phase-sensor loss (s)
 
         self._in = np.full(len(self._obs_names), np.nan)
@@ -124,6 +126,11 @@ class PipController(CommandLimitedSlave):
             "noise_scale", description="Scale of the observation noise (dimensionless), > 0",
             **par))
         self._register_command_limits(par)
+        self.register_variable(Real(
+            "cmd_smoothing_s", description="Time constant of a first-order low-pass on the "
+            "command (s), >= 0; its delay is compensated by predicting this much further "
+            "ahead (the estimator's horizon is lookahead_s + cmd_smoothing_s); smooths the "
+            "small command steps at each posterior update; 0 = off", **par))
         self.register_variable(Real(
             "sample_period_s", description="Estimator sample period (s); the communication "
             "step must be an integer multiple of it", **par))
@@ -178,13 +185,17 @@ class PipController(CommandLimitedSlave):
         require(math.isfinite(self.fallback_sd_deg) and self.fallback_sd_deg >= 0.0, _FMU,
                 "fallback_sd_deg", "finite and >= 0 deg (0 = no fallback)",
                 self.fallback_sd_deg)
+        require(math.isfinite(self.cmd_smoothing_s) and self.cmd_smoothing_s >= 0.0, _FMU,
+                "cmd_smoothing_s", "finite and >= 0 s (0 = off)", self.cmd_smoothing_s)
         self._estimator = self._pip.start_estimator(
-            sample_period_s=float(self.sample_period_s), lookahead_s=float(self.lookahead_s),
+            sample_period_s=float(self.sample_period_s),
+            lookahead_s=float(self.lookahead_s) + float(self.cmd_smoothing_s),
             noise_scale=float(self.noise_scale), gate_sigma=float(self.gate_sigma),
             # Only what the outputs read: the latent channels now, the command channel ahead.
             predict_channels=self._lat_names, lookahead_channels=(self._control,))
         self._phase_lost_s = -math.inf
         self._fallback_sd = float(self.fallback_sd_deg)
+        self._smooth_deg = math.nan
         self._prior = self._prior_trajectory()
         start = self._prior_at(0.0)
         self._limiter = self._command_limiter(start)
@@ -250,6 +261,13 @@ class PipController(CommandLimitedSlave):
             if w > 0.0:
                 raw = (1.0 - w) * raw + w * safe
                 status |= STATUS_FALLBACK
+        if math.isfinite(raw) and self.cmd_smoothing_s > 0.0:
+            if math.isfinite(self._smooth_deg):
+                a = 1.0 - math.exp(-step_size / self.cmd_smoothing_s)
+                self._smooth_deg += a * (raw - self._smooth_deg)
+            else:
+                self._smooth_deg = raw
+            raw = self._smooth_deg
         fallback = safe if not math.isfinite(raw) else None
         status |= self._limiter.apply(raw, step_size, fallback)
         self._out[0] = self._limiter.last_deg
@@ -268,6 +286,7 @@ class PipController(CommandLimitedSlave):
         state["_pc_est"] = est_state
         state["_pc_last_cmd"] = self._limiter.last_deg if self._limiter is not None else None
         state["_pc_phase_lost_s"] = self._phase_lost_s
+        state["_pc_smooth_deg"] = self._smooth_deg
         return state
 
     def _set_fmu_state(self, state):
@@ -276,6 +295,7 @@ class PipController(CommandLimitedSlave):
         est_state = state.pop("_pc_est")
         last_cmd = state.pop("_pc_last_cmd")
         self._phase_lost_s = state.pop("_pc_phase_lost_s", -math.inf)
+        self._smooth_deg = state.pop("_pc_smooth_deg", math.nan)
         super()._set_fmu_state(state)
         self._in[:], self._out[:] = arrays[0], arrays[3]
         self._mean_ch, self._sd_ch = arrays[1].copy(), arrays[2].copy()

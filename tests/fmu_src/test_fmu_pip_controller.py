@@ -86,11 +86,12 @@ def test_clipping_and_rate_limit(built_fmus, walk):
     assert np.any(status & STATUS_CMD_RATE_LIMITED)
 
 
-def test_fmu_state_restores_numpy_filter_state(built_fmus, walk):
+@pytest.mark.parametrize("smoothing_s", [0.0, 0.02])
+def test_fmu_state_restores_numpy_filter_state(built_fmus, walk, smoothing_s):
     observed = walk[0]
     inst = FmuInstance(built_fmus.fmus["PipController"])
     inst.instantiate()
-    inst.initialize({"lookahead_s": 0.03})
+    inst.initialize({"lookahead_s": 0.03, "cmd_smoothing_s": smoothing_s})
     fmu = inst.fmu
     in_vr = [inst.vr(n) for n in inst.names("input")]
     out_vr = [inst.vr(n) for n in inst.names("output") if inst.vars[n].type == "Real"]
@@ -126,6 +127,7 @@ def test_fmu_state_restores_numpy_filter_state(built_fmus, walk):
         ("gate_sigma", -1.0, "gate_sigma must be finite and >= 0 (0 = no gating), got -1.0"),
         ("fallback_sd_deg", math.inf,
          "fallback_sd_deg must be finite and >= 0 deg (0 = no fallback), got inf"),
+        ("cmd_smoothing_s", -0.1, "cmd_smoothing_s must be finite and >= 0 s (0 = off), got -0.1"),
     ],
 )
 def test_invalid_parameter_fails_initialization_with_message(built_fmus, name, value,
@@ -158,3 +160,26 @@ def test_two_instances_are_independent(built_fmus, walk):
     _, a = run_controller(built_fmus.fmus["PipController"], observed)
     _, b = run_controller(built_fmus.fmus["PipController"], observed)
     np.testing.assert_array_equal(a, b)
+
+
+def test_command_smoothing_removes_the_update_steps_without_lag(built_fmus, walk):
+    observed, latent = walk
+    fmu = built_fmus.fmus["PipController"]
+    commands = {}
+    for tau in (0.0, 0.02):
+        names, out = run_controller(fmu, observed, start={"lookahead_s": 0.02,
+                                                          "cmd_smoothing_s": tau})
+        commands[tau] = _col(names, out, "ankle_angle_cmd_deg")[1000:]
+    # Steps of the command show as its second difference (the walk itself is smooth at 1 kHz).
+    rough = {tau: float(np.sqrt(np.mean(np.diff(c, 2) ** 2))) for tau, c in commands.items()}
+    print("RMS second difference of the command (deg):", rough)
+    assert rough[0.02] < 0.5 * rough[0.0], rough
+    # The low-pass delay is compensated by the longer prediction: the smoothed command stays
+    # as close to the natural ankle 20 ms ahead as the raw one.
+    ahead = latent[1000 + 20 :, 0]
+    err = {tau: float(np.sqrt(np.mean((c[: ahead.size] - ahead) ** 2)))
+           for tau, c in commands.items()}
+    print("command RMSE vs the ankle 20 ms ahead (deg):", err)
+    # (An uncompensated 20 ms lag would add about 0.9 deg here: the raw command against the
+    # ankle 40 ms ahead.)
+    assert err[0.02] < err[0.0] + 0.1, err
