@@ -45,7 +45,7 @@ import tempfile
 import time
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -54,6 +54,7 @@ import numpy as np
 from cosim.errors import CosimRuntimeError, CosimValueError
 from cosim.metrics import configured_metrics, timing_stats_us
 from cosim.results import write_json_atomic, write_results_csv
+from cosim.stale import warn_if_stale
 from cosim.system import SystemConfig, load_system
 
 Transform = Callable[[int, float, float], float]
@@ -557,6 +558,10 @@ def run_system(system: SystemConfig | Path | str, out_dir: Path | str | None = N
     infos = {c.name: read_fmu_info(c.fmu_path) for c in system.components}
     fault_transforms, overrides = _fault_plan(system)
     plan = check_system(system, infos, overrides)
+    # This project's FMUs built from older FMU scripts: warned and noted in metrics.json.
+    stale = warn_if_stale(c.fmu_path for c in system.components)
+    if stale:
+        plan = replace(plan, notes=plan.notes + tuple(stale))
 
     all_transforms: dict[str, list[Transform]] = {k: list(v) for k, v in fault_transforms.items()}
     for key, fs in dict(transforms or {}).items():
