@@ -401,6 +401,9 @@ class OnlineEstimator:
             or deferred.shape[1] > self._wt.shape[0]
         ):
             raise PIPValueError("set_state: arrays have the wrong shapes for this model")
+        fold_at = int(scalars[18])
+        if not -1 <= fold_at < len(self._fold_chunks) or (fold_at >= 0 and not deferred.shape[1]):
+            raise PIPValueError(f"set_state: fold progress {fold_at} is invalid for this model")
         self.mean = mean.copy()
         self._pb = cov.copy()
         self._m = deferred.shape[1]
@@ -419,9 +422,6 @@ class OnlineEstimator:
         self._phase_ok = int(scalars[12])
         self._gate_grace = int(scalars[13])
         self._phase_pred = tuple(float(v) for v in scalars[14:18])
-        fold_at = int(scalars[18])
-        if not -1 <= fold_at < max(len(self._fold_chunks), 1) or (fold_at >= 0 and not self._m):
-            raise PIPValueError(f"set_state: fold progress {fold_at} is invalid for this model")
         self._fold_at = fold_at
         self._folded_blocks = self._fold_chunks[fold_at - 1][1] if fold_at > 0 else 0
 
