@@ -101,6 +101,10 @@ class PipController(CommandLimitedSlave):
         self.gate_sigma = 5.0
         self.fallback_sd_deg = 10.0
         self.cmd_smoothing_s = 0.0
+        # The model's own memory is the default, so the description shows what it was fitted
+        # with.
+        self.forgetting_tau_s = float(getattr(getattr(getattr(pip, "config", None), "filter",
+                                                      None), "forgetting_tau_s", 0.2))
         self._smooth_deg = math.nan  # state of the command low-pass (deg); NaN = not started
         self._phase_lost_s = -math.inf  # time of the last phase-sensor loss (s)
 
@@ -134,6 +138,10 @@ class PipController(CommandLimitedSlave):
         self.register_variable(Real(
             "sample_period_s", description="Estimator sample period (s); the communication "
             "step must be an integer multiple of it", **par))
+        self.register_variable(Real(
+            "forgetting_tau_s", description="Memory of the weight posterior (s), >= 0: it "
+            "relaxes toward the population prior with this time constant (the start value is "
+            "the model's own); 0 = no forgetting", **par))
         self.register_variable(Real(
             "gate_sigma", description="Innovation gate (in innovation SDs), >= 0; a sensor "
             "value further than this from the prediction is treated as missing; 0 = no gating",
@@ -187,10 +195,14 @@ class PipController(CommandLimitedSlave):
                 self.fallback_sd_deg)
         require(math.isfinite(self.cmd_smoothing_s) and self.cmd_smoothing_s >= 0.0, _FMU,
                 "cmd_smoothing_s", "finite and >= 0 s (0 = off)", self.cmd_smoothing_s)
+        require(math.isfinite(self.forgetting_tau_s) and self.forgetting_tau_s >= 0.0, _FMU,
+                "forgetting_tau_s", "finite and >= 0 s (0 = no forgetting)",
+                self.forgetting_tau_s)
         self._estimator = self._pip.start_estimator(
             sample_period_s=float(self.sample_period_s),
             lookahead_s=float(self.lookahead_s) + float(self.cmd_smoothing_s),
             noise_scale=float(self.noise_scale), gate_sigma=float(self.gate_sigma),
+            forgetting_tau_s=float(self.forgetting_tau_s),
             # Only what the outputs read: the latent channels now, the command channel ahead.
             predict_channels=self._lat_names, lookahead_channels=(self._control,))
         self._phase_lost_s = -math.inf

@@ -41,6 +41,7 @@ def test_variables_follow_the_model(built_fmus):
     assert outs[-1] == "status"
     assert inst.md.coSimulation.canGetAndSetFMUstate is True
     assert math.isnan(float(inst.vars["heel_pressure_mbar"].start))  # unconnected = missing
+    assert float(inst.vars["forgetting_tau_s"].start) == pip.config.filter.forgetting_tau_s
 
 
 def test_tracks_the_latent_ankle_angle_and_command_is_within_limits(built_fmus, walk):
@@ -128,6 +129,8 @@ def test_fmu_state_restores_numpy_filter_state(built_fmus, walk, smoothing_s):
         ("fallback_sd_deg", math.inf,
          "fallback_sd_deg must be finite and >= 0 deg (0 = no fallback), got inf"),
         ("cmd_smoothing_s", -0.1, "cmd_smoothing_s must be finite and >= 0 s (0 = off), got -0.1"),
+        ("forgetting_tau_s", -1.0,
+         "forgetting_tau_s must be finite and >= 0 s (0 = no forgetting), got -1.0"),
     ],
 )
 def test_invalid_parameter_fails_initialization_with_message(built_fmus, name, value,
@@ -183,3 +186,14 @@ def test_command_smoothing_removes_the_update_steps_without_lag(built_fmus, walk
     # (An uncompensated 20 ms lag would add about 0.9 deg here: the raw command against the
     # ankle 40 ms ahead.)
     assert err[0.02] < err[0.0] + 0.1, err
+
+
+def test_forgetting_time_constant_sets_the_posterior_memory(built_fmus, walk):
+    observed = walk[0]
+    sd = {}
+    for tau in (0.05, 3.0):
+        names, out = run_controller(built_fmus.fmus["PipController"], observed,
+                                    start={"forgetting_tau_s": tau})
+        sd[tau] = float(np.mean(_col(names, out, "ankle_angle_deg_sd")[1000:]))
+    # A longer memory accumulates more evidence: a narrower posterior.
+    assert sd[3.0] < 0.9 * sd[0.05], sd
