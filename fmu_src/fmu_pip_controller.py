@@ -127,7 +127,8 @@ class PipController(CommandLimitedSlave):
             "lookahead_s", description="Prediction horizon of the command (s), >= 0; "
             "compensates bus and actuator delay", **par))
         self.register_variable(Real(
-            "noise_scale", description="Scale of the observation noise (dimensionless), > 0",
+            "noise_scale", description="Scale of the observation noise on top of the model's own "
+            "[filter] noise_scale (dimensionless), > 0",
             **par))
         self._register_command_limits(par)
         self.register_variable(Real(

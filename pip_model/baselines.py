@@ -81,7 +81,9 @@ class ProMPDTWBaseline:
         if self._event_idx is not None:
             curve = prior_mean[:, self._event_idx]
             self._event_threshold = curve.min() + frac * (curve.max() - curve.min())
-        self._noise = model.noise_var_
+        # The same observation noise as the PIP's (the model's own scale included), so the
+        # comparison isolates the method.
+        self._noise = model.noise_var_ * model.config.filter.noise_scale
         self.reset()
 
     def reset(self) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -36,17 +37,25 @@ class FilterConfig:
         An observed value whose innovation exceeds this many predicted SDs is treated as missing,
         and implausible phase sensors are not looked up for up to one stride (0 turns gating
         off; measured in README "Choices made by measurement").
+    noise_scale : float
+        Multiplies the learned observation noise (> 0). The learned noise is the residual of
+        each cycle's basis fit; it leaves out how far a new person's cycle is from the model,
+        which a scale above 1 stands for (measured in the closed loop, README).
     """
 
     forgetting_tau_s: float = 0.2
     forgetting_interval_s: float = 0.05
     distance_inflation: float = 25.0
     gate_sigma: float = 5.0
+    noise_scale: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("forgetting_tau_s", "distance_inflation", "gate_sigma"):
             if getattr(self, name) < 0:
                 raise PIPValueError(f"{name}: expected >= 0, got {getattr(self, name)!r}")
+        if not (math.isfinite(self.noise_scale) and self.noise_scale > 0):
+            raise PIPValueError(f"noise_scale: expected a finite value > 0, got "
+                                f"{self.noise_scale!r}")
         if self.forgetting_interval_s <= 0:
             raise PIPValueError(
                 f"forgetting_interval_s: expected > 0, got {self.forgetting_interval_s!r}"

@@ -161,7 +161,8 @@ class OnlineEstimator:
     lookahead_s : float
         Prediction horizon for ``lookahead_mean`` / ``lookahead_sd`` (>= 0).
     noise_scale : float
-        Multiplies the model's observation noise (> 0).
+        Multiplies the model's observation noise (> 0), on top of the model's own
+        ``[filter] noise_scale``.
     tracker : PhaseTrackerConfig, optional
         Defaults to the model's configuration. ``phase_gain=1`` gives the paper's raw lookup.
     forgetting_tau_s, distance_inflation, gate_sigma : float, optional
@@ -233,7 +234,7 @@ class OnlineEstimator:
         self._lookup = model.lookup_
         self._prior_mean = model.weight_mean_.copy()
         self._prior_cov = model.weight_cov_.copy()
-        self._noise_var = model.noise_var_ * self.noise_scale
+        self._noise_var = model.noise_var_ * (fcfg.noise_scale * self.noise_scale)
         self._obs_noise = self._noise_var[: self._n_obs].copy()
         self._rate_lo, self._rate_hi = (
             0.5 * model.phase_rate_range_pct_per_s_[0],

@@ -73,6 +73,10 @@ def test_config_needs_only_channels_and_validates(tmp_path):
         ),
         ('[channels]\nobserved = ["a", "b"]\nphase = ["a", "b"]\n[extra]\n', "unknown sections"),
         ("not toml [", "not valid TOML"),
+        (
+            '[channels]\nobserved = ["a", "b"]\nphase = ["a", "b"]\n[filter]\nnoise_scale = 0\n',
+            "noise_scale: expected a finite value > 0",
+        ),
     ]:
         path.write_text(text)
         with pytest.raises((PIPValueError, PIPFileError), match=match):

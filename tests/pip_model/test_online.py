@@ -244,3 +244,23 @@ def test_predicting_fewer_channels_leaves_the_rest_unchanged(small_model, small_
         assert np.isnan(b.mean[others]).all() and np.isnan(b.lookahead_sd[:-1]).all()
     with pytest.raises(PIPValueError, match="unknown"):
         small_model.start_estimator(predict_channels=["no_such_channel"])
+
+
+def test_the_models_noise_scale_widens_the_predictive_sd(small_model, small_test_recording):
+    import dataclasses
+
+    x = small_test_recording.select(small_model.observed_names)[:300]
+    cfg = small_model.config
+    wide = dataclasses.replace(
+        cfg, filter=dataclasses.replace(cfg.filter, noise_scale=4.0)
+    )
+    twin = PeriodicInteractionPrimitive(wide)
+    twin.__dict__.update({k: v for k, v in small_model.__dict__.items() if k != "config"})
+    a = small_model.start_estimator(sample_period_s=0.01)
+    b = twin.start_estimator(sample_period_s=0.01)
+    c = small_model.start_estimator(sample_period_s=0.01, noise_scale=4.0)
+    for row in x:
+        ra, rb, rc = a.step(row), b.step(row), c.step(row)
+    # the model's own scale acts exactly like the estimator's
+    assert np.array_equal(rb.sd, rc.sd)
+    assert np.all(rb.sd > ra.sd)
