@@ -4,7 +4,8 @@ One online step makes a few dozen small array operations; as numpy calls each co
 dispatch for well under a microsecond of arithmetic. These kernels do the same arithmetic in
 loops over the block structure of ``H`` (channel ``c`` observes ``psi . w_c``), so a step is a
 handful of calls. The covariance is kept as ``P = P_base - W W^T``: an update appends its
-factor ``W`` (one column per kept observation) and :func:`fold` applies several at once.
+factor ``W`` (one column per kept observation) and :func:`fold_blocks` folds it into ``P_base``,
+in chunks of block columns (or the caller folds several at once with BLAS syrk).
 
 Array conventions (all float64, C-contiguous): ``pb`` (n_w, n_w) with ``n_w = C * B``
 channel-major; ``wt`` (capacity, n_w), the deferred factors ``W^T`` with the first ``m`` rows
