@@ -1,10 +1,11 @@
-"""Filter memory and observation noise, decided in the closed loop over several unseen subjects.
+"""Filter memory, observation noise and command smoothing, decided in the closed loop.
 
-For each setting of the PipController parameters ``forgetting_tau_s`` and ``noise_scale``
-(FMU parameters: no retraining), runs the demo's scenario (speed ramping 0.6 -> 1.3 m/s, CAN
-latency 1 ms) for several unseen subjects with the FMUs of a build folder such as
-``out/demo/fmus``, and writes the tracking RMSE (prosthesis vs natural ankle, from t = 3 s) per
-subject and its RMS over subjects (JSON, default ``out/bench/filter_closed_loop.json``).
+For each setting of the PipController parameters ``forgetting_tau_s``, ``noise_scale`` and
+``cmd_smoothing_s`` (FMU parameters: no retraining), runs the demo's scenario (speed ramping
+0.6 -> 1.3 m/s, CAN latency 1 ms) for several unseen subjects with the FMUs of a build folder
+such as ``out/demo/fmus``, and writes the tracking RMSE (prosthesis vs natural ankle, from
+t = 3 s) per subject and its RMS over subjects (JSON, default
+``out/bench/filter_closed_loop.json``).
 
     python benchmarks/measure_filter_closed_loop.py --fmus out/demo/fmus
 """
@@ -29,12 +30,13 @@ from cosim.master import run_system  # noqa: E402
 RECORD = ["gait.ankle_angle_deg", "plant.ankle_angle_deg"]
 
 
-def run(fmu_dir: Path, subjects, taus_s, noise_scales, duration_s: float) -> dict:
-    """Tracking RMSE for every (forgetting_tau_s, noise_scale) and subject."""
+def run(fmu_dir: Path, subjects, taus_s, noise_scales, duration_s: float,
+        smoothings_s=(0.0,)) -> dict:
+    """Tracking RMSE for every (forgetting_tau_s, noise_scale, cmd_smoothing_s) and subject."""
     fmu_dir = fmu_dir.resolve()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for tau, noise in itertools.product(taus_s, noise_scales):
+        for tau, noise, smooth in itertools.product(taus_s, noise_scales, smoothings_s):
             t0 = time.perf_counter()
             per_subject = {}
             for seed in subjects:
@@ -42,11 +44,11 @@ def run(fmu_dir: Path, subjects, taus_s, noise_scales, duration_s: float) -> dic
                         "speed_end_mps": 1.3, "ramp_start_s": 0.0,
                         "ramp_end_s": float(duration_s), "noise_seed": 1}
                 ctrl = {"lookahead_s": 0.02, "forgetting_tau_s": float(tau),
-                        "noise_scale": float(noise)}
+                        "noise_scale": float(noise), "cmd_smoothing_s": float(smooth)}
                 text = system_toml("pip", str(fmu_dir), gait, ctrl,
                                    {"can_latency_s": 0.001, "can_jitter_s": 0.0},
                                    duration_s, RECORD, connect_sensors=True)
-                path = Path(tmp) / f"sys_{tau}_{noise}_{seed}.toml"
+                path = Path(tmp) / f"sys_{tau}_{noise}_{smooth}_{seed}.toml"
                 path.write_text(text)
                 res = run_system(path, progress=False)
                 per_subject[str(seed)] = res.metrics["metrics"]["tracking"]["rmse"]
@@ -54,6 +56,7 @@ def run(fmu_dir: Path, subjects, taus_s, noise_scales, duration_s: float) -> dic
             rows.append({
                 "forgetting_tau_s": float(tau),
                 "noise_scale": float(noise),
+                "cmd_smoothing_s": float(smooth),
                 "rmse_deg_rms_over_subjects": float(np.sqrt(np.mean(values**2))),
                 "rmse_deg_median": float(np.median(values)),
                 "rmse_deg_per_subject": per_subject,
@@ -73,13 +76,17 @@ def main(argv=None) -> int:
     parser.add_argument("--subjects", type=int, nargs="+", default=list(range(1000, 1008)),
                         help="GaitSource subject seeds (unseen by the demo's model)")
     parser.add_argument("--taus", type=float, nargs="+", default=[0.2, 0.5, 1.0])
-    parser.add_argument("--noise-scales", type=float, nargs="+", default=[1.0, 3.0])
+    parser.add_argument("--noise-scales", type=float, nargs="+", default=[1.0, 3.0],
+                        help="PipController noise_scale (on top of the model's own)")
+    parser.add_argument("--smoothing-ms", type=float, nargs="+", default=[0.0],
+                        help="PipController cmd_smoothing_s values, in ms")
     parser.add_argument("--duration", type=float, default=60.0, help="walk length (s)")
     parser.add_argument("--out", type=Path, default=Path("out/bench/filter_closed_loop.json"))
     args = parser.parse_args(argv)
     if not (args.fmus / "PipController.fmu").is_file():
         parser.error(f"no PipController.fmu in {args.fmus}: run `make demo` first")
-    doc = run(args.fmus, args.subjects, args.taus, args.noise_scales, args.duration)
+    doc = run(args.fmus, args.subjects, args.taus, args.noise_scales, args.duration,
+              [ms / 1000.0 for ms in args.smoothing_ms])
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(doc, indent=2) + "\n")
     print(f"wrote {args.out}")

@@ -100,7 +100,9 @@ class PipController(CommandLimitedSlave):
         self.sample_period_s = 0.001
         self.gate_sigma = 5.0
         self.fallback_sd_deg = 10.0
-        self.cmd_smoothing_s = 0.0
+        # 20 ms, measured in the closed loop over 12 unseen subjects: the posterior's small step
+        # at each update otherwise heats the motor enough to derate it on harder walks (README).
+        self.cmd_smoothing_s = 0.02
         # The model's own memory is the default, so the description shows what it was fitted
         # with.
         self.forgetting_tau_s = float(getattr(getattr(getattr(pip, "config", None), "filter",
@@ -135,7 +137,8 @@ class PipController(CommandLimitedSlave):
             "cmd_smoothing_s", description="Time constant of a first-order low-pass on the "
             "command (s), >= 0; its delay is compensated by predicting this much further "
             "ahead (the estimator's horizon is lookahead_s + cmd_smoothing_s); smooths the "
-            "small command steps at each posterior update; 0 = off", **par))
+            "small command steps at each posterior update, which cost motor current and heat; "
+            "0 = off", **par))
         self.register_variable(Real(
             "sample_period_s", description="Estimator sample period (s); the communication "
             "step must be an integer multiple of it", **par))
