@@ -341,6 +341,49 @@ def between_updates(
     return True
 
 
+@njit(cache=True, fastmath=_FAST)
+def update_sample(
+    phase_pct, lookahead_phase_pct, centers_pct, kappa, alpha_rad_per_pct, norm,
+    mean, slope_scale, psi2, slope_out,
+    pb, wt, m, obs, y, obs_noise, inflation, gate_sigma, noise_var, out, wanted,
+):  # fmt: skip
+    """An update sample with every observed value present, in one call.
+
+    :func:`basis_and_slope` (slopes of all ``len(obs)`` observed channels), :func:`condition` on
+    all of them with noise ``obs_noise * inflation``, then :func:`predict` (the caller has
+    folded every deferred factor into ``pb``, or keeps them all unfolded in ``wt``).
+
+    Parameters
+    ----------
+    obs : ndarray of int64, shape (n_observed,)
+        ``0 .. n_observed - 1``.
+    y : ndarray, shape (n_observed,)
+        The (finite) sample.
+    obs_noise : ndarray, shape (n_observed,)
+    inflation : float
+        Factor on the observation noise (lookup distance), >= 1.
+    (the rest)
+        As in the three kernels.
+
+    Returns
+    -------
+    status : int
+    m : int
+        Factors in use after the update.
+    """
+    n_obs = obs.shape[0]
+    basis_and_slope(
+        phase_pct, lookahead_phase_pct, centers_pct, kappa, alpha_rad_per_pct, norm,
+        mean, n_obs, slope_scale, psi2, slope_out,
+    )  # fmt: skip
+    r = np.empty(n_obs)
+    for j in range(n_obs):
+        r[j] = obs_noise[j] * inflation
+    status, m = condition(pb, wt, m, mean, psi2[0], obs, y, r, slope_out[:n_obs], gate_sigma)
+    predict(pb, wt, m, mean, psi2, noise_var, out, 0, wanted)
+    return status, m
+
+
 @njit(cache=True)
 def mirror_upper_to_lower(p):
     """Copy the strict upper triangle of a square C-ordered matrix onto the lower one.
@@ -400,6 +443,11 @@ def warm_up() -> None:
     _, m = condition(pb, wt, 0, mean, psi2[0], obs, np.zeros(1), np.ones(1), slope, 5.0)
     predict(pb, wt, m, mean, psi2, np.ones(2), np.empty((4, 2)), 0, np.ones((2, 2), np.bool_))
     fold_blocks(pb, wt, m, n_b, 0, 1)
+    update_sample(
+        0.0, 1.0, np.array([0.0, 50.0]), 1.0, 0.1, 1.0, mean, 1.0, psi2, slope,
+        pb, wt, 0, obs, np.zeros(1), np.ones(1), 1.0, 5.0, np.ones(2), np.empty((4, 2)),
+        np.ones((2, 2), np.bool_),
+    )  # fmt: skip
     between_updates(
         np.zeros(1), 0.0, 1.0, np.array([0.0, 50.0]), 1.0, 0.1, 1.0, mean, 1, 1.0, psi2, slope,
         pb, wt, m, n_b, 0, 1, 1, np.ones(2), np.empty((4, 2)), np.ones((2, 2), np.bool_),

@@ -721,6 +721,25 @@ class OnlineEstimator:
                 all_finite = bool(finite.all())  # else only the sum overflowed
             if not all_finite:
                 status |= Status.MISSING_INPUT
+        if update and all_finite and self._initialised and not self.joseph:
+            # The common update sample, every value present: one compiled call.
+            inflation = 1.0
+            if math.isfinite(dist) and dist > 0:
+                inflation = 1.0 + self.distance_inflation * dist * dist
+                if dist > 0.5 * self.tracker.max_distance:
+                    status |= Status.PHASE_FAR
+            if self._fold_at >= 0 or self._m + self._n_obs > self._wt.shape[0]:
+                self._fold()
+            st, self._m = kalman_kernel.update_sample(
+                self.phase_pct, lookahead_phase, self._centers, self._kappa, ALPHA_RAD_PER_PCT,
+                self._basis_norm, self.mean, PHASE_GATE_UNCERTAINTY_PCT, psi2, self._slope_obs,
+                self._pb, self._wt, self._m, self._all_obs, x, self._obs_noise, inflation,
+                self.gate_sigma, self._noise_var, out, wanted,
+            )  # fmt: skip
+            status |= st
+            if self._fold_chunks and self._m:
+                self._fold_at = 0  # folded over the samples up to the next update
+        elif update:
             kalman_kernel.basis_and_slope(
                 self.phase_pct, lookahead_phase, self._centers, self._kappa, ALPHA_RAD_PER_PCT,
                 self._basis_norm, self.mean, n_slope, PHASE_GATE_UNCERTAINTY_PCT, psi2,

@@ -191,3 +191,31 @@ def test_forget_is_the_ou_step_of_the_full_covariance():
     assert np.allclose(mu, lam * mean + (1 - lam) * prior_mean)
     p_after = pb - wt[:4].T @ wt[:4]
     assert np.allclose(p_after, lam**2 * p_before + (1 - lam**2) * prior_cov)
+
+
+def test_update_sample_equals_its_three_kernels():
+    rng, cov, mean, _ = _problem(23)
+    basis = VonMisesBasis(N_B)
+    centers = np.ascontiguousarray(basis.centers_pct)
+    n_obs = 3
+    obs = np.arange(n_obs, dtype=np.int64)
+    y, noise = rng.normal(size=n_obs), rng.uniform(0.1, 1.0, size=N_CH)
+    args = (31.0, 36.0, centers, float(basis.kappa), ALPHA_RAD_PER_PCT, _norm(basis))
+    results = []
+    for fused in (True, False):
+        pb, wt, mu = cov.copy(), np.zeros((8, N_W)), mean.copy()
+        psi2, slope, out = np.empty((2, N_B)), np.empty(n_obs), np.empty((4, N_CH))
+        if fused:
+            st, m = kk.update_sample(*args, mu, 3.0, psi2, slope, pb, wt, 0, obs, y,
+                                     noise[:n_obs], 1.5, 5.0, noise, out, ALL)
+        else:
+            kk.basis_and_slope(*args, mu, n_obs, 3.0, psi2, slope)
+            st, m = kk.condition(pb, wt, 0, mu, psi2[0], obs, y, noise[:n_obs] * 1.5,
+                                 slope.copy(), 5.0)
+            kk.predict(pb, wt, m, mu, psi2, noise, out, 0, ALL)
+        results.append((st, m, mu, wt[:m].copy(), out))
+    (s1, m1, mu1, w1, o1), (s2, m2, mu2, w2, o2) = results
+    assert (s1, m1) == (s2, m2) and m1 == n_obs
+    np.testing.assert_allclose(mu1, mu2, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(w1, w2, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(o1, o2, rtol=0, atol=1e-12)
