@@ -459,6 +459,11 @@ class OnlineEstimator:
         self._fold_at = -1
         self._folded_blocks = 0
 
+    def _make_room(self, n_factors: int) -> None:
+        """Before an update of ``n_factors`` observations: a folded ``P`` and room in ``W``."""
+        if self._fold_at >= 0 or self._m + n_factors > self._wt.shape[0]:
+            self._fold()
+
     def _fold_chunk_done(self, b1: int) -> None:
         """Book a chunk of a fold in progress as folded (block columns up to ``b1``)."""
         self._fold_at += 1
@@ -580,8 +585,7 @@ class OnlineEstimator:
         """
         slope = self._slope_obs[obs]
         if not self.joseph:
-            if self._fold_at >= 0 or self._m + len(obs) > self._wt.shape[0]:
-                self._fold()
+            self._make_room(len(obs))
             status, self._m = kalman_kernel.condition(
                 self._pb, self._wt, self._m, self.mean, psi, obs, y, r, slope, self.gate_sigma
             )
@@ -721,49 +725,43 @@ class OnlineEstimator:
                 all_finite = bool(finite.all())  # else only the sum overflowed
             if not all_finite:
                 status |= Status.MISSING_INPUT
-        if update and all_finite and self._initialised and not self.joseph:
-            # The common update sample, every value present: one compiled call.
-            inflation = 1.0
-            if math.isfinite(dist) and dist > 0:
+            usable = self._initialised and (all_finite or finite.any())
+            inflation = 1.0  # of the observation noise, by the lookup's distance
+            if usable and math.isfinite(dist) and dist > 0:
                 inflation = 1.0 + self.distance_inflation * dist * dist
                 if dist > 0.5 * self.tracker.max_distance:
                     status |= Status.PHASE_FAR
-            if self._fold_at >= 0 or self._m + self._n_obs > self._wt.shape[0]:
-                self._fold()
-            st, self._m = kalman_kernel.update_sample(
-                self.phase_pct, lookahead_phase, self._centers, self._kappa, ALPHA_RAD_PER_PCT,
-                self._basis_norm, self.mean, PHASE_GATE_UNCERTAINTY_PCT, psi2, self._slope_obs,
-                self._pb, self._wt, self._m, self._all_obs, x, self._obs_noise, inflation,
-                self.gate_sigma, self._noise_var, out, wanted,
-            )  # fmt: skip
-            status |= st
-            if self._fold_chunks and self._m:
-                self._fold_at = 0  # folded over the samples up to the next update
-        elif update:
-            kalman_kernel.basis_and_slope(
-                self.phase_pct, lookahead_phase, self._centers, self._kappa, ALPHA_RAD_PER_PCT,
-                self._basis_norm, self.mean, n_slope, PHASE_GATE_UNCERTAINTY_PCT, psi2,
-                self._slope_obs,
-            )  # fmt: skip
-            psi = psi2[0]
-            if self._initialised and (all_finite or finite.any()):
-                r = self._obs_noise
-                if math.isfinite(dist) and dist > 0:
-                    r = r * (1.0 + self.distance_inflation * dist * dist)
-                    if dist > 0.5 * self.tracker.max_distance:
-                        status |= Status.PHASE_FAR
-                if all_finite:
-                    status |= self._update(psi, self._all_obs, np.ascontiguousarray(x), r)
-                else:
-                    status |= self._update(psi, self._all_obs[finite], x[finite], r[finite])
-                if self._fold_chunks and self._m:
-                    self._fold_at = 0  # folded over the samples up to the next update
+            if usable and all_finite and not self.joseph:
+                # The common update sample, every value present: one compiled call.
+                self._make_room(self._n_obs)
+                st, self._m = kalman_kernel.update_sample(
+                    self.phase_pct, lookahead_phase, self._centers, self._kappa,
+                    ALPHA_RAD_PER_PCT, self._basis_norm, self.mean, PHASE_GATE_UNCERTAINTY_PCT,
+                    psi2, self._slope_obs, self._pb, self._wt, self._m, self._all_obs, x,
+                    self._obs_noise, inflation, self.gate_sigma, self._noise_var, out, wanted,
+                )  # fmt: skip
+                status |= st
             else:
-                status |= Status.NO_UPDATE
-            kalman_kernel.predict(
-                self._pb, self._wt, self._m, self.mean, psi2, self._noise_var, out,
-                self._folded_blocks, wanted,
-            )  # fmt: skip
+                kalman_kernel.basis_and_slope(
+                    self.phase_pct, lookahead_phase, self._centers, self._kappa,
+                    ALPHA_RAD_PER_PCT, self._basis_norm, self.mean, n_slope,
+                    PHASE_GATE_UNCERTAINTY_PCT, psi2, self._slope_obs,
+                )  # fmt: skip
+                if usable:
+                    r = self._obs_noise * inflation
+                    if all_finite:  # only the Joseph reference comes here with every value
+                        status |= self._update(psi2[0], self._all_obs, x, r)
+                    else:
+                        status |= self._update(psi2[0], self._all_obs[finite], x[finite],
+                                               r[finite])
+                else:
+                    status |= Status.NO_UPDATE
+                kalman_kernel.predict(
+                    self._pb, self._wt, self._m, self.mean, psi2, self._noise_var, out,
+                    self._folded_blocks, wanted,
+                )  # fmt: skip
+            if usable and self._fold_chunks and self._m:
+                self._fold_at = 0  # folded over the samples up to the next update
         if gating:
             # Gate width for the phase sensors: predictive SD plus the effect of a phase error
             # of PHASE_GATE_UNCERTAINTY_PCT through the slope of their mean curves.
