@@ -117,8 +117,9 @@ class PipController(CommandLimitedSlave):
         self._mean_ch = np.full(len(names), np.nan)
         self._sd_ch = np.full(len(names), np.nan)
         self._out = np.zeros(2)  # command (deg), phase (%)
-        self._step_size_s = math.nan  # the last communication step seen, and its samples
-        self._n_samples = 1
+        self._step_size_s = math.nan  # the last communication step seen, its samples and
+        self._n_samples = 1            # the command low-pass coefficient for it
+        self._smooth_a = 0.0
         self._fallback_sd = 0.0
         self._status = 0
         self._estimator = None
@@ -238,6 +239,8 @@ class PipController(CommandLimitedSlave):
     def _step(self, current_time, step_size):
         if step_size != self._step_size_s:  # validated once per distinct step size
             self._n_samples = substeps(step_size, self.sample_period_s, _FMU)
+            tau = self.cmd_smoothing_s
+            self._smooth_a = 1.0 - math.exp(-step_size / tau) if tau > 0.0 else 0.0
             self._step_size_s = step_size
         # NaN/Inf are missing data; the estimator drops them itself (and never modifies its
         # input), so the inputs go in as they are. One sum decides the common case.
@@ -277,10 +280,9 @@ class PipController(CommandLimitedSlave):
             if w > 0.0:
                 raw = (1.0 - w) * raw + w * safe
                 status |= STATUS_FALLBACK
-        if math.isfinite(raw) and self.cmd_smoothing_s > 0.0:
+        if math.isfinite(raw) and self._smooth_a > 0.0:
             if math.isfinite(self._smooth_deg):
-                a = 1.0 - math.exp(-step_size / self.cmd_smoothing_s)
-                self._smooth_deg += a * (raw - self._smooth_deg)
+                self._smooth_deg += self._smooth_a * (raw - self._smooth_deg)
             else:
                 self._smooth_deg = raw
             raw = self._smooth_deg
