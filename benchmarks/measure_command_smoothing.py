@@ -26,7 +26,12 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from cosim.demo import TRACKING_START_S, system_toml  # noqa: E402
+from cosim.demo import (  # noqa: E402
+    TRACKING_START_S,
+    demo_gait_start,
+    demo_plant_start,
+    system_toml,
+)
 from cosim.master import run_system  # noqa: E402
 
 RECORD = [
@@ -35,15 +40,9 @@ RECORD = [
     "controller.ankle_angle_cmd_deg",
     "plant.motor_current_A",
 ]
-GAIT = {
-    "subject_seed": 1000,
-    "speed_mps": 0.6,
-    "speed_start_mps": 0.6,
-    "speed_end_mps": 1.3,
-    "ramp_start_s": 0.0,
-    "ramp_end_s": 60.0,
-    "noise_seed": 1,
-}
+SUBJECT_SEED = 1000  # the demo's unseen subject and sensor-noise seed
+NOISE_SEED = 1
+RAMP_MPS = (0.6, 1.3)
 HF_WINDOW_S = 0.05
 
 
@@ -63,14 +62,14 @@ def run(fmu_dir: Path, smoothing_s=(0.0, 0.005, 0.01, 0.02, 0.04), duration_s: f
         lookahead_s: float = 0.02) -> dict:
     """One closed-loop run per smoothing time constant; the table as a dict."""
     fmu_dir = fmu_dir.resolve()
+    gait = demo_gait_start(SUBJECT_SEED, RAMP_MPS, duration_s, NOISE_SEED)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for tau in smoothing_s:
             text = system_toml(
-                "pip", str(fmu_dir), GAIT,
+                "pip", str(fmu_dir), gait,
                 {"lookahead_s": lookahead_s, "cmd_smoothing_s": float(tau)},
-                {"can_latency_s": 0.001, "can_jitter_s": 0.0, "can_loss_probability": 0.0},
-                duration_s, RECORD, connect_sensors=True,
+                demo_plant_start(0.001), duration_s, RECORD, connect_sensors=True,
             )  # fmt: skip
             path = Path(tmp) / f"sys_{tau}.toml"
             path.write_text(text)
@@ -91,7 +90,7 @@ def run(fmu_dir: Path, smoothing_s=(0.0, 0.005, 0.01, 0.02, 0.04), duration_s: f
             })  # fmt: skip
             print(json.dumps(rows[-1]), flush=True)
     return {
-        "scenario": {"gait": GAIT, "duration_s": duration_s, "lookahead_s": lookahead_s,
+        "scenario": {"gait": gait, "duration_s": duration_s, "lookahead_s": lookahead_s,
                      "can_latency_s": 0.001, "tracking_start_s": TRACKING_START_S},
         "high_frequency_window_s": HF_WINDOW_S,
         "rows": rows,

@@ -24,7 +24,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from cosim.demo import system_toml  # noqa: E402
+from cosim.demo import demo_gait_start, demo_plant_start, system_toml  # noqa: E402
 from cosim.master import run_system  # noqa: E402
 
 RECORD = ["gait.ankle_angle_deg", "plant.ankle_angle_deg"]
@@ -40,13 +40,10 @@ def run(fmu_dir: Path, subjects, taus_s, noise_scales, duration_s: float,
             t0 = time.perf_counter()
             per_subject = {}
             for seed in subjects:
-                gait = {"subject_seed": int(seed), "speed_mps": 0.6, "speed_start_mps": 0.6,
-                        "speed_end_mps": 1.3, "ramp_start_s": 0.0,
-                        "ramp_end_s": float(duration_s), "noise_seed": 1}
+                gait = demo_gait_start(seed, (0.6, 1.3), duration_s, noise_seed=1)
                 ctrl = {"lookahead_s": 0.02, "forgetting_tau_s": float(tau),
                         "noise_scale": float(noise), "cmd_smoothing_s": float(smooth)}
-                text = system_toml("pip", str(fmu_dir), gait, ctrl,
-                                   {"can_latency_s": 0.001, "can_jitter_s": 0.0},
+                text = system_toml("pip", str(fmu_dir), gait, ctrl, demo_plant_start(0.001),
                                    duration_s, RECORD, connect_sensors=True)
                 path = Path(tmp) / f"sys_{tau}_{noise}_{smooth}_{seed}.toml"
                 path.write_text(text)

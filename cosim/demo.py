@@ -61,6 +61,20 @@ def _inline(d: dict[str, Any]) -> str:
     return "{ " + ", ".join(f"{k} = {_toml_value(v)}" for k, v in d.items()) + " }"
 
 
+def demo_gait_start(subject_seed: int, ramp_mps: tuple[float, float], duration_s: float,
+                    noise_seed: int) -> dict[str, Any]:
+    """GaitSource start values of the demo's walk: the speed ramps linearly over the walk."""
+    return {"subject_seed": int(subject_seed), "speed_mps": float(ramp_mps[0]),
+            "speed_start_mps": float(ramp_mps[0]), "speed_end_mps": float(ramp_mps[1]),
+            "ramp_start_s": 0.0, "ramp_end_s": float(duration_s), "noise_seed": int(noise_seed)}
+
+
+def demo_plant_start(can_latency_s: float) -> dict[str, Any]:
+    """AnkleActuator start values of the demo: the given CAN latency, no jitter, no loss."""
+    return {"can_latency_s": float(can_latency_s), "can_jitter_s": 0.0,
+            "can_loss_probability": 0.0, "spring_stiffness_Nm_per_rad": 600.0}
+
+
 def system_toml(controller: str, fmu_dir_rel: str, gait_start: dict[str, Any],
                 controller_start: dict[str, Any], plant_start: dict[str, Any],
                 stop_time_s: float, record: Sequence[str], connect_sensors: bool) -> str:
@@ -222,12 +236,8 @@ def run_demo(out_dir: Path | str, duration_s: float = 60.0, seed: int = 0,
     from cosim.master import run_system
 
     unseen_seed = 1000 + int(seed)
-    gait_start = {"subject_seed": unseen_seed, "speed_mps": float(ramp_mps[0]),
-                  "speed_start_mps": float(ramp_mps[0]), "speed_end_mps": float(ramp_mps[1]),
-                  "ramp_start_s": 0.0, "ramp_end_s": float(walk_duration_s),
-                  "noise_seed": int(seed) + 1}
-    plant_start = {"can_latency_s": float(can_latency_s), "can_jitter_s": 0.0,
-                   "can_loss_probability": 0.0, "spring_stiffness_Nm_per_rad": 600.0}
+    gait_start = demo_gait_start(unseen_seed, ramp_mps, walk_duration_s, int(seed) + 1)
+    plant_start = demo_plant_start(can_latency_s)
     ctrl_start = {
         "pip": {"lookahead_s": 0.02, "cmd_min_deg": -30.0, "cmd_max_deg": 30.0,
                 "cmd_max_rate_dps": 400.0},
