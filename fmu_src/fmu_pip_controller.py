@@ -105,8 +105,7 @@ class PipController(CommandLimitedSlave):
         self.cmd_smoothing_s = 0.02
         # The model's own memory is the default, so the description shows what it was fitted
         # with.
-        self.forgetting_tau_s = float(getattr(getattr(getattr(pip, "config", None), "filter",
-                                                      None), "forgetting_tau_s", 0.2))
+        self.forgetting_tau_s = float(pip.config.filter.forgetting_tau_s)
         self._smooth_deg = math.nan  # state of the command low-pass (deg); NaN = not started
         self._phase_lost_s = -math.inf  # time of the last phase-sensor loss (s)
 
