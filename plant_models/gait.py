@@ -22,7 +22,9 @@ Model summary (sagittal plane, one instrumented leg):
   so no channel jumps at stride boundaries.
 - Segment kinematics: thigh = hip flexion - pelvic anterior tilt (that is, pelvis tilt measured
   posterior-positive + hip flexion), shank = thigh - knee flexion; from vertical, positive =
-  distal end forward. During foot flat the ankle deviation follows the shank's inclination
+  distal end forward. Planar covariation: the shank's deviation from its mean path is shrunk to
+  the spread the normative ankle SD implies in foot flat (:func:`_shank_deviation`), and the knee
+  is ``thigh - shank``, so thigh and knee deviations covary as in real walking. During foot flat the ankle deviation follows the shank's inclination
   (ankle dorsiflexion = -shank + per-person foot/shoe offset); elsewhere it follows its own
   factors (push-off, offset) and residual.
 - Vertical GRF (body weights) over stance: cubic spline through a loading peak (``P1``), a
@@ -73,6 +75,8 @@ _N_RESID = 3  # harmonics of the per-person residual shapes
 _STRIDE_FACTOR_SD = 0.2
 _STRIDE_RESID_SD = 0.25
 _STRIDE_TIME_CV = 0.02
+FOOT_OFFSET_DEG_PER_SD = 2.0
+"""Ankle angle during foot flat per SD of the ``ankle_offset`` factor (foot and shoe geometry)."""
 
 
 def load_torque_Nm(ankle_moment_Nmm_per_kg, body_mass_kg):
@@ -305,6 +309,64 @@ def _loadings(phase) -> np.ndarray:
     return L * np.minimum(1.0, np.sqrt(0.9 / np.maximum(ss, 1e-12)))
 
 
+def _shank_deviation(thigh_dev, drawn_dev, loadings, sd) -> np.ndarray:
+    """The shank's deviation from its mean path, with its normative spread (planar covariation).
+
+    Joint deviations drawn per joint (hip, pelvis, knee) would leave the shank, ``thigh - knee``,
+    with their summed between-person spread: 7-13 deg, twice the ankle's normative spread in
+    mid-stance, where the foot on the floor ties the ankle to the shank (``ankle = -shank +
+    foot offset``). Real thigh and knee deviations covary so that the segment elevation angles
+    stay near a plane (planar covariation) and the shank is the least variable of them.
+
+    The shank deviation is rebuilt as ``beta * thigh_dev + gamma * e``, ``e`` the part of the
+    drawn deviation uncorrelated with the thigh (unit variance), so that over the population
+
+    - the shank's variance is the target: the one that, with the foot offset, gives the
+      normative ankle SD during foot flat (no normative shank curve exists, so the same target
+      holds over the whole cycle);
+    - the knee, ``thigh - shank``, keeps its normative variance: ``cov(thigh, shank) =
+      (var thigh + var shank - var knee) / 2`` fixes ``beta``.
+
+    Where both cannot hold (the correlation would exceed 1), the shank's target wins.
+
+    Parameters
+    ----------
+    thigh_dev, drawn_dev : ndarray, shape (n,)
+        Thigh deviation from its mean path, and the shank deviation the joint draws imply
+        (``thigh_dev - knee_dev``), deg.
+    loadings : ndarray, shape (n, n_vars, n_factors)
+        :func:`_loadings` at the samples' phases.
+    sd : dict[str, ndarray of shape (n,)]
+        Normative SD curves at the samples' phases and speeds.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        Shank deviation, deg. Linear in the draws, so the mean path is unchanged.
+    """
+    P, H, K = _VARS.index("PelvisAngles"), _VARS.index("HipAngles"), _VARS.index("KneeAngles")
+    Ls = loadings[:, [P, H, K], :]  # (n, 3, n_factors)
+    # Population covariance of the three z-scores: shared factors plus unit-variance residuals.
+    cov_z = np.einsum("nik,njk->nij", Ls, Ls)
+    idx = np.arange(3)
+    cov_z[:, idx, idx] = 1.0
+    zero = np.zeros_like(sd["HipAngles"])
+    a_thigh = np.column_stack([-sd["PelvisAngles"], sd["HipAngles"], zero])
+    a_drawn = a_thigh - np.column_stack([zero, zero, sd["KneeAngles"]])
+    var_t = np.einsum("ni,nij,nj->n", a_thigh, cov_z, a_thigh)
+    var_d = np.einsum("ni,nij,nj->n", a_drawn, cov_z, a_drawn)
+    cov_td = np.einsum("ni,nij,nj->n", a_thigh, cov_z, a_drawn)
+    sd_ankle = sd["AnkleAngles"]
+    var_s = np.maximum(sd_ankle**2 - FOOT_OFFSET_DEG_PER_SD**2, 0.25 * sd_ankle**2)
+    beta = (var_t + var_s - sd["KneeAngles"] ** 2) / (2.0 * var_t)
+    beta_max = np.sqrt(var_s / var_t)
+    beta = np.clip(beta, -beta_max, beta_max)
+    gamma = np.sqrt(np.maximum(var_s - beta**2 * var_t, 0.0))
+    k = cov_td / var_t
+    var_e = np.maximum(var_d - k * cov_td, 1e-12)
+    return beta * thigh_dev + gamma * (drawn_dev - k * thigh_dev) / np.sqrt(var_e)
+
+
 _GRF_KNOTS = np.array([0.0, 0.05, 0.22, 0.5, 0.78, 0.93, 1.0])
 _GRF_SPLINE = CubicSpline(
     _GRF_KNOTS,
@@ -455,7 +517,12 @@ class _Walker:
         z = lf + np.sqrt(np.maximum(1.0 - np.sum(L**2, axis=2), 0.0)) * resid
         val = {v: mean[v] + sd[v] * z[:, i] for i, v in enumerate(_VARS)}
         thigh = val["HipAngles"] - val["PelvisAngles"]
-        shank = thigh - val["KneeAngles"]
+        shank_mean = mean["HipAngles"] - mean["PelvisAngles"] - mean["KneeAngles"]
+        # Planar covariation: the shank keeps near its path while thigh and knee vary together.
+        thigh_dev = thigh - (mean["HipAngles"] - mean["PelvisAngles"])
+        drawn_dev = thigh - val["KneeAngles"] - shank_mean
+        shank = shank_mean + _shank_deviation(thigh_dev, drawn_dev, L, sd)
+        knee = thigh - shank
         out = {"thigh_angle_deg": thigh, "shank_angle_deg": shank}
         if not full:
             return out
@@ -465,8 +532,7 @@ class _Walker:
         s = np.where(stance, s, 2.0)
         ho = heel_off_stance_fraction(vs)
         w_ff = _smoothstep((s - 0.06) / 0.10) * (1.0 - _smoothstep((s - ho + 0.05) / 0.12))
-        shank_mean = mean["HipAngles"] - mean["PelvisAngles"] - mean["KneeAngles"]
-        dev_ff = -(shank - shank_mean) + 2.0 * f[:, _F["ankle_offset"]]
+        dev_ff = -(shank - shank_mean) + FOOT_OFFSET_DEG_PER_SD * f[:, _F["ankle_offset"]]
         ankle = mean["AnkleAngles"] + w_ff * dev_ff + (1 - w_ff) * (val["AnkleAngles"]
                                                                     - mean["AnkleAngles"])
         mscale = subj.leg_length_m / L_REF_M
@@ -500,7 +566,7 @@ class _Walker:
             ankle_angle_deg=ankle,
             ankle_moment_Nmm_per_kg=ankle_m,
             ankle_force_N_per_kg=ankle_f,
-            knee_angle_deg=val["KneeAngles"],
+            knee_angle_deg=knee,
             knee_moment_Nmm_per_kg=knee_m,
             knee_force_N_per_kg=knee_f,
             grf_bw=grf,

@@ -30,12 +30,12 @@ def population_curves():
     subjects = draw_subjects(N_SUBJECTS, 2024)
     out = {}
     for ci, cls in enumerate(SPEED_CLASSES):
-        curves = {n: [] for n in REF}
+        curves = {n: [] for n in (*REF, "shank_angle_deg")}
         for s in subjects:
             v = CLASS_CENTRES_VSTAR[ci] * np.sqrt(G_MPS2 * s.leg_length_m)
             rec = simulate_walk(s, SpeedProfile.constant(v), 12.0, 100.0, SensorConfig.ideal(),
                                 seed=s.subject_id + 1)
-            for n in REF:
+            for n in curves:
                 # moments compared at child scale (the walker scales them by L / L_REF_M)
                 scale = s.leg_length_m / L_REF_M if "moment" in n else 1.0
                 curves[n].append(_mean_cycle(rec, n, scale))
@@ -65,6 +65,22 @@ def test_between_subject_sd_within_factor_two(population_curves, cls):
         ok = np.mean((ratio >= 0.5) & (ratio <= 2.0))
         assert ok >= 0.8, f"{cls} {name}: SD ratio in [0.5, 2] on only {ok:.0%} of cycle"
         assert 0.7 <= np.median(ratio) <= 1.4, f"{cls} {name}: median ratio {np.median(ratio)}"
+
+
+@pytest.mark.parametrize("cls", SPEED_CLASSES)
+def test_shank_least_variable_in_mid_stance(population_curves, cls):
+    # Planar covariation: in mid-stance (phase 14-34 %, foot flat) the shank's between-person
+    # SD is at most the normative ankle SD (the foot ties the ankle to it) and below the
+    # thigh-knee spread it would have with independent joints (>= 6 deg there); the ankle's SD
+    # there is within 0.7-1.4 of the normative one.
+    norm = load_normative()
+    _, sd_ankle = norm.curve("AnkleAngles", cls)
+    mid = slice(7, 17)
+    shank_sd = population_curves[cls]["shank_angle_deg"].std(axis=0, ddof=1)[mid]
+    assert np.all(shank_sd <= 1.1 * sd_ankle[:-1][mid]), (cls, shank_sd, sd_ankle[:-1][mid])
+    assert np.all(shank_sd >= 0.4 * sd_ankle[:-1][mid]), (cls, shank_sd)
+    ratio = population_curves[cls]["ankle_angle_deg"].std(axis=0, ddof=1)[mid] / sd_ankle[:-1][mid]
+    assert 0.7 <= np.median(ratio) <= 1.4, (cls, ratio)
 
 
 @pytest.fixture(scope="module")
