@@ -243,6 +243,7 @@ class OnlineEstimator:
         # Heel-strike events from the cycles' event channel, when it is an observed channel: a
         # rising crossing of the threshold the cycle segmentation uses, located on the prior.
         ev = cfg.cycles.event_channel
+        self._unload_advance = 0.0
         self._event_idx = cfg.observed.index(ev) if ev in cfg.observed else None
         if self._event_idx is not None and self.tracker.heel_strike_gain > 0:
             prior_mean, _ = model.predict_prior(200)
@@ -258,6 +259,14 @@ class OnlineEstimator:
             above = curve > self._event_threshold
             rising = np.flatnonzero(above & ~np.roll(above, 1))
             self._event_phase = float(rising[0] * 0.5) if rising.size else 0.0
+            # The signal's fall below the re-arm level (heel unload) after that strike: its
+            # phase in the prior, as the advance from the strike.
+            below = curve < self._event_rearm
+            falling = np.flatnonzero(below & ~np.roll(below, 1)) * 0.5
+            after = (falling - self._event_phase) % 100.0
+            self._unload_advance = (
+                float(after.min()) if falling.size and self.tracker.unload_cadence else 0.0
+            )
         else:
             self._event_idx = None
         # Alpha-beta gains from per-time constants, so behaviour does not depend on the rate.
@@ -508,6 +517,9 @@ class OnlineEstimator:
                 and self._k - self._last_strike_k <= self._anchor_window_k
             )
             alpha, beta = self._gains[1] if anchored else self._gains[0]
+            if not self._anchored and self._gate_grace > 0:
+                # Acquisition: within 1.5 strides of a (re)start and before any heel strike.
+                alpha = max(alpha, self.tracker.acquisition_phase_gain)
             self.phase_pct = (predicted + trust * alpha * innovation) % 100.0
             if beta:
                 rate = self.rate_pct_per_s + trust * beta * innovation / self._update_dt
@@ -518,11 +530,33 @@ class OnlineEstimator:
         self._last_dist = dist
         return status, dist
 
+    def _acquire_cadence(self) -> None:
+        """Cadence and phase from the heel unload after the first strike (acquisition).
+
+        Until a second strike measures a stride, the prior's mean cadence can be 35 % off (slow
+        walking) and the phase drifts by that much. The time from the strike to the heel's
+        unload spans a known part of the stride (its phase in the prior; on the walker 28 %
+        with an SD of 1.8 % between people and strides, at every speed), so it measures the
+        cadence to about 7 % half a stride earlier. Called on the first fall of the event
+        channel below its re-arm level after an accepted strike.
+        """
+        if not self._anchored or self._last_strike_k < 0:
+            return
+        # The strike was detected (debounce - 1) samples after its crossing; the fall is not
+        # debounced.
+        elapsed = (self._k - self._last_strike_k + self._event_debounce - 1) * self.sample_period_s
+        rate = self._unload_advance / elapsed
+        if self._rate_lo <= rate <= self._rate_hi:
+            self.rate_pct_per_s = rate
+            self.phase_pct = (self._event_phase + self._unload_advance) % 100.0
+
     def _heel_strike(self, value: float) -> None:
         """Re-anchor phase and cadence on a heel strike of the event channel."""
         if not math.isfinite(value):
             return
         if value < self._event_rearm:
+            if self._event_above and self._unload_advance and not self._cadence_known:
+                self._acquire_cadence()
             self._event_above = False
             self._event_count = 0
             return

@@ -174,6 +174,16 @@ class PhaseTrackerConfig:
         pressure, the strikes can carry the phase and the lookup, biased by each person's own
         segment angles, be trusted less; when the event sensor fails, the tracker falls back
         to ``phase_gain``. ``configs/pip.toml`` sets it for the insoles (measured, README).
+    acquisition_phase_gain : float
+        Lower bound of the lookup gain in the first 1.5 strides after a (re)start, until a heel
+        strike anchors the phase, in [0, 1]: a start in an ambiguous cell (stance and late
+        swing overlap) is pulled out by the next trusted lookups within a fraction of a stride
+        instead of drifting until the strike (0: no bound; the trust in each cell still scales
+        it).
+    unload_cadence : bool
+        Between the first two heel strikes (no stride measured yet), set the cadence and phase
+        from the event channel's fall below its re-arm level (the heel unload) after the
+        first strike, at the phase the prior puts it.
     """
 
     phase_gain: float = 0.05
@@ -183,6 +193,8 @@ class PhaseTrackerConfig:
     heel_strike_gain: float = 0.5
     cadence_gain: float = 0.5
     anchored_phase_gain: float | None = None
+    acquisition_phase_gain: float = 0.2
+    unload_cadence: bool = True
 
     def __post_init__(self) -> None:
         if not 0 < self.phase_gain <= 1:
@@ -194,10 +206,14 @@ class PhaseTrackerConfig:
             )
         if self.rate_gain < 0:
             raise PIPValueError(f"rate_gain: expected >= 0, got {self.rate_gain!r}")
-        for name in ("heel_strike_gain", "cadence_gain"):
+        for name in ("heel_strike_gain", "cadence_gain", "acquisition_phase_gain"):
             if not 0 <= getattr(self, name) <= 1:
                 raise PIPValueError(
                     f"{name}: expected a value in [0, 1], got {getattr(self, name)!r}"
                 )
+        if not isinstance(self.unload_cadence, bool):
+            raise PIPValueError(
+                f"unload_cadence: expected true or false, got {self.unload_cadence!r}"
+            )
         if self.max_distance <= 0:
             raise PIPValueError(f"max_distance: expected > 0, got {self.max_distance!r}")

@@ -24,9 +24,10 @@ Model summary (sagittal plane, one instrumented leg):
   posterior-positive + hip flexion), shank = thigh - knee flexion; from vertical, positive =
   distal end forward. Planar covariation: the shank's deviation from its mean path is shrunk to
   the spread the normative ankle SD implies in foot flat (:func:`_shank_deviation`), and the knee
-  is ``thigh - shank``, so thigh and knee deviations covary as in real walking. During foot flat the ankle deviation follows the shank's inclination
-  (ankle dorsiflexion = -shank + per-person foot/shoe offset); elsewhere it follows its own
-  factors (push-off, offset) and residual.
+  is ``thigh - shank``, so thigh and knee deviations covary as in real walking. During foot
+  flat the ankle deviation follows the shank's inclination (ankle dorsiflexion = -shank +
+  per-person foot/shoe offset); elsewhere it follows its own factors (push-off, offset) and
+  residual.
 - Vertical GRF (body weights) over stance: cubic spline through a loading peak (``P1``), a
   midstance valley and a push-off peak (``P2``), ~1.1-1.4 BW rising with speed, shaped by the
   ``loading_response`` and ``push_off_strength`` factors; zero in swing.

@@ -77,6 +77,11 @@ def test_config_needs_only_channels_and_validates(tmp_path):
             '[channels]\nobserved = ["a", "b"]\nphase = ["a", "b"]\n[filter]\nnoise_scale = 0\n',
             "noise_scale: expected a finite value > 0",
         ),
+        (
+            '[channels]\nobserved = ["a", "b"]\nphase = ["a", "b"]\n[tracker]\n'
+            "acquisition_phase_gain = 1.5\n",
+            "acquisition_phase_gain: expected a value in",
+        ),
     ]:
         path.write_text(text)
         with pytest.raises((PIPValueError, PIPFileError), match=match):

@@ -1,5 +1,7 @@
 """The online estimator on the synthetic walker: heel-strike anchoring and its defences."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -88,3 +90,55 @@ def test_acquisition_sets_cadence_and_phase_within_two_strides(walker_model):
     err = phase_difference(np.array([s.phase_pct for s in steps[second]]), rec.phase_pct[second])
     assert np.sqrt(np.mean(err**2)) < 8.0
     assert abs(steps[hs[2]].phase_rate_pct_per_s - true_rate) < 0.04 * true_rate
+
+
+@pytest.mark.parametrize("speed_mps", [0.5, 1.3])
+def test_heel_unload_sets_cadence_in_the_first_stride(walker_model, speed_mps):
+    """Between the first two heel strikes no stride has been measured; the heel's unload after
+    the first one measures the cadence from a known part of the stride (about 28 %), so the
+    rest of that stride is tracked instead of drifting with the prior's mean cadence."""
+    rec = simulate_walk(draw_subject(78), SpeedProfile.constant(speed_mps), 8.0, 100.0, seed=4)
+    x = rec.select(walker_model.observed_names)
+    hs = np.flatnonzero(rec.gait_event)
+    true_rate = 100.0 / (np.diff(hs[:4]).mean() * 0.01)
+    first = slice(hs[0] + 10, hs[1])
+
+    def run(use_unload):
+        tracker = replace(walker_model.config.tracker, unload_cadence=use_unload)
+        est = walker_model.start_estimator(sample_period_s=0.01, tracker=tracker)
+        out = [(r.phase_pct, r.phase_rate_pct_per_s) for r in map(est.step, x)]
+        phase, rate = np.array(out).T
+        err = phase_difference(phase[first], rec.phase_pct[first])
+        return float(np.sqrt(np.mean(err**2))), rate[hs[1] - 1]
+
+    with_cue, rate = run(True)
+    without_cue, _ = run(False)
+    assert abs(rate - true_rate) < 0.12 * true_rate, (rate, true_rate)
+    assert with_cue < 6.0, with_cue
+    prior_rate = 100.0 / walker_model.mean_cycle_duration_s_
+    if prior_rate > 1.3 * true_rate:  # slow walking: the prior is far off, the cue is the fix
+        assert with_cue < 0.4 * without_cue, (with_cue, without_cue)
+    else:  # near the prior's cadence: no harm
+        assert with_cue < without_cue, (with_cue, without_cue)
+
+
+def test_acquisition_gain_pulls_a_start_out_of_an_ambiguous_cell(walker_model):
+    """Started at arbitrary points of a slow walk (stance and late swing overlap in the
+    lookup), the raised lookup gain before the first heel strike cuts the phase error of
+    the start's first second by over 30 % (measured: 2.7 against 4.8 %)."""
+    rec = simulate_walk(draw_subject(79), SpeedProfile.constant(0.6), 6.0, 100.0, seed=5)
+    x = rec.select(walker_model.observed_names)
+    base = walker_model.config.tracker
+
+    def start_error(gain):
+        errs = []
+        for offset in range(0, 150, 15):
+            est = walker_model.start_estimator(
+                sample_period_s=0.01, tracker=replace(base, acquisition_phase_gain=gain)
+            )
+            phase = np.array([est.step(row).phase_pct for row in x[offset : offset + 150]])
+            errs.append(phase_difference(phase[30:100], rec.phase_pct[offset + 30 : offset + 100]))
+        return float(np.sqrt(np.mean(np.concatenate(errs) ** 2)))
+
+    raised, plain = start_error(0.2), start_error(0.0)
+    assert raised < 0.7 * plain, (raised, plain)
