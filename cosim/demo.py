@@ -118,6 +118,20 @@ def _phase_error(est: np.ndarray, true: np.ndarray, t: np.ndarray,
     return {"rmse_pct": float(np.sqrt(np.mean(d * d))), "mae_pct": float(np.mean(np.abs(d)))}
 
 
+def _first_steps(res) -> dict[str, float]:
+    """Prosthesis tracking and phase error before ``TRACKING_START_S`` (the first steps)."""
+    t = res.time_s
+    w = t < TRACKING_START_S
+    e = np.asarray(res["plant.ankle_angle_deg"])[w] - np.asarray(res["gait.ankle_angle_deg"])[w]
+    e = e[np.isfinite(e)]
+    d = (np.asarray(res["controller.phase_pct"])[w] - np.asarray(res["gait.phase_pct"])[w]
+         + 50.0) % 100.0 - 50.0
+    d = d[np.isfinite(d)]
+    return {"rmse": float(np.sqrt(np.mean(e * e))) if e.size else float("nan"),
+            "phase_rmse_pct": float(np.sqrt(np.mean(d * d))) if d.size else float("nan"),
+            "until_s": TRACKING_START_S}
+
+
 def _err(res, actual: str, reference: str) -> dict[str, float]:
     from cosim.metrics import tracking_error
 
@@ -272,6 +286,7 @@ def run_demo(out_dir: Path | str, duration_s: float = 60.0, seed: int = 0,
                                       "controller.ankle_angle_cmd_deg"),
             "phase_error": _phase_error(res["controller.phase_pct"], res["gait.phase_pct"],
                                         res.time_s, TRACKING_START_S),
+            "first_steps": _first_steps(res),
             "real_time_factor": m["real_time_factor"], "wall_time_s": m["wall_time_s"],
             "controller_do_step_us": {k: ds[k] for k in ("mean_us", "p50_us", "p99_us",
                                                           "max_us")},
@@ -320,15 +335,16 @@ def run_demo(out_dir: Path | str, duration_s: float = 60.0, seed: int = 0,
 def format_table(runs: dict[str, dict[str, Any]]) -> str:
     """Markdown table: tracking error, phase error and timing per controller."""
     head = ("| controller | RMSE (deg) | MAE (deg) | max (deg) | cmd RMSE (deg) "
-            "| actuator RMSE (deg) | phase RMSE (%) | RTF "
-            "| ctrl doStep p50 (us) | ctrl doStep p99 (us) |")
-    lines = [head, "|" + "---|" * 10]
+            "| actuator RMSE (deg) | phase RMSE (%) | first 3 s RMSE (deg) "
+            "| first 3 s phase RMSE (%) | RTF | ctrl doStep p50 (us) | ctrl doStep p99 (us) |")
+    lines = [head, "|" + "---|" * 12]
     for name, r in runs.items():
         t, d = r["tracking"], r["controller_do_step_us"]
         rtf = r["real_time_factor"]
         cells = [name, f"{t['rmse']:.2f}", f"{t['mae']:.2f}", f"{t['max']:.2f}",
                  f"{r['command_tracking']['rmse']:.2f}", f"{r['actuator_tracking']['rmse']:.2f}",
                  f"{r['phase_error']['rmse_pct']:.1f}",
+                 f"{r['first_steps']['rmse']:.2f}", f"{r['first_steps']['phase_rmse_pct']:.1f}",
                  f"{rtf:.2f}" if rtf is not None else "n/a",
                  f"{d['p50_us']:.0f}", f"{d['p99_us']:.0f}"]
         lines.append("| " + " | ".join(cells) + " |")
@@ -364,7 +380,9 @@ def _report_md(s: dict[str, Any], table: str, training_report: str, files) -> st
         "ankle of the simulated subject). cmd RMSE: controller command vs natural ankle "
         "(the controller's own error); actuator RMSE: prosthesis angle vs command (the "
         "actuator's error under the CAN latency and the ankle load). Phase RMSE: "
-        "circular error of `controller.phase_pct` vs `gait.phase_pct`. RTF: simulated / "
+        "circular error of `controller.phase_pct` vs `gait.phase_pct`. First 3 s: the "
+        "same errors before the scored window (the controller's first steps, from a cold "
+        "start at the walk's first sample). RTF: simulated / "
         "wall time of the stepping loop. Timing on "
         f"{s['host']['machine']} with {s['host']['cpus']} CPUs, Python {s['host']['python']}.",
         "", table, "",

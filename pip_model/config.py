@@ -41,6 +41,12 @@ class FilterConfig:
         Multiplies the learned observation noise (> 0). The learned noise is the residual of
         each cycle's basis fit; it leaves out how far a new person's cycle is from the model,
         which a scale above 1 stands for (measured in the closed loop, README).
+    acquisition_noise_scale : float
+        Further multiplies the observation noise (>= 1) while the phase rests on the lookup
+        alone: after a (re)start, for up to 1.5 strides, until a heel strike anchors it. The
+        lookup is ambiguous where stance and late swing overlap, and conditioning the weights
+        on the wrong part of the cycle swings the command (on the demo's start: 30 deg of
+        plantarflexion in stance); the estimate stays near the prior until the phase is sure.
     """
 
     forgetting_tau_s: float = 0.2
@@ -48,6 +54,7 @@ class FilterConfig:
     distance_inflation: float = 25.0
     gate_sigma: float = 5.0
     noise_scale: float = 1.0
+    acquisition_noise_scale: float = 100.0
 
     def __post_init__(self) -> None:
         for name in ("forgetting_tau_s", "distance_inflation", "gate_sigma"):
@@ -56,6 +63,9 @@ class FilterConfig:
         if not (math.isfinite(self.noise_scale) and self.noise_scale > 0):
             raise PIPValueError(f"noise_scale: expected a finite value > 0, got "
                                 f"{self.noise_scale!r}")
+        if not (math.isfinite(self.acquisition_noise_scale) and self.acquisition_noise_scale >= 1):
+            raise PIPValueError(f"acquisition_noise_scale: expected a finite value >= 1, got "
+                                f"{self.acquisition_noise_scale!r}")
         if self.forgetting_interval_s <= 0:
             raise PIPValueError(
                 f"forgetting_interval_s: expected > 0, got {self.forgetting_interval_s!r}"

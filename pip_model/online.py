@@ -236,6 +236,7 @@ class OnlineEstimator:
         self._prior_cov = model.weight_cov_.copy()
         self._noise_var = model.noise_var_ * (fcfg.noise_scale * self.noise_scale)
         self._obs_noise = self._noise_var[: self._n_obs].copy()
+        self._acq_noise = float(fcfg.acquisition_noise_scale)
         self._rate_lo, self._rate_hi = (
             0.5 * model.phase_rate_range_pct_per_s_[0],
             2.0 * model.phase_rate_range_pct_per_s_[1],
@@ -765,6 +766,8 @@ class OnlineEstimator:
                 inflation = 1.0 + self.distance_inflation * dist * dist
                 if dist > 0.5 * self.tracker.max_distance:
                     status |= Status.PHASE_FAR
+            if not self._anchored and self._gate_grace > 0:
+                inflation *= self._acq_noise  # the phase rests on the lookup alone
             if usable and all_finite and not self.joseph:
                 # The common update sample, every value present: one compiled call.
                 self._make_room(self._n_obs)

@@ -29,6 +29,8 @@ def test_demo_quick(tmp_path):
         assert r["tracking"]["n"] > 0
         assert math.isfinite(r["command_tracking"]["rmse"])
         assert math.isfinite(r["actuator_tracking"]["rmse"])
+        assert math.isfinite(r["first_steps"]["rmse"])
+        assert 0 <= r["first_steps"]["phase_rmse_pct"] <= 50
         assert r["real_time_factor"] > 0
         assert math.isfinite(r["controller_do_step_us"]["p99_us"])
     for name in data["plots"].values():

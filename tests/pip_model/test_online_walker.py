@@ -142,3 +142,36 @@ def test_acquisition_gain_pulls_a_start_out_of_an_ambiguous_cell(walker_model):
 
     raised, plain = start_error(0.2), start_error(0.0)
     assert raised < 0.7 * plain, (raised, plain)
+
+
+def test_observation_noise_is_raised_until_a_heel_strike_anchors_the_phase(walker_model):
+    """Before the first heel strike the phase rests on the ambiguous lookup, and the
+    observations count as if their noise were ``acquisition_noise_scale`` times larger: up to
+    the strike the posterior equals that of an estimator with that much observation noise;
+    once strikes anchor the phase the scale no longer applies, and its effect fades with the
+    forgetting."""
+    rec = simulate_walk(draw_subject(79), SpeedProfile.constant(0.6), 8.0, 100.0, seed=5)
+    x = rec.select(walker_model.observed_names)
+    j = walker_model.channel_names.index("ankle_angle_deg")
+    scale = walker_model.config.filter.acquisition_noise_scale
+    assert scale > 1
+
+    for offset in (0, 40, 80, 120):
+        acquiring = walker_model.start_estimator(sample_period_s=0.01)
+        noisy = walker_model.start_estimator(sample_period_s=0.01, noise_scale=scale)
+        noisy._acq_noise = 1.0
+        plain = walker_model.start_estimator(sample_period_s=0.01)
+        plain._acq_noise = 1.0
+        n_before = 0
+        late = []
+        for row in x[offset : offset + 600]:
+            a, b, c = acquiring.step(row), noisy.step(row), plain.step(row)
+            if not acquiring._anchored:
+                n_before += 1
+                np.testing.assert_allclose(acquiring.mean, noisy.mean, rtol=1e-9, atol=1e-9)
+                np.testing.assert_allclose(a.mean[j], b.mean[j], atol=1e-9)
+            late.append((a.mean[j], c.mean[j]))
+        assert n_before >= 20  # the strike came after some lookups
+        assert not np.allclose(acquiring.mean, noisy.mean)  # and then the scale stopped
+        late = np.array(late[-100:])
+        np.testing.assert_allclose(late[:, 0], late[:, 1], atol=1e-6)
