@@ -165,7 +165,7 @@ class OnlineEstimator:
         ``[filter] noise_scale``.
     tracker : PhaseTrackerConfig, optional
         Defaults to the model's configuration. ``phase_gain=1`` gives the paper's raw lookup.
-    forgetting_tau_s, distance_inflation, gate_sigma : float, optional
+    forgetting_tau_s, distance_inflation, gate_sigma, acquisition_noise_scale : float, optional
         Override the model's filter configuration.
     update_period_s : float, optional
         Time between Kalman updates (and phase-lookup corrections); between them the phase
@@ -194,6 +194,7 @@ class OnlineEstimator:
         forgetting_tau_s: float | None = None,
         distance_inflation: float | None = None,
         gate_sigma: float | None = None,
+        acquisition_noise_scale: float | None = None,
         phase_time_constant_s: float | None = None,
         joseph: bool = False,
         update_period_s: float | None = None,
@@ -236,7 +237,14 @@ class OnlineEstimator:
         self._prior_cov = model.weight_cov_.copy()
         self._noise_var = model.noise_var_ * (fcfg.noise_scale * self.noise_scale)
         self._obs_noise = self._noise_var[: self._n_obs].copy()
-        self._acq_noise = float(fcfg.acquisition_noise_scale)
+        self._acq_noise = float(
+            fcfg.acquisition_noise_scale if acquisition_noise_scale is None
+            else acquisition_noise_scale
+        )
+        if not (math.isfinite(self._acq_noise) and self._acq_noise >= 1):
+            raise PIPValueError(
+                f"acquisition_noise_scale: expected a finite value >= 1, got {self._acq_noise!r}"
+            )
         self._rate_lo, self._rate_hi = (
             0.5 * model.phase_rate_range_pct_per_s_[0],
             2.0 * model.phase_rate_range_pct_per_s_[1],

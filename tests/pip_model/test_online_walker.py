@@ -158,10 +158,10 @@ def test_observation_noise_is_raised_until_a_heel_strike_anchors_the_phase(walke
 
     for offset in (0, 40, 80, 120):
         acquiring = walker_model.start_estimator(sample_period_s=0.01)
-        noisy = walker_model.start_estimator(sample_period_s=0.01, noise_scale=scale)
-        noisy._acq_noise = 1.0
-        plain = walker_model.start_estimator(sample_period_s=0.01)
-        plain._acq_noise = 1.0
+        noisy = walker_model.start_estimator(
+            sample_period_s=0.01, noise_scale=scale, acquisition_noise_scale=1.0
+        )
+        plain = walker_model.start_estimator(sample_period_s=0.01, acquisition_noise_scale=1.0)
         n_before = 0
         late = []
         for row in x[offset : offset + 600]:
