@@ -5,7 +5,8 @@ For each setting of the PipController parameters ``forgetting_tau_s``, ``noise_s
 0.6 -> 1.3 m/s, CAN latency 1 ms) for several unseen subjects with the FMUs of a build folder
 such as ``out/demo/fmus``, and writes the tracking RMSE (prosthesis vs natural ankle, from
 t = 3 s) per subject and its RMS over subjects (JSON, default
-``out/bench/filter_closed_loop.json``).
+``out/bench/filter_closed_loop.json``). With ``--baseline`` the BaselineController runs the
+same walks once (it has none of these parameters), for the ratio baseline / PIP.
 
     python benchmarks/measure_filter_closed_loop.py --fmus out/demo/fmus
 """
@@ -30,12 +31,40 @@ from cosim.master import run_system  # noqa: E402
 RECORD = ["gait.ankle_angle_deg", "plant.ankle_angle_deg"]
 
 
+def _summary(per_subject: dict[str, float]) -> dict[str, float]:
+    values = np.array(list(per_subject.values()))
+    return {"rmse_deg_rms_over_subjects": float(np.sqrt(np.mean(values**2))),
+            "rmse_deg_median": float(np.median(values))}
+
+
+def run_baseline(fmu_dir: Path, subjects, duration_s: float, tmp: Path) -> dict[str, float]:
+    """Tracking RMSE of the BaselineController per subject, on the same walks."""
+    per_subject = {}
+    for seed in subjects:
+        gait = demo_gait_start(seed, (0.6, 1.3), duration_s, noise_seed=1)
+        text = system_toml("baseline", str(fmu_dir), gait, {}, demo_plant_start(0.001),
+                           duration_s, RECORD, connect_sensors=False)
+        path = tmp / f"sys_baseline_{seed}.toml"
+        path.write_text(text)
+        per_subject[str(seed)] = run_system(path, progress=False).metrics["metrics"][
+            "tracking"]["rmse"]
+    return per_subject
+
+
 def run(fmu_dir: Path, subjects, taus_s, noise_scales, duration_s: float,
-        smoothings_s=(0.0,)) -> dict:
+        smoothings_s=(0.0,), baseline: bool = False) -> dict:
     """Tracking RMSE for every (forgetting_tau_s, noise_scale, cmd_smoothing_s) and subject."""
     fmu_dir = fmu_dir.resolve()
     rows = []
+    base = None
     with tempfile.TemporaryDirectory() as tmp:
+        if baseline:
+            t0 = time.perf_counter()
+            per = run_baseline(fmu_dir, subjects, duration_s, Path(tmp))
+            base = {**_summary(per), "rmse_deg_per_subject": per,
+                    "seconds": time.perf_counter() - t0}
+            print(json.dumps({"baseline": {k: v for k, v in base.items()
+                                           if k != "rmse_deg_per_subject"}}), flush=True)
         for tau, noise, smooth in itertools.product(taus_s, noise_scales, smoothings_s):
             t0 = time.perf_counter()
             per_subject = {}
@@ -49,21 +78,31 @@ def run(fmu_dir: Path, subjects, taus_s, noise_scales, duration_s: float,
                 path.write_text(text)
                 res = run_system(path, progress=False)
                 per_subject[str(seed)] = res.metrics["metrics"]["tracking"]["rmse"]
-            values = np.array(list(per_subject.values()))
             rows.append({
                 "forgetting_tau_s": float(tau),
                 "noise_scale": float(noise),
                 "cmd_smoothing_s": float(smooth),
-                "rmse_deg_rms_over_subjects": float(np.sqrt(np.mean(values**2))),
-                "rmse_deg_median": float(np.median(values)),
+                **_summary(per_subject),
                 "rmse_deg_per_subject": per_subject,
                 "seconds": time.perf_counter() - t0,
             })  # fmt: skip
+            if base is not None:
+                ratio = {k: base["rmse_deg_per_subject"][k] / v for k, v in per_subject.items()}
+                rows[-1]["baseline_over_pip"] = {
+                    "of_rms": base["rmse_deg_rms_over_subjects"]
+                    / rows[-1]["rmse_deg_rms_over_subjects"],
+                    "per_subject": ratio,
+                    "subjects_2x_better": int(sum(r >= 2.0 for r in ratio.values())),
+                    "subjects_pip_better": int(sum(r > 1.0 for r in ratio.values())),
+                }
             print(json.dumps({k: v for k, v in rows[-1].items() if k != "rmse_deg_per_subject"}),
                   flush=True)
-    return {"scenario": {"speed": "0.6 -> 1.3 m/s ramp", "duration_s": duration_s,
-                         "can_latency_s": 0.001, "subjects": list(map(int, subjects))},
-            "rows": rows}
+    doc = {"scenario": {"speed": "0.6 -> 1.3 m/s ramp", "duration_s": duration_s,
+                        "can_latency_s": 0.001, "subjects": list(map(int, subjects))},
+           "rows": rows}
+    if base is not None:
+        doc["baseline"] = base
+    return doc
 
 
 def main(argv=None) -> int:
@@ -78,12 +117,14 @@ def main(argv=None) -> int:
     parser.add_argument("--smoothing-ms", type=float, nargs="+", default=[0.0],
                         help="PipController cmd_smoothing_s values, in ms")
     parser.add_argument("--duration", type=float, default=60.0, help="walk length (s)")
+    parser.add_argument("--baseline", action="store_true",
+                        help="also run the BaselineController on the same walks")
     parser.add_argument("--out", type=Path, default=Path("out/bench/filter_closed_loop.json"))
     args = parser.parse_args(argv)
     if not (args.fmus / "PipController.fmu").is_file():
         parser.error(f"no PipController.fmu in {args.fmus}: run `make demo` first")
     doc = run(args.fmus, args.subjects, args.taus, args.noise_scales, args.duration,
-              [ms / 1000.0 for ms in args.smoothing_ms])
+              [ms / 1000.0 for ms in args.smoothing_ms], baseline=args.baseline)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(doc, indent=2) + "\n")
     print(f"wrote {args.out}")
