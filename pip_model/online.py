@@ -61,6 +61,9 @@ STRIDE_PLAUSIBLE_FRACTION = 0.3
 """A stride between two heel strikes updates the cadence only within this fraction of the
 current stride time: a missed or a false strike must not corrupt the phase rate."""
 
+UNLOAD_RATE_MARGIN = (0.8, 1.25)
+"""A cadence from the heel unload is used only within these factors of the training range."""
+
 HEEL_STRIKE_CONFIRM_PCT = 8.0
 """A heel strike within this phase distance of the running phase confirms it (see gating)."""
 
@@ -555,7 +558,10 @@ class OnlineEstimator:
         # debounced.
         elapsed = (self._k - self._last_strike_k + self._event_debounce - 1) * self.sample_period_s
         rate = self._unload_advance / elapsed
-        if self._rate_lo <= rate <= self._rate_hi:
+        # A heel dropout soon after the strike must not set a running cadence: accept only
+        # cadences near the training range (the tracker's own bounds are twice as wide).
+        lo, hi = self.model.phase_rate_range_pct_per_s_
+        if UNLOAD_RATE_MARGIN[0] * lo <= rate <= UNLOAD_RATE_MARGIN[1] * hi:
             self.rate_pct_per_s = rate
             self.phase_pct = (self._event_phase + self._unload_advance) % 100.0
 

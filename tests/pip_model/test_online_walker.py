@@ -175,3 +175,18 @@ def test_observation_noise_is_raised_until_a_heel_strike_anchors_the_phase(walke
         assert not np.allclose(acquiring.mean, noisy.mean)  # and then the scale stopped
         late = np.array(late[-100:])
         np.testing.assert_allclose(late[:, 0], late[:, 1], atol=1e-6)
+
+
+def test_a_heel_dropout_after_the_first_strike_sets_no_cadence(walker_model):
+    """A heel-pressure dropout 0.2 s after the first strike looks like an early unload (a
+    cadence twice too fast); it is outside the training range and is not used (the real
+    unload later sets the cadence)."""
+    rec = simulate_walk(draw_subject(78), SpeedProfile.constant(0.9), 8.0, 100.0, seed=4)
+    x = rec.select(walker_model.observed_names).copy()
+    hs = np.flatnonzero(rec.gait_event)
+    ih = walker_model.observed_names.index("heel_pressure_mbar")
+    x[hs[0] + 19 : hs[0] + 22, ih] = 0.0
+    est = walker_model.start_estimator(sample_period_s=0.01)
+    rates = [est.step(row).phase_rate_pct_per_s for row in x[: hs[1]]]
+    dropout_end = hs[0] + 22
+    assert max(rates[dropout_end : hs[1]]) < 1.3 * 100.0 / walker_model.mean_cycle_duration_s_
