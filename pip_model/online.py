@@ -61,8 +61,10 @@ STRIDE_PLAUSIBLE_FRACTION = 0.3
 """A stride between two heel strikes updates the cadence only within this fraction of the
 current stride time: a missed or a false strike must not corrupt the phase rate."""
 
-UNLOAD_RATE_MARGIN = (0.8, 1.25)
-"""A cadence from the heel unload is used only within these factors of the training range."""
+UNLOAD_RATE_MARGIN = (0.5, 1.25)
+"""A cadence from the heel unload is used only within these factors of the training range (a
+heel dropout after the strike gives a too fast one; slower than trained is the tracker's own
+bound)."""
 
 HEEL_STRIKE_CONFIRM_PCT = 8.0
 """A heel strike within this phase distance of the running phase confirms it (see gating)."""
@@ -559,7 +561,7 @@ class OnlineEstimator:
         elapsed = (self._k - self._last_strike_k + self._event_debounce - 1) * self.sample_period_s
         rate = self._unload_advance / elapsed
         # A heel dropout soon after the strike must not set a running cadence: accept only
-        # cadences near the training range (the tracker's own bounds are twice as wide).
+        # cadences up to 1.25x the fastest trained (the tracker's own bound is 2x).
         lo, hi = self.model.phase_rate_range_pct_per_s_
         if UNLOAD_RATE_MARGIN[0] * lo <= rate <= UNLOAD_RATE_MARGIN[1] * hi:
             self.rate_pct_per_s = rate
