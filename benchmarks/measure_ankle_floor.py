@@ -40,6 +40,10 @@ c. **PIP**: ``configs/pip.toml`` trained as in ``pipcosim experiment paper`` (su
    through ``model.start_estimator`` (``pip_model.evaluation.stream_recording``); the score is
    the current-phase ankle estimate ``StepResult.mean``.
 
+d. **Playback**: the population-mean ankle curve (the pool PIP's prior) at the true phase, what
+   a time-based controller with perfect timing plays; the ratio of its RMSE to the strict floor
+   bounds how much better than such a controller any sensor-based estimator can be here.
+
 Unseen subjects are drawn as the demo's GaitSource draws its walker,
 ``draw_subject(1000 + seed + i)`` (``i = 0`` is the demo's unseen subject), a random stream
 distinct from ``draw_subjects``. Each walks 0.5, 0.7, 0.9, 1.1, 1.3 m/s (constant) and a
@@ -92,6 +96,7 @@ LAGS = {  # samples at 100 Hz; positive = past
     "window": (-40, -20, -10, -5, 0, 5, 10, 20, 40),
 }
 MAX_PAST, MAX_FUTURE = 40, 40
+PLAYBACK_POINTS = 1000
 A_VAR = gait._VARS.index("AnkleAngles")
 F_OFFSET = FACTOR_NAMES.index("ankle_offset")
 SENSOR_TRUTH_KEYS = ("shank_angle_deg", "thigh_angle_deg", "heel_pressure_mbar",
@@ -339,6 +344,11 @@ def run(out: Path, n_subjects: int = 16, seed: int = 0, n_pool: int = 60,
     t0 = time.perf_counter()
     methods = ["floor_" + k for k in FLOOR_TERMS] + [f"linear_{k}" for k in LAGS]
     methods += [f"linear_history_phase_of_{p}" for p in pips] + list(pips)
+    # The time-based playback a commercial controller does, with perfect timing: the pool
+    # PIP's population-mean ankle curve at the true phase (no sensor beyond the phase).
+    methods.append("playback_true_phase")
+    prior_mean, _ = pips["pip_pool_training"].predict_prior(PLAYBACK_POINTS)
+    playback_curve = prior_mean[:, pips["pip_pool_training"].channel_names.index("ankle_angle_deg")]
     errs = {m: [] for m in methods}
     phases, truths, subj_of, cond_of = [], [], [], []
     pip_phase_err = {p: [] for p in pips}
@@ -379,6 +389,8 @@ def run(out: Path, n_subjects: int = 16, seed: int = 0, n_pool: int = 60,
                 pip_phase_err[pname].append(phase_difference(r.phase_pct, rec.phase_pct)[m])
                 pred = predict_bins(lin["history"], lagged(x, LAGS["history"]), r.phase_pct)
                 errs[f"linear_history_phase_of_{pname}"].append((pred - truth)[m])
+            cell = (rec.phase_pct * (PLAYBACK_POINTS / 100.0)).astype(int) % PLAYBACK_POINTS
+            errs["playback_true_phase"].append((playback_curve[cell] - truth)[m])
             phases.append(rec.phase_pct[m])
             truths.append(truth[m])
             subj_of.append(np.full(m.sum(), subj.subject_id))
@@ -410,10 +422,25 @@ def run(out: Path, n_subjects: int = 16, seed: int = 0, n_pool: int = 60,
                      for j, c in enumerate(cond_names)}
     pool_pop = {k: short(np.concatenate(v)) for k, v in pool_floor.items()}
     rs = np.array([per_subject[s]["floor_strict"]["rmse"] for s in per_subject])
+    # No estimator beats the strict floor, and a playback with perfect timing is what the
+    # phase alone gives: their ratio bounds how much better than a time-based controller any
+    # sensor-based one can be on this walker.
+    results["playback_ratio_bound"] = {
+        "rmse_playback_over_floor_strict": results["playback_true_phase"]["rmse"]
+        / results["floor_strict"]["rmse"],
+        "per_subject": {
+            sub: per_subject[sub]["playback_true_phase"]["rmse"]
+            / per_subject[sub]["floor_strict"]["rmse"] for sub in per_subject
+        },
+    }
     doc = {
         "question": "lowest ankle-angle error any estimator can reach on unseen walkers; PIP gap",
         "units": "deg",
         "methods": {
+            "playback_true_phase": "population-mean ankle curve (pool PIP prior) at the true "
+                                   "phase: a time-based playback with perfect timing",
+            "playback_ratio_bound": "playback_true_phase RMSE / floor_strict RMSE: the most a "
+                                    "sensor-based estimator can beat perfect-timing playback by",
             "floor_residual": "ankle's independent residual r_A (person + stride); no sensor "
                               "depends on it",
             "floor_strict": "r_A + ankle_offset factor (person + stride): independent of all 8 "
@@ -464,6 +491,12 @@ def run(out: Path, n_subjects: int = 16, seed: int = 0, n_pool: int = 60,
             r = results[k]
             bins = " ".join(f"{b['rmse']:4.1f}" for b in r["by_phase"])
             print(f"{k:44s} {r['rmse']:6.2f} {r['mae']:6.2f}  {bins}")
+        bound = results["playback_ratio_bound"]
+        per = sorted(bound["per_subject"].values())
+        ratio = bound["rmse_playback_over_floor_strict"]
+        print(f"perfect-timing playback / strict floor: {ratio:.2f}"
+              f" (per subject {per[0]:.2f}-{per[-1]:.2f}): no sensor-based estimator beats a "
+              "time-based playback by more")
     return doc
 
 
