@@ -95,6 +95,15 @@ class PIPConfig:
         Ridge penalty of the per-cycle weight fit (relative to the Gram diagonal).
     lookup_shape : tuple of int
         The E x F phase lookup grid.
+    control_cross_shrinkage : float
+        In [0, 1]: further shrinks the covariance between each control channel's weights and
+        every other channel's weights toward zero, by this fraction (a convex combination with
+        the block-diagonal, so the covariance stays positive definite). The weight covariance's
+        own shrinkage treats every training cycle as independent, but the between-person part
+        of the command's cross-covariance rests on as many people as were recorded (20 for the
+        demo): spurious correlations with the sensors then move the command where the sensors
+        carry nothing about it (swing, push-off). Measured in README "Choices made by
+        measurement"; ``configs/pip.toml`` sets 0.3.
     """
 
     observed: tuple[str, ...]
@@ -105,6 +114,7 @@ class PIPConfig:
     kappa: float | None = None
     ridge: float = 1e-6
     lookup_shape: tuple[int, int] = (100, 100)
+    control_cross_shrinkage: float = 0.0
     cycles: CycleConfig = field(default_factory=CycleConfig)
     alignment: AlignmentConfig = field(default_factory=AlignmentConfig)
     tracker: PhaseTrackerConfig = field(default_factory=PhaseTrackerConfig)
@@ -140,6 +150,10 @@ class PIPConfig:
         object.__setattr__(self, "lookup_shape", tuple(int(s) for s in self.lookup_shape))
         if self.ridge < 0:
             raise PIPValueError(f"ridge: expected >= 0, got {self.ridge!r}")
+        c = self.control_cross_shrinkage
+        if not (isinstance(c, (int, float)) and math.isfinite(c) and 0.0 <= c <= 1.0):
+            raise PIPValueError(f"control_cross_shrinkage: expected a value in [0, 1], got {c!r}")
+        object.__setattr__(self, "control_cross_shrinkage", float(c))
 
     @property
     def channel_names(self) -> tuple[str, ...]:
@@ -175,7 +189,7 @@ class PIPConfig:
             if key not in ch:
                 raise PIPValueError(f"[channels]: missing {key!r}")
         model = dict(doc.get("model", {}))
-        model_keys = {"n_basis", "kappa", "ridge", "lookup_shape"}
+        model_keys = {"n_basis", "kappa", "ridge", "lookup_shape", "control_cross_shrinkage"}
         bad = set(model) - model_keys
         if bad:
             raise PIPValueError(f"[model]: unknown keys {sorted(bad)}; known: {sorted(model_keys)}")
@@ -214,7 +228,8 @@ class PIPConfig:
         d = asdict(self)
         out = {
             "channels": {k: list(d.pop(k)) for k in ("observed", "latent", "control", "phase")},
-            "model": {k: d.pop(k) for k in ("n_basis", "kappa", "ridge", "lookup_shape")},
+            "model": {k: d.pop(k) for k in ("n_basis", "kappa", "ridge", "lookup_shape",
+                                             "control_cross_shrinkage")},
         }
         out["model"]["lookup_shape"] = list(out["model"]["lookup_shape"])
         if out["model"]["kappa"] is None:

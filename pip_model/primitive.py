@@ -16,7 +16,7 @@ from pip_model.errors import NotFittedError, PIPValueError
 from pip_model.io import Recording
 from pip_model.online import OnlineEstimator, Status
 from pip_model.phase import PhaseLookupTable
-from pip_model.weights import fit_weights, shrunk_covariance
+from pip_model.weights import fit_weights, shrink_cross_block, shrunk_covariance
 
 __all__ = ["PeriodicInteractionPrimitive", "TrainingReport", "Status"]
 
@@ -189,6 +189,11 @@ class PeriodicInteractionPrimitive:
             res_sum += r
             res_count += np.isfinite(cyc.values).sum(axis=0)
         mean, cov, lam = shrunk_covariance(weights)
+        if cfg.control_cross_shrinkage > 0:
+            for name in cfg.control:
+                j = self.channel_names.index(name)
+                block = slice(j * cfg.n_basis, (j + 1) * cfg.n_basis)
+                cov = shrink_cross_block(cov, block, cfg.control_cross_shrinkage)
         all_values = np.vstack([c.values for c in cycles])
         channel_var = np.nanvar(all_values, axis=0)
         noise_var = np.maximum(

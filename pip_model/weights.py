@@ -102,3 +102,33 @@ def shrunk_covariance(samples: np.ndarray) -> tuple[np.ndarray, np.ndarray, floa
     jitter = 1e-9 * max(float(np.mean(np.diag(cov))), 1e-12)
     cov[np.diag_indices(d)] += jitter
     return mean, cov, lam
+
+
+def shrink_cross_block(cov: np.ndarray, block: slice, intensity: float) -> np.ndarray:
+    """Shrink the covariance between one block of weights and all others toward zero.
+
+    ``(1 - intensity) * cov + intensity * blockdiag(cov[block, block], cov[rest, rest])``: a
+    convex combination of two positive (semi)definite matrices, so the result stays positive
+    definite; the block's own covariance and the rest's are unchanged.
+
+    Parameters
+    ----------
+    cov : ndarray, shape (n_dims, n_dims)
+    block : slice
+        The block's indices.
+    intensity : float
+        In [0, 1].
+
+    Returns
+    -------
+    ndarray, shape (n_dims, n_dims)
+        A new matrix, exactly symmetric when ``cov`` is.
+    """
+    if not 0.0 <= intensity <= 1.0:
+        raise PIPValueError(f"intensity: expected a value in [0, 1], got {intensity!r}")
+    inside = np.zeros(cov.shape[0], dtype=bool)
+    inside[block] = True
+    cross = np.logical_xor.outer(inside, inside)
+    out = cov.copy()
+    out[cross] *= 1.0 - intensity
+    return out

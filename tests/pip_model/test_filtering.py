@@ -96,3 +96,45 @@ def test_shrunk_covariance_needs_two_samples(n):
 
     with pytest.raises(PIPValueError, match="at least 2"):
         shrunk_covariance(np.zeros((n, 3)))
+
+
+def test_cross_block_shrinkage_scales_only_the_cross_covariance_and_stays_pd():
+    from pip_model.errors import PIPValueError
+    from pip_model.weights import shrink_cross_block
+
+    _, _, cov, _, _ = _problem(seed=3, n_channels=4, n_basis=6)
+    block = slice(6, 12)
+    out = shrink_cross_block(cov, block, 0.3)
+    inside = np.zeros(cov.shape[0], dtype=bool)
+    inside[block] = True
+    cross = np.logical_xor.outer(inside, inside)
+    np.testing.assert_allclose(out[cross], 0.7 * cov[cross], rtol=1e-15)
+    np.testing.assert_array_equal(out[~cross], cov[~cross])
+    assert np.array_equal(out, out.T)
+    np.linalg.cholesky(out)
+    # at full intensity the block is independent of the rest
+    assert not shrink_cross_block(cov, block, 1.0)[cross].any()
+    with pytest.raises(PIPValueError, match="intensity"):
+        shrink_cross_block(cov, block, 1.5)
+
+
+def test_control_cross_shrinkage_shrinks_the_command_block_of_a_fitted_model(small_config):
+    from dataclasses import replace
+
+    from pip_model.primitive import PeriodicInteractionPrimitive
+    from pip_model.synthetic import synthetic_recording
+
+    recs = [synthetic_recording(s, n_observed_extra=2, n_latent=2) for s in range(3)]
+    plain = PeriodicInteractionPrimitive(small_config).fit(recs)
+    shrunk = PeriodicInteractionPrimitive(
+        replace(small_config, control_cross_shrinkage=0.4)
+    ).fit(recs)
+    b = small_config.n_basis
+    j = small_config.channel_names.index(small_config.control[0])
+    blk = slice(j * b, (j + 1) * b)
+    rest = np.r_[0 : j * b, (j + 1) * b : plain.weight_cov_.shape[0]]
+    np.testing.assert_allclose(shrunk.weight_cov_[blk][:, rest],
+                               0.6 * plain.weight_cov_[blk][:, rest], rtol=1e-12)
+    np.testing.assert_array_equal(shrunk.weight_cov_[blk, blk], plain.weight_cov_[blk, blk])
+    np.testing.assert_array_equal(shrunk.weight_cov_[np.ix_(rest, rest)],
+                                  plain.weight_cov_[np.ix_(rest, rest)])

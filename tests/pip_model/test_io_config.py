@@ -82,6 +82,11 @@ def test_config_needs_only_channels_and_validates(tmp_path):
             "acquisition_phase_gain = 1.5\n",
             "acquisition_phase_gain: expected a value in",
         ),
+        (
+            '[channels]\nobserved = ["a", "b"]\nphase = ["a", "b"]\n[model]\n'
+            "control_cross_shrinkage = -0.1\n",
+            "control_cross_shrinkage: expected a value in",
+        ),
     ]:
         path.write_text(text)
         with pytest.raises((PIPValueError, PIPFileError), match=match):
