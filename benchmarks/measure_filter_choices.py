@@ -44,6 +44,8 @@ VARIANTS: dict[str, dict] = {
         "cfg": {"alignment": AlignmentConfig(method="dtw")},
         "est": {"forgetting_tau_s": 0.3},
     },
+    "control_cross_0": {"cfg": {"control_cross_shrinkage": 0.0}},
+    "control_cross_0.6": {"cfg": {"control_cross_shrinkage": 0.6}},
     "basis_12": {"cfg": {"n_basis": 12}},
     "basis_20": {"cfg": {"n_basis": 20}},
     "no_heel_strike_anchor": {"cfg_tracker": {"heel_strike_gain": 0.0, "cadence_gain": 0.0}},
