@@ -88,6 +88,10 @@ class Status(enum.IntFlag):
     """No observation was usable: the posterior was not updated."""
     GATED = 16
     """At least one observation was rejected by innovation gating."""
+    ACQUIRING = 32
+    """Within 1.5 strides of a (re)start, and no heel strike has anchored the phase or no
+    stride has been measured yet: phase and cadence may still be far off (a host may hold
+    back assistance)."""
 
 
 class StepResult(NamedTuple):
@@ -826,6 +830,8 @@ class OnlineEstimator:
                 float(out[0, self._iv]),
                 math.hypot(float(out[1, self._iv]), slope_v),
             )
+        if self._gate_grace > 0 and not (self._anchored and self._cadence_known):
+            status |= Status.ACQUIRING
         return StepResult(
             phase_pct=self.phase_pct,
             phase_rate_pct_per_s=self.rate_pct_per_s,

@@ -190,3 +190,22 @@ def test_a_heel_dropout_after_the_first_strike_sets_no_cadence(walker_model):
     rates = [est.step(row).phase_rate_pct_per_s for row in x[: hs[1]]]
     dropout_end = hs[0] + 22
     assert max(rates[dropout_end : hs[1]]) < 1.3 * 100.0 / walker_model.mean_cycle_duration_s_
+
+
+def test_acquiring_flag_marks_the_start_and_clears_once_a_stride_is_measured(walker_model):
+    rec = simulate_walk(draw_subject(78), SpeedProfile.constant(1.0), 10.0, 100.0, seed=4)
+    est = walker_model.start_estimator(sample_period_s=0.01)
+    flags = np.array([
+        bool(est.step(row).status & online.Status.ACQUIRING)
+        for row in rec.select(walker_model.observed_names)
+    ])
+    hs = np.flatnonzero(rec.gait_event)
+    assert flags[0]
+    assert not flags[hs[1] + 10 :].any()  # the second strike measured a stride
+    # without heel strikes it clears by itself after 1.5 strides
+    x = rec.select(walker_model.observed_names).copy()
+    x[:, walker_model.observed_names.index("heel_pressure_mbar")] = np.nan
+    est = walker_model.start_estimator(sample_period_s=0.01)
+    flags = np.array([bool(est.step(row).status & online.Status.ACQUIRING) for row in x])
+    stride = int(round(walker_model.mean_cycle_duration_s_ * 100))
+    assert flags[:stride].all() and not flags[2 * stride :].any()
