@@ -103,7 +103,10 @@ class PIPConfig:
         of the command's cross-covariance rests on as many people as were recorded (20 for the
         demo): spurious correlations with the sensors then move the command where the sensors
         carry nothing about it (swing, push-off). Measured in README "Choices made by
-        measurement"; ``configs/pip.toml`` sets 0.3.
+        measurement"; ``configs/pip.toml`` sets 0.3. ``"auto"``: the Schaefer-Strimmer intensity
+        of that block with the training cycles clustered by person
+        (:func:`pip_model.weights.cluster_cross_intensity`; the persons are the ``groups`` of
+        :meth:`PeriodicInteractionPrimitive.fit`).
     """
 
     observed: tuple[str, ...]
@@ -114,7 +117,7 @@ class PIPConfig:
     kappa: float | None = None
     ridge: float = 1e-6
     lookup_shape: tuple[int, int] = (100, 100)
-    control_cross_shrinkage: float = 0.0
+    control_cross_shrinkage: float | str = 0.0
     cycles: CycleConfig = field(default_factory=CycleConfig)
     alignment: AlignmentConfig = field(default_factory=AlignmentConfig)
     tracker: PhaseTrackerConfig = field(default_factory=PhaseTrackerConfig)
@@ -151,9 +154,12 @@ class PIPConfig:
         if self.ridge < 0:
             raise PIPValueError(f"ridge: expected >= 0, got {self.ridge!r}")
         c = self.control_cross_shrinkage
-        if not (isinstance(c, (int, float)) and math.isfinite(c) and 0.0 <= c <= 1.0):
-            raise PIPValueError(f"control_cross_shrinkage: expected a value in [0, 1], got {c!r}")
-        object.__setattr__(self, "control_cross_shrinkage", float(c))
+        if c != "auto":
+            if not (isinstance(c, (int, float)) and math.isfinite(c) and 0.0 <= c <= 1.0):
+                raise PIPValueError(
+                    f"control_cross_shrinkage: expected a value in [0, 1] or \"auto\", got {c!r}"
+                )
+            object.__setattr__(self, "control_cross_shrinkage", float(c))
 
     @property
     def channel_names(self) -> tuple[str, ...]:

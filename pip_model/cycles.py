@@ -70,6 +70,9 @@ class Cycle:
     duration_s : float
         Heel strike to next heel strike.
     source : str
+    group : hashable or None
+        The person the cycle's recording belongs to (for between-person statistics); None
+        when unknown.
     """
 
     time_s: np.ndarray
@@ -77,6 +80,7 @@ class Cycle:
     true_phase_pct: np.ndarray | None
     duration_s: float
     source: str = ""
+    group: object = None
 
 
 @dataclass
@@ -118,9 +122,13 @@ def detect_heel_strikes(signal: np.ndarray, threshold_fraction: float = 0.3) -> 
 
 
 def segment_recording(
-    recording: Recording, channels: tuple[str, ...], config: CycleConfig, out: CycleSet
+    recording: Recording, channels: tuple[str, ...], config: CycleConfig, out: CycleSet,
+    group: object = None,
 ) -> CycleSet:
-    """Cut one recording into cycles of the given channels, appending to ``out``."""
+    """Cut one recording into cycles of the given channels, appending to ``out``.
+
+    ``group`` labels the person the recording belongs to (kept on each cycle).
+    """
     values = recording.select(channels)
     if recording.gait_event is not None and recording.gait_event.any():
         events = np.flatnonzero(recording.gait_event == 1)
@@ -156,16 +164,23 @@ def segment_recording(
                 true_phase_pct=phase,
                 duration_s=duration,
                 source=recording.source,
+                group=group,
             )
         )
     return out
 
 
 def segment_recordings(
-    recordings: list[Recording], channels: tuple[str, ...], config: CycleConfig
+    recordings: list[Recording], channels: tuple[str, ...], config: CycleConfig,
+    groups: list | None = None,
 ) -> CycleSet:
-    """Cut every recording into cycles; malformed cycles are counted, never raised."""
+    """Cut every recording into cycles; malformed cycles are counted, never raised.
+
+    ``groups`` (one label per recording, optional) says which person each recording is of.
+    """
     out = CycleSet()
-    for rec in recordings:
-        segment_recording(rec, channels, config, out)
+    if groups is None:
+        groups = [None] * len(recordings)
+    for rec, group in zip(recordings, groups, strict=True):
+        segment_recording(rec, channels, config, out, group)
     return out

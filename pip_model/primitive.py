@@ -16,12 +16,30 @@ from pip_model.errors import NotFittedError, PIPValueError
 from pip_model.io import Recording
 from pip_model.online import OnlineEstimator, Status
 from pip_model.phase import PhaseLookupTable
-from pip_model.weights import fit_weights, shrink_cross_block, shrunk_covariance
+from pip_model.weights import (
+    cluster_cross_intensity,
+    fit_weights,
+    shrink_cross_block,
+    shrunk_covariance,
+)
 
 __all__ = ["PeriodicInteractionPrimitive", "TrainingReport", "Status"]
 
 NOISE_FLOOR_FRACTION = 1e-4
 """Observation noise variance floor, as a fraction of the channel's variance over the data."""
+
+
+def recording_groups(recordings: list[Recording]) -> list:
+    """The person of each recording: the walker's subject id when every recording has one,
+    else each recording its own person (an index)."""
+    ids = []
+    for rec in recordings:
+        subject = (rec.metadata or {}).get("subject")
+        sid = subject.get("subject_id") if isinstance(subject, dict) else None
+        if sid is None:
+            return list(range(len(recordings)))
+        ids.append(f"subject {sid}")
+    return ids
 
 
 @dataclass
@@ -34,6 +52,7 @@ class TrainingReport:
     rejected_by_reason: dict[str, int] = field(default_factory=dict)
     residual_rms: dict[str, float] = field(default_factory=dict)
     shrinkage: float = 0.0
+    control_cross_shrinkage: dict[str, float] = field(default_factory=dict)
     mean_cycle_duration_s: float = 0.0
     fit_time_s: float = 0.0
     alignment_time_s: float = 0.0
@@ -50,6 +69,9 @@ class TrainingReport:
             + (f" ({self.rejected_by_reason})" if self.rejected_by_reason else ""),
             f"mean cycle duration: {self.mean_cycle_duration_s:.3f} s",
             f"covariance shrinkage: {self.shrinkage:.3f}",
+            "command cross-covariance shrinkage: "
+            + (", ".join(f"{k} {v:.3f}" for k, v in self.control_cross_shrinkage.items())
+               or "none"),
             "fit residual (RMS) per channel:",
         ]
         lines += [f"  {k:28s} {v:10.4g}" for k, v in self.residual_rms.items()]
@@ -130,13 +152,19 @@ class PeriodicInteractionPrimitive:
         return self.mean_cycle_duration_s_
 
     # -- fitting ---------------------------------------------------------------------------
-    def fit(self, recordings: list[Recording]) -> PeriodicInteractionPrimitive:
+    def fit(
+        self, recordings: list[Recording], groups: list | None = None
+    ) -> PeriodicInteractionPrimitive:
         """Learn the weight distribution, noise and phase lookup from recordings.
 
         Parameters
         ----------
         recordings : list of Recording
             Each must contain every configured channel.
+        groups : list, optional
+            One label per recording: the person it is of (used by ``control_cross_shrinkage
+            = "auto"``). Default: the walker's ``metadata["subject"]["subject_id"]`` when every
+            recording has one, else each recording is its own person.
         """
         t0 = time.perf_counter()
         cfg = self.config
@@ -149,7 +177,15 @@ class PeriodicInteractionPrimitive:
                     f"recording {rec.source or '?'} lacks channels {missing}; "
                     f"it has {list(rec.channel_names)}"
                 )
-        cycle_set = segment_recordings(list(recordings), cfg.channel_names, cfg.cycles)
+        if groups is None:
+            groups = recording_groups(recordings)
+        elif len(groups) != len(recordings):
+            raise PIPValueError(
+                f"groups: expected one label per recording ({len(recordings)}), got {len(groups)}"
+            )
+        cycle_set = segment_recordings(
+            list(recordings), cfg.channel_names, cfg.cycles, list(groups)
+        )
         periods = np.concatenate([np.diff(r.time_s) for r in recordings if r.n_samples > 1])
         self._fit_cycles(cycle_set, t0, n_recordings=len(recordings))
         self.sample_period_s_ = float(np.median(periods)) if periods.size else 0.01
@@ -189,11 +225,17 @@ class PeriodicInteractionPrimitive:
             res_sum += r
             res_count += np.isfinite(cyc.values).sum(axis=0)
         mean, cov, lam = shrunk_covariance(weights)
-        if cfg.control_cross_shrinkage > 0:
-            for name in cfg.control:
-                j = self.channel_names.index(name)
-                block = slice(j * cfg.n_basis, (j + 1) * cfg.n_basis)
-                cov = shrink_cross_block(cov, block, cfg.control_cross_shrinkage)
+        cross_used = {}
+        for name in cfg.control:
+            j = self.channel_names.index(name)
+            block = slice(j * cfg.n_basis, (j + 1) * cfg.n_basis)
+            intensity = cfg.control_cross_shrinkage
+            if intensity == "auto":
+                clusters = [c.source if c.group is None else c.group for c in cycles]
+                intensity = cluster_cross_intensity(weights, clusters, block)
+            cross_used[name] = float(intensity)
+            if intensity > 0:
+                cov = shrink_cross_block(cov, block, intensity)
         all_values = np.vstack([c.values for c in cycles])
         channel_var = np.nanvar(all_values, axis=0)
         noise_var = np.maximum(
@@ -224,6 +266,7 @@ class PeriodicInteractionPrimitive:
                 for i, n in enumerate(self.channel_names)
             },
             shrinkage=lam,
+            control_cross_shrinkage=cross_used,
             mean_cycle_duration_s=self.mean_cycle_duration_s_,
             fit_time_s=time.perf_counter() - t0,
             alignment_time_s=alignment_time,

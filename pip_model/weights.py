@@ -132,3 +132,48 @@ def shrink_cross_block(cov: np.ndarray, block: slice, intensity: float) -> np.nd
     out = cov.copy()
     out[cross] *= 1.0 - intensity
     return out
+
+
+def cluster_cross_intensity(samples: np.ndarray, clusters, block: slice) -> float:
+    """Schaefer-Strimmer intensity for one block's cross-correlations, samples clustered.
+
+    The analytic intensity ``sum var(r_ij) / sum r_ij**2`` over the correlations between the
+    block's dimensions and all others, with each ``var(r_ij)`` the cluster-robust (sandwich)
+    variance: samples of one cluster (the cycles of one person) are not independent, so the
+    intensity reflects how many clusters there are, not how many samples.
+
+    Parameters
+    ----------
+    samples : ndarray, shape (n_samples, n_dims)
+    clusters : sequence, length n_samples
+        A hashable label per sample; one label per sample gives the ordinary (iid) intensity.
+    block : slice
+        The block's dimensions.
+
+    Returns
+    -------
+    float
+        In [0, 1]; 1 with a single cluster (nothing is known between clusters).
+    """
+    x = np.asarray(samples, dtype=float)
+    n, d = x.shape
+    labels = np.asarray([hash(c) for c in clusters])
+    if labels.shape != (n,):
+        raise PIPValueError(f"clusters: expected {n} labels, got {labels.shape[0]}")
+    uniq, inverse = np.unique(labels, return_inverse=True)
+    if uniq.size < 2:
+        return 1.0
+    sd = x.std(axis=0, ddof=1)
+    z = (x - x.mean(axis=0)) / np.where(sd > 0, sd, 1.0)
+    inside = np.zeros(d, dtype=bool)
+    inside[block] = True
+    zb, zr = z[:, inside], z[:, ~inside]
+    r = zb.T @ zr / (n - 1)  # (block, rest)
+    var = np.zeros_like(r)
+    for c in range(uniq.size):
+        m = inverse == c
+        s = zb[m].T @ zr[m] - m.sum() * r
+        var += s * s
+    var /= float(n) * float(n)
+    denom = float(np.sum(r * r))
+    return 1.0 if denom <= 0 else float(np.clip(np.sum(var) / denom, 0.0, 1.0))

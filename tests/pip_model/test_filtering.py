@@ -138,3 +138,20 @@ def test_control_cross_shrinkage_shrinks_the_command_block_of_a_fitted_model(sma
     np.testing.assert_array_equal(shrunk.weight_cov_[blk, blk], plain.weight_cov_[blk, blk])
     np.testing.assert_array_equal(shrunk.weight_cov_[np.ix_(rest, rest)],
                                   plain.weight_cov_[np.ix_(rest, rest)])
+
+
+def test_cluster_intensity_counts_clusters_not_samples():
+    from pip_model.errors import PIPValueError
+    from pip_model.weights import cluster_cross_intensity
+
+    rng = np.random.default_rng(11)
+    people = rng.normal(size=(8, 12))  # 8 people, independent dimensions
+    block = slice(0, 3)
+    # Each person walks 50 near-identical cycles: as many samples, no more information.
+    x = np.repeat(people, 50, axis=0) + 0.01 * rng.normal(size=(400, 12))
+    by_person = cluster_cross_intensity(x, np.repeat(np.arange(8), 50), block)
+    as_if_iid = cluster_cross_intensity(x, np.arange(400), block)
+    assert as_if_iid < 0.1 < by_person
+    assert cluster_cross_intensity(x, np.zeros(400), block) == 1.0
+    with pytest.raises(PIPValueError, match="clusters"):
+        cluster_cross_intensity(x, np.arange(10), block)

@@ -87,6 +87,11 @@ def test_config_needs_only_channels_and_validates(tmp_path):
             "control_cross_shrinkage = -0.1\n",
             "control_cross_shrinkage: expected a value in",
         ),
+        (
+            '[channels]\nobserved = ["a", "b"]\nphase = ["a", "b"]\n[model]\n'
+            'control_cross_shrinkage = "sometimes"\n',
+            "control_cross_shrinkage: expected a value in",
+        ),
     ]:
         path.write_text(text)
         with pytest.raises((PIPValueError, PIPFileError), match=match):

@@ -7,6 +7,7 @@ import pytest
 
 from pip_model import online
 from pip_model.config import PIPConfig
+from pip_model.errors import PIPValueError
 from pip_model.evaluation import stream_recording
 from pip_model.io import Recording
 from pip_model.phase import phase_difference
@@ -209,3 +210,23 @@ def test_acquiring_flag_marks_the_start_and_clears_once_a_stride_is_measured(wal
     flags = np.array([bool(est.step(row).status & online.Status.ACQUIRING) for row in x])
     stride = int(round(walker_model.mean_cycle_duration_s_ * 100))
     assert flags[:stride].all() and not flags[2 * stride :].any()
+
+
+def test_auto_cross_shrinkage_groups_the_walkers_cycles_by_person():
+    from pip_model.primitive import recording_groups
+
+    recs = [
+        simulate_walk(s, SpeedProfile.constant(v), 20.0, 100.0, seed=10 * i + j)
+        for i, s in enumerate(draw_subjects(4, 5))
+        for j, v in enumerate((0.8, 1.2))
+    ]
+    assert recording_groups(recs) == [f"subject {i}" for i in range(4) for _ in range(2)]
+    cfg = PIPConfig.from_dict({"channels": CHANNELS, "model": {"control_cross_shrinkage": "auto"}})
+    by_person = PeriodicInteractionPrimitive(cfg).fit(recs)
+    by_recording = PeriodicInteractionPrimitive(cfg).fit(recs, groups=list(range(len(recs))))
+    lam_person = by_person.report_.control_cross_shrinkage["ankle_angle_deg"]
+    lam_recording = by_recording.report_.control_cross_shrinkage["ankle_angle_deg"]
+    assert 0 < lam_recording < lam_person <= 1  # fewer clusters, less is known between them
+    with pytest.raises(PIPValueError, match="groups"):
+        PeriodicInteractionPrimitive(cfg).fit(recs, groups=[0, 1])
+    assert PIPConfig.from_dict(cfg.to_dict()) == cfg
