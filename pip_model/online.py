@@ -61,6 +61,9 @@ STRIDE_PLAUSIBLE_FRACTION = 0.3
 """A stride between two heel strikes updates the cadence only within this fraction of the
 current stride time: a missed or a false strike must not corrupt the phase rate."""
 
+START_MATCH_POINTS = 200
+"""Phases (every 0.5 %) at which a cold start matches the sample against the prior."""
+
 UNLOAD_RATE_MARGIN = (0.5, 1.25)
 """A cadence from the heel unload is used only within these factors of the training range (a
 heel dropout after the strike gives a too fast one; slower than trained is the tracker's own
@@ -287,6 +290,13 @@ class OnlineEstimator:
             )
         else:
             self._event_idx = None
+        # Cold start: the first phase from all observed channels against the prior's curves
+        # (mean and between-person SD per 0.5 % of phase), not from the shank pair alone, whose
+        # cells are ambiguous where stance and late swing overlap; the insoles tell them apart.
+        prior_mean, prior_sd = model.predict_prior(START_MATCH_POINTS)
+        self._start_mean = np.ascontiguousarray(prior_mean[:, : self._n_obs])
+        self._start_inv_sd = np.ascontiguousarray(1.0 / prior_sd[:, : self._n_obs])
+        self._x_now = np.zeros(self._n_obs)
         # Alpha-beta gains from per-time constants, so behaviour does not depend on the rate.
         alpha = self.tracker.phase_gain
         if phase_time_constant_s is not None:
@@ -519,6 +529,8 @@ class OnlineEstimator:
         if not self._initialised:
             if usable:
                 self.phase_pct = lookup_phase
+                if self._last_strike_k < 0 and self.tracker.start_match:  # a cold start
+                    self.phase_pct = self._start_phase(self._x_now, lookup_phase)
                 self._initialised = True
                 return status, dist
             status |= Status.PHASE_EXTRAPOLATED
@@ -547,6 +559,14 @@ class OnlineEstimator:
             status |= Status.PHASE_EXTRAPOLATED
         self._last_dist = dist
         return status, dist
+
+    def _start_phase(self, x: np.ndarray, fallback: float) -> float:
+        """Phase whose prior curves best match this sample's observed channels (cold start)."""
+        finite = np.isfinite(x)
+        if finite.sum() < 2:
+            return fallback
+        z = (x[finite] - self._start_mean[:, finite]) * self._start_inv_sd[:, finite]
+        return float(np.argmin(np.einsum("pc,pc->p", z, z))) * (100.0 / START_MATCH_POINTS)
 
     def _acquire_cadence(self) -> None:
         """Cadence and phase from the heel unload after the first strike (acquisition).
@@ -724,6 +744,8 @@ class OnlineEstimator:
                 status |= Status.GATED
                 x = x.copy()  # never modify the caller's sample
                 x[self._ia] = x[self._iv] = math.nan  # nor condition on them
+        if not self._initialised:
+            self._x_now = x  # for the cold-start match
         if self._initialised and not update:  # between updates: the phase runs at its rate
             self.phase_pct = (self.phase_pct + self.rate_pct_per_s * self.sample_period_s) % 100.0
             dist = self._last_dist

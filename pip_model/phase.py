@@ -184,6 +184,11 @@ class PhaseTrackerConfig:
         Between the first two heel strikes (no stride measured yet), set the cadence and phase
         from the event channel's fall below its re-arm level (the heel unload) after the
         first strike, at the phase the prior puts it.
+    start_match : bool
+        At a cold start (no heel strike seen yet), take the first phase from all observed
+        channels matched against the prior's curves (mean and SD every 0.5 % of phase)
+        instead of the shank lookup alone: the insoles tell stance from late swing, which the
+        lookup confuses.
     """
 
     phase_gain: float = 0.05
@@ -195,6 +200,7 @@ class PhaseTrackerConfig:
     anchored_phase_gain: float | None = None
     acquisition_phase_gain: float = 0.2
     unload_cadence: bool = True
+    start_match: bool = True
 
     def __post_init__(self) -> None:
         if not 0 < self.phase_gain <= 1:
@@ -211,9 +217,10 @@ class PhaseTrackerConfig:
                 raise PIPValueError(
                     f"{name}: expected a value in [0, 1], got {getattr(self, name)!r}"
                 )
-        if not isinstance(self.unload_cadence, bool):
-            raise PIPValueError(
-                f"unload_cadence: expected true or false, got {self.unload_cadence!r}"
-            )
+        for name in ("unload_cadence", "start_match"):
+            if not isinstance(getattr(self, name), bool):
+                raise PIPValueError(
+                    f"{name}: expected true or false, got {getattr(self, name)!r}"
+                )
         if self.max_distance <= 0:
             raise PIPValueError(f"max_distance: expected > 0, got {self.max_distance!r}")

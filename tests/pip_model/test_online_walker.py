@@ -230,3 +230,24 @@ def test_auto_cross_shrinkage_groups_the_walkers_cycles_by_person():
     with pytest.raises(PIPValueError, match="groups"):
         PeriodicInteractionPrimitive(cfg).fit(recs, groups=[0, 1])
     assert PIPConfig.from_dict(cfg.to_dict()) == cfg
+
+
+def test_start_match_uses_the_insoles_to_place_a_cold_start(walker_model):
+    """The first phase from all sensors against the prior beats the shank lookup alone,
+    which confuses stance with late swing."""
+    rec = simulate_walk(draw_subject(80), SpeedProfile.constant(0.7), 6.0, 100.0, seed=6)
+    x = rec.select(walker_model.observed_names)
+    base = walker_model.config.tracker
+
+    def first_phase_error(match):
+        errs = []
+        for offset in range(0, 200, 7):
+            est = walker_model.start_estimator(
+                sample_period_s=0.01, tracker=replace(base, start_match=match)
+            )
+            r = est.step(x[offset])
+            errs.append(phase_difference(r.phase_pct, rec.phase_pct[offset]))
+        return float(np.sqrt(np.mean(np.square(errs))))
+
+    matched, lookup = first_phase_error(True), first_phase_error(False)
+    assert matched < 0.7 * lookup, (matched, lookup)
