@@ -15,8 +15,14 @@ distribution with shrinkage, the observation noise and the phase lookup table. P
 training report (cycles used / rejected, fit residual per channel, time) and writes the model
 file (versioned .npz, no pickle) plus <out>.report.json.
 
+With [model] control_cross_shrinkage = "auto" the command's cross-covariance shrinkage is
+computed with the training cycles grouped by person; --group-pattern says who each file is
+(recordings read from files carry no person; without it every file counts as one person).
+
 example:
   pipcosim train --config configs/pip.toml --recordings data/subject[0-2]_*.csv --out model.npz
+  pipcosim train --config auto.toml --recordings data/*.csv --out model.npz \\
+      --group-pattern 'subject(\\d+)_'
 """
 
 
@@ -27,6 +33,33 @@ def add_parser(parser: argparse.ArgumentParser) -> None:
         "--recordings", required=True, nargs="+", type=Path, help="CSV / .mot / .sto recordings"
     )
     parser.add_argument("--out", required=True, type=Path, help="model file to write (.npz)")
+    parser.add_argument(
+        "--group-pattern", default=None, metavar="REGEX",
+        help="person of each recording from its file name: the regex's first group, or its "
+             "whole match (e.g. 'subject(\\d+)_' for the files `pipcosim data` writes); every "
+             "file must match",
+    )
+
+
+def groups_from_names(paths: list[Path], pattern: str) -> list[str]:
+    """The person of each file: the first group of ``pattern`` in its name (or the match)."""
+    import re
+
+    from pip_model.errors import PIPValueError
+
+    try:
+        regex = re.compile(pattern)
+    except re.error as exc:
+        raise PIPValueError(f"--group-pattern: not a valid regular expression: {exc}") from None
+    groups = []
+    for path in paths:
+        m = regex.search(Path(path).name)
+        if m is None:
+            raise PIPValueError(
+                f"--group-pattern: {Path(path).name} does not match {pattern!r}"
+            )
+        groups.append(m.group(1) if regex.groups else m.group(0))
+    return groups
 
 
 def run(args: argparse.Namespace) -> int:
@@ -38,8 +71,10 @@ def run(args: argparse.Namespace) -> int:
     from pip_model.primitive import PeriodicInteractionPrimitive
 
     config = PIPConfig.from_toml(args.config)
+    groups = (None if args.group_pattern is None
+              else groups_from_names(args.recordings, args.group_pattern))
     recordings = [read_recording(p) for p in tqdm(args.recordings, desc="reading", unit="file")]
-    model = PeriodicInteractionPrimitive(config).fit(recordings)
+    model = PeriodicInteractionPrimitive(config).fit(recordings, groups=groups)
     path = model.save(args.out)
     report = model.report_.to_dict()
     report["model_file"] = str(path)

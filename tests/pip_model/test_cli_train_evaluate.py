@@ -102,3 +102,34 @@ def test_bad_inputs_exit_2_with_a_message(tmp_path, capsys):
         == 2
     )
     assert "not an .npz archive" in capsys.readouterr().err
+
+
+def test_train_groups_recordings_by_person_from_file_names(tmp_path, capsys):
+    cfg = tmp_path / "auto.toml"
+    cfg.write_text(_config(tmp_path).read_text().replace(
+        "[model]\n", '[model]\ncontrol_cross_shrinkage = "auto"\n'))
+    paths = []
+    for person in range(3):
+        for take in range(2):
+            # a person's two takes alike: twice the files, no more people
+            rec = synthetic_recording(10 * person, n_strides=12, n_observed_extra=2, n_latent=2)
+            paths.append(write_recording(tmp_path / f"subject{person}_take{take}.csv", rec))
+
+    def train(*extra):
+        out = tmp_path / "m.npz"
+        code = main(["train", "--config", str(cfg), "--recordings", *map(str, paths),
+                     "--out", str(out), *extra])
+        report = json.loads((tmp_path / "m.npz.report.json").read_text()) if code == 0 else None
+        return code, report
+
+    code, by_file = train()
+    assert code == 0
+    code, by_person = train("--group-pattern", r"subject(\d+)_")
+    assert code == 0
+    assert "command cross-covariance shrinkage: lat0" in capsys.readouterr().out
+    # 3 people, not 6 independent recordings: less is known between them
+    assert by_person["control_cross_shrinkage"]["lat0"] > by_file["control_cross_shrinkage"]["lat0"]
+    assert train("--group-pattern", r"person(\d+)")[0] == 2
+    assert "does not match" in capsys.readouterr().err
+    assert train("--group-pattern", "(")[0] == 2
+    assert "not a valid regular expression" in capsys.readouterr().err
