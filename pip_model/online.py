@@ -61,8 +61,9 @@ STRIDE_PLAUSIBLE_FRACTION = 0.3
 """A stride between two heel strikes updates the cadence only within this fraction of the
 current stride time: a missed or a false strike must not corrupt the phase rate."""
 
-START_MATCH_POINTS = 200
-"""Phases (every 0.5 %) at which a cold start matches the sample against the prior."""
+PRIOR_GRID_POINTS = 200
+"""Phases (every 0.5 %) at which the prior's curves locate heel strike and unload, and against
+which a cold start matches its first sample."""
 
 UNLOAD_RATE_MARGIN = (0.5, 1.25)
 """A cadence from the heel unload is used only within these factors of the training range (a
@@ -266,8 +267,9 @@ class OnlineEstimator:
         ev = cfg.cycles.event_channel
         self._unload_advance = 0.0
         self._event_idx = cfg.observed.index(ev) if ev in cfg.observed else None
+        prior_mean, prior_sd = model.predict_prior(PRIOR_GRID_POINTS)
+        grid_pct = 100.0 / PRIOR_GRID_POINTS
         if self._event_idx is not None and self.tracker.heel_strike_gain > 0:
-            prior_mean, _ = model.predict_prior(200)
             curve = prior_mean[:, self._event_idx]
             lo, hi = np.percentile(curve, [5, 95])
             self._event_threshold = lo + cfg.cycles.event_threshold_fraction * (hi - lo)
@@ -279,11 +281,11 @@ class OnlineEstimator:
             self._event_refractory_k = int(0.5 * 100.0 / self._rate_hi / self.sample_period_s)
             above = curve > self._event_threshold
             rising = np.flatnonzero(above & ~np.roll(above, 1))
-            self._event_phase = float(rising[0] * 0.5) if rising.size else 0.0
+            self._event_phase = float(rising[0] * grid_pct) if rising.size else 0.0
             # The signal's fall below the re-arm level (heel unload) after that strike: its
             # phase in the prior, as the advance from the strike.
             below = curve < self._event_rearm
-            falling = np.flatnonzero(below & ~np.roll(below, 1)) * 0.5
+            falling = np.flatnonzero(below & ~np.roll(below, 1)) * grid_pct
             after = (falling - self._event_phase) % 100.0
             self._unload_advance = (
                 float(after.min()) if falling.size and self.tracker.unload_cadence else 0.0
@@ -293,10 +295,8 @@ class OnlineEstimator:
         # Cold start: the first phase from all observed channels against the prior's curves
         # (mean and between-person SD per 0.5 % of phase), not from the shank pair alone, whose
         # cells are ambiguous where stance and late swing overlap; the insoles tell them apart.
-        prior_mean, prior_sd = model.predict_prior(START_MATCH_POINTS)
         self._start_mean = np.ascontiguousarray(prior_mean[:, : self._n_obs])
         self._start_inv_sd = np.ascontiguousarray(1.0 / prior_sd[:, : self._n_obs])
-        self._x_now = np.zeros(self._n_obs)
         # Alpha-beta gains from per-time constants, so behaviour does not depend on the rate.
         alpha = self.tracker.phase_gain
         if phase_time_constant_s is not None:
@@ -511,10 +511,13 @@ class OnlineEstimator:
             self._folded_blocks = 0
 
     # -- phase ----------------------------------------------------------------------------
-    def _advance_phase(self, angle: float, velocity: float, correct: bool) -> tuple[int, float]:
+    def _advance_phase(
+        self, angle: float, velocity: float, correct: bool, sample: np.ndarray
+    ) -> tuple[int, float]:
         """Advance phase by its rate; on ``correct`` steps, track the lookup.
 
-        Returns (status bits, lookup distance).
+        ``sample`` (all observed channels) places a cold start. Returns (status bits, lookup
+        distance).
         """
         status = 0
         dt = self.sample_period_s
@@ -530,7 +533,7 @@ class OnlineEstimator:
             if usable:
                 self.phase_pct = lookup_phase
                 if self._last_strike_k < 0 and self.tracker.start_match:  # a cold start
-                    self.phase_pct = self._start_phase(self._x_now, lookup_phase)
+                    self.phase_pct = self._start_phase(sample, lookup_phase)
                 self._initialised = True
                 return status, dist
             status |= Status.PHASE_EXTRAPOLATED
@@ -566,7 +569,7 @@ class OnlineEstimator:
         if finite.sum() < 2:
             return fallback
         z = (x[finite] - self._start_mean[:, finite]) * self._start_inv_sd[:, finite]
-        return float(np.argmin(np.einsum("pc,pc->p", z, z))) * (100.0 / START_MATCH_POINTS)
+        return float(np.argmin(np.einsum("pc,pc->p", z, z))) * (100.0 / PRIOR_GRID_POINTS)
 
     def _acquire_cadence(self) -> None:
         """Cadence and phase from the heel unload after the first strike (acquisition).
@@ -744,13 +747,11 @@ class OnlineEstimator:
                 status |= Status.GATED
                 x = x.copy()  # never modify the caller's sample
                 x[self._ia] = x[self._iv] = math.nan  # nor condition on them
-        if not self._initialised:
-            self._x_now = x  # for the cold-start match
         if self._initialised and not update:  # between updates: the phase runs at its rate
             self.phase_pct = (self.phase_pct + self.rate_pct_per_s * self.sample_period_s) % 100.0
             dist = self._last_dist
         else:
-            phase_status, dist = self._advance_phase(angle, velocity, update)
+            phase_status, dist = self._advance_phase(angle, velocity, update, x)
             status |= phase_status
         if self._event_idx is not None:
             ev = float(x[self._event_idx])

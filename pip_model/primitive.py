@@ -226,12 +226,13 @@ class PeriodicInteractionPrimitive:
             res_count += np.isfinite(cyc.values).sum(axis=0)
         mean, cov, lam = shrunk_covariance(weights)
         cross_used = {}
+        if cfg.control_cross_shrinkage == "auto":
+            clusters = [c.source if c.group is None else c.group for c in cycles]
         for name in cfg.control:
             j = self.channel_names.index(name)
             block = slice(j * cfg.n_basis, (j + 1) * cfg.n_basis)
             intensity = cfg.control_cross_shrinkage
             if intensity == "auto":
-                clusters = [c.source if c.group is None else c.group for c in cycles]
                 intensity = cluster_cross_intensity(weights, clusters, block)
             cross_used[name] = float(intensity)
             if intensity > 0:

@@ -104,6 +104,13 @@ def shrunk_covariance(samples: np.ndarray) -> tuple[np.ndarray, np.ndarray, floa
     return mean, cov, lam
 
 
+def _block_mask(n_dims: int, block: slice) -> np.ndarray:
+    """Boolean mask, shape (n_dims,), of the block's dimensions."""
+    inside = np.zeros(n_dims, dtype=bool)
+    inside[block] = True
+    return inside
+
+
 def shrink_cross_block(cov: np.ndarray, block: slice, intensity: float) -> np.ndarray:
     """Shrink the covariance between one block of weights and all others toward zero.
 
@@ -126,8 +133,7 @@ def shrink_cross_block(cov: np.ndarray, block: slice, intensity: float) -> np.nd
     """
     if not 0.0 <= intensity <= 1.0:
         raise PIPValueError(f"intensity: expected a value in [0, 1], got {intensity!r}")
-    inside = np.zeros(cov.shape[0], dtype=bool)
-    inside[block] = True
+    inside = _block_mask(cov.shape[0], block)
     cross = np.logical_xor.outer(inside, inside)
     out = cov.copy()
     out[cross] *= 1.0 - intensity
@@ -157,20 +163,19 @@ def cluster_cross_intensity(samples: np.ndarray, clusters, block: slice) -> floa
     """
     x = np.asarray(samples, dtype=float)
     n, d = x.shape
-    labels = np.asarray([hash(c) for c in clusters])
-    if labels.shape != (n,):
-        raise PIPValueError(f"clusters: expected {n} labels, got {labels.shape[0]}")
-    uniq, inverse = np.unique(labels, return_inverse=True)
-    if uniq.size < 2:
+    codes: dict = {}  # label -> cluster index, in order of appearance
+    inverse = np.array([codes.setdefault(c, len(codes)) for c in clusters], dtype=np.int64)
+    if inverse.shape != (n,):
+        raise PIPValueError(f"clusters: expected {n} labels, got {inverse.shape[0]}")
+    if len(codes) < 2:
         return 1.0
     sd = x.std(axis=0, ddof=1)
     z = (x - x.mean(axis=0)) / np.where(sd > 0, sd, 1.0)
-    inside = np.zeros(d, dtype=bool)
-    inside[block] = True
+    inside = _block_mask(d, block)
     zb, zr = z[:, inside], z[:, ~inside]
     r = zb.T @ zr / (n - 1)  # (block, rest)
     var = np.zeros_like(r)
-    for c in range(uniq.size):
+    for c in range(len(codes)):
         m = inverse == c
         s = zb[m].T @ zr[m] - m.sum() * r
         var += s * s
