@@ -47,6 +47,7 @@ VARIANTS: dict[str, dict] = {
     "control_cross_0": {"cfg": {"control_cross_shrinkage": 0.0}},
     "control_cross_0.6": {"cfg": {"control_cross_shrinkage": 0.6}},
     "control_cross_auto": {"cfg": {"control_cross_shrinkage": "auto"}},
+    "control_cross_cv": {"cfg": {"control_cross_shrinkage": "cv"}},
     "basis_12": {"cfg": {"n_basis": 12}},
     "basis_20": {"cfg": {"n_basis": 20}},
     "no_heel_strike_anchor": {"cfg_tracker": {"heel_strike_gain": 0.0, "cadence_gain": 0.0}},

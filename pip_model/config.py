@@ -95,7 +95,7 @@ class PIPConfig:
         Ridge penalty of the per-cycle weight fit (relative to the Gram diagonal).
     lookup_shape : tuple of int
         The E x F phase lookup grid.
-    control_cross_shrinkage : float
+    control_cross_shrinkage : float or {"cv", "auto"}
         In [0, 1]: further shrinks the covariance between each control channel's weights and
         every other channel's weights toward zero, by this fraction (a convex combination with
         the block-diagonal, so the covariance stays positive definite). The weight covariance's
@@ -103,10 +103,12 @@ class PIPConfig:
         of the command's cross-covariance rests on as many people as were recorded (20 for the
         demo): spurious correlations with the sensors then move the command where the sensors
         carry nothing about it (swing, push-off). Measured in README "Choices made by
-        measurement"; ``configs/pip.toml`` sets 0.3. ``"auto"``: the Schaefer-Strimmer intensity
-        of that block with the training cycles clustered by person
-        (:func:`pip_model.weights.cluster_cross_intensity`; the persons are the ``groups`` of
-        :meth:`PeriodicInteractionPrimitive.fit`).
+        measurement". ``"cv"`` (``configs/pip.toml``): the intensity that minimises the
+        command's leave-one-person-out prediction error, in closed form
+        (:func:`pip_model.weights.cv_cross_intensity`). ``"auto"``: the Schaefer-Strimmer
+        intensity of that block with the training cycles clustered by person
+        (:func:`pip_model.weights.cluster_cross_intensity`). Both need the persons: the
+        ``groups`` of :meth:`PeriodicInteractionPrimitive.fit`.
     """
 
     observed: tuple[str, ...]
@@ -154,10 +156,11 @@ class PIPConfig:
         if self.ridge < 0:
             raise PIPValueError(f"ridge: expected >= 0, got {self.ridge!r}")
         c = self.control_cross_shrinkage
-        if c != "auto":
+        if c not in ("auto", "cv"):
             if not (isinstance(c, (int, float)) and math.isfinite(c) and 0.0 <= c <= 1.0):
                 raise PIPValueError(
-                    f"control_cross_shrinkage: expected a value in [0, 1] or \"auto\", got {c!r}"
+                    "control_cross_shrinkage: expected a value in [0, 1], \"auto\" or \"cv\", "
+                    f"got {c!r}"
                 )
             object.__setattr__(self, "control_cross_shrinkage", float(c))
 

@@ -18,6 +18,7 @@ from pip_model.online import OnlineEstimator, Status
 from pip_model.phase import PhaseLookupTable
 from pip_model.weights import (
     cluster_cross_intensity,
+    cv_cross_intensity,
     fit_weights,
     shrink_cross_block,
     shrunk_covariance,
@@ -40,6 +41,30 @@ def recording_groups(recordings: list[Recording]) -> list:
             return list(range(len(recordings)))
         ids.append(f"subject {sid}")
     return ids
+
+
+def _cv_noise_and_metric(
+    basis: VonMisesBasis, noise_var: np.ndarray, n_observed: int, samples_per_cycle: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Weight-space noise of one cycle of the observed channels, and the curve metric.
+
+    Returns
+    -------
+    noise_cov : ndarray, shape (n_observed * B, n_observed * B)
+        Block-diagonal ``noise_var[c] * (Phi^T Phi)^-1``, ``Phi`` the basis at
+        ``samples_per_cycle`` evenly spaced phases (least-squares weights' noise).
+    metric : ndarray, shape (B, B)
+        ``Phi^T Phi / n`` at 100 evenly spaced phases: the mean square of a curve over a cycle.
+    """
+    n = max(int(round(samples_per_cycle)), basis.n_basis)
+    phi = basis.values(np.linspace(0.0, PHASE_PERIOD_PCT, n, endpoint=False))
+    inv_gram = np.linalg.inv(phi.T @ phi)
+    b = basis.n_basis
+    noise_cov = np.zeros((n_observed * b, n_observed * b))
+    for c in range(n_observed):
+        noise_cov[c * b : (c + 1) * b, c * b : (c + 1) * b] = noise_var[c] * inv_gram
+    grid = basis.values(np.linspace(0.0, PHASE_PERIOD_PCT, 100, endpoint=False))
+    return noise_cov, grid.T @ grid / grid.shape[0]
 
 
 @dataclass
@@ -224,25 +249,34 @@ class PeriodicInteractionPrimitive:
             weights[k] = w.ravel()
             res_sum += r
             res_count += np.isfinite(cyc.values).sum(axis=0)
-        mean, cov, lam = shrunk_covariance(weights)
-        cross_used = {}
-        if cfg.control_cross_shrinkage == "auto":
-            clusters = [c.source if c.group is None else c.group for c in cycles]
-        for name in cfg.control:
-            j = self.channel_names.index(name)
-            block = slice(j * cfg.n_basis, (j + 1) * cfg.n_basis)
-            intensity = cfg.control_cross_shrinkage
-            if intensity == "auto":
-                intensity = cluster_cross_intensity(weights, clusters, block)
-            cross_used[name] = float(intensity)
-            if intensity > 0:
-                cov = shrink_cross_block(cov, block, intensity)
         all_values = np.vstack([c.values for c in cycles])
         channel_var = np.nanvar(all_values, axis=0)
         noise_var = np.maximum(
             res_sum / np.maximum(res_count, 1), NOISE_FLOOR_FRACTION * channel_var
         )
         noise_var = np.maximum(noise_var, 1e-12)
+        mean, cov, lam = shrunk_covariance(weights)
+        cross_used = {}
+        rule = cfg.control_cross_shrinkage
+        if rule in ("auto", "cv"):
+            clusters = [c.source if c.group is None else c.group for c in cycles]
+        if rule == "cv":
+            samples_per_cycle = res_count.max() / len(cycles)
+            noise_w, metric = _cv_noise_and_metric(basis, noise_var, len(cfg.observed),
+                                                   samples_per_cycle)
+            observed = slice(0, len(cfg.observed) * cfg.n_basis)
+        for name in cfg.control:
+            j = self.channel_names.index(name)
+            block = slice(j * cfg.n_basis, (j + 1) * cfg.n_basis)
+            if rule == "auto":
+                intensity = cluster_cross_intensity(weights, clusters, block)
+            elif rule == "cv":
+                intensity = cv_cross_intensity(weights, clusters, block, observed, noise_w, metric)
+            else:
+                intensity = rule
+            cross_used[name] = float(intensity)
+            if intensity > 0:
+                cov = shrink_cross_block(cov, block, intensity)
         all_phase = np.concatenate(phases)
         lookup = PhaseLookupTable(*cfg.lookup_shape).fit(
             all_values[:, ia], all_values[:, iv], all_phase

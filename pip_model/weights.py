@@ -182,3 +182,81 @@ def cluster_cross_intensity(samples: np.ndarray, clusters, block: slice) -> floa
     var /= float(n) * float(n)
     denom = float(np.sum(r * r))
     return 1.0 if denom <= 0 else float(np.clip(np.sum(var) / denom, 0.0, 1.0))
+
+
+def cv_cross_intensity(
+    samples: np.ndarray,
+    clusters,
+    block: slice,
+    observed: slice,
+    observed_noise_cov: np.ndarray,
+    metric: np.ndarray,
+    max_folds: int = 20,
+) -> float:
+    """Cross-validated intensity for one block's cross-covariance, folds by cluster.
+
+    With the block's cross-covariance scaled by ``1 - s`` (:func:`shrink_cross_block`), the
+    block's conditional mean given the observed dimensions is ``mu_b + (1 - s) * K (x_o -
+    mu_o)``, ``K = S_bo (S_oo + R)^-1`` (the observed block is not touched by the shrinkage).
+    The prediction is linear in ``1 - s``, so the held-out squared error in the ``metric`` has a
+    closed-form minimiser: ``1 - s = sum <K d, r>_M / sum <K d, K d>_M`` over the held-out
+    samples, ``d`` their observed deviation and ``r`` their block deviation from the fold's
+    mean. Each fold leaves out whole clusters (the cycles of one person, or of several when there
+    are more than ``max_folds`` clusters), and its mean and covariance are the same estimators
+    as the fit's (:func:`shrunk_covariance`). Unlike :func:`cluster_cross_intensity`, which
+    targets the covariance, this targets what the shrinkage is for: the prediction of the block
+    on an unseen person.
+
+    Parameters
+    ----------
+    samples : ndarray, shape (n_samples, n_dims)
+    clusters : sequence, length n_samples
+        A hashable label per sample (the person).
+    block : slice
+        The block's dimensions (one control channel's weights).
+    observed : slice
+        The dimensions conditioned on (the observed channels' weights), disjoint from ``block``.
+    observed_noise_cov : ndarray, shape (n_observed, n_observed)
+        Observation noise of the observed dimensions, ``R`` (weights of one cycle observed with
+        the channels' noise).
+    metric : ndarray, shape (n_block, n_block)
+        Positive semidefinite metric of the block's error (``Phi^T Phi`` / n: the mean squared
+        error of the curve over the cycle).
+    max_folds : int
+        At most this many folds; the clusters, in sorted order, are dealt to them in turn.
+
+    Returns
+    -------
+    float
+        In [0, 1]; 1 with a single cluster (nothing is known between clusters).
+    """
+    x = np.asarray(samples, dtype=float)
+    n, _ = x.shape
+    labels = list(clusters)
+    if len(labels) != n:
+        raise PIPValueError(f"clusters: expected {n} labels, got {len(labels)}")
+    # Clusters numbered in sorted order, so the folds do not depend on the samples' order.
+    codes = {c: k for k, c in enumerate(sorted(set(labels), key=repr))}
+    inverse = np.array([codes[c] for c in labels], dtype=np.int64)
+    if max_folds < 2:
+        raise PIPValueError(f"max_folds: expected >= 2, got {max_folds!r}")
+    n_folds = min(len(codes), max_folds)
+    if n_folds < 2:
+        return 1.0
+    fold = inverse % n_folds
+    num = den = 0.0
+    for f in range(n_folds):
+        held = fold == f
+        if held.all() or np.count_nonzero(~held) < 2:
+            continue
+        mean, cov, _ = shrunk_covariance(x[~held])
+        s_oo = cov[observed, observed] + observed_noise_cov
+        gain = cho_solve(cho_factor(s_oo), cov[observed, block]).T  # (n_block, n_observed)
+        pred = (x[held, observed] - mean[observed]) @ gain.T  # (n_held, n_block)
+        resid = x[held, block] - mean[block]
+        pm = pred @ metric
+        num += float(np.sum(pm * resid))
+        den += float(np.sum(pm * pred))
+    if den <= 0:
+        return 1.0
+    return float(np.clip(1.0 - num / den, 0.0, 1.0))

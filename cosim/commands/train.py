@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 NAME = "train"
@@ -15,9 +16,10 @@ distribution with shrinkage, the observation noise and the phase lookup table. P
 training report (cycles used / rejected, fit residual per channel, time) and writes the model
 file (versioned .npz, no pickle) plus <out>.report.json.
 
-With [model] control_cross_shrinkage = "auto" the command's cross-covariance shrinkage is
-computed with the training cycles grouped by person; --group-pattern says who each file is
-(recordings read from files carry no person; without it every file counts as one person).
+With [model] control_cross_shrinkage = "cv" (configs/pip.toml) or "auto" the command's
+cross-covariance shrinkage is chosen with the training cycles grouped by person. Who each file
+is comes from --group-pattern, else from the manifest.json beside the files (as `pipcosim data`
+writes it); without either every file counts as one person, with a warning.
 
 example:
   pipcosim train --config configs/pip.toml --recordings data/subject[0-2]_*.csv --out model.npz
@@ -62,6 +64,38 @@ def groups_from_names(paths: list[Path], pattern: str) -> list[str]:
     return groups
 
 
+def groups_from_manifests(paths: list[Path]) -> list[str] | None:
+    """The person of each file from the ``manifest.json`` beside it (as ``pipcosim data`` and
+    the demo write), or None when a file has no manifest entry.
+
+    Persons of different folders are different people, even with the same subject id.
+    """
+    from pip_model.errors import PIPValueError
+
+    manifests: dict[Path, dict[str, object]] = {}
+    groups = []
+    for path in paths:
+        folder = Path(path).resolve().parent
+        if folder not in manifests:
+            file = folder / "manifest.json"
+            entries: dict[str, object] = {}
+            if file.is_file():
+                try:
+                    doc = json.loads(file.read_text())
+                    entries = {str(f["file"]): f["subject_id"] for f in doc["files"]}
+                except (ValueError, KeyError, TypeError) as exc:
+                    raise PIPValueError(
+                        f"{file}: not a recordings manifest (expected \"files\": [{{\"file\", "
+                        f"\"subject_id\"}}, ...]): {exc!r}; give --group-pattern instead"
+                    ) from None
+            manifests[folder] = entries
+        sid = manifests[folder].get(Path(path).name)
+        if sid is None:
+            return None
+        groups.append(f"{folder}/subject {sid}")
+    return groups
+
+
 def run(args: argparse.Namespace) -> int:
     """Train and save."""
     from tqdm import tqdm
@@ -71,8 +105,17 @@ def run(args: argparse.Namespace) -> int:
     from pip_model.primitive import PeriodicInteractionPrimitive
 
     config = PIPConfig.from_toml(args.config)
-    groups = (None if args.group_pattern is None
-              else groups_from_names(args.recordings, args.group_pattern))
+    if args.group_pattern is not None:
+        groups, source = groups_from_names(args.recordings, args.group_pattern), "--group-pattern"
+    else:
+        groups, source = groups_from_manifests(args.recordings), "manifest.json"
+    if groups is not None:
+        print(f"persons: {len(set(groups))} (from {source})")
+    elif config.control_cross_shrinkage in ("auto", "cv"):
+        print(f"warning: control_cross_shrinkage = {config.control_cross_shrinkage!r} needs the "
+              "person of each recording; no --group-pattern and no manifest.json entry, so every "
+              "file counts as one person (a person's other files then leak into the choice)",
+              file=sys.stderr)
     recordings = [read_recording(p) for p in tqdm(args.recordings, desc="reading", unit="file")]
     model = PeriodicInteractionPrimitive(config).fit(recordings, groups=groups)
     path = model.save(args.out)

@@ -133,3 +133,37 @@ def test_train_groups_recordings_by_person_from_file_names(tmp_path, capsys):
     assert "does not match" in capsys.readouterr().err
     assert train("--group-pattern", "(")[0] == 2
     assert "not a valid regular expression" in capsys.readouterr().err
+
+
+def test_train_takes_the_persons_from_the_manifest_beside_the_files(tmp_path, capsys):
+    cfg = tmp_path / "auto.toml"
+    cfg.write_text(_config(tmp_path).read_text().replace(
+        "[model]\n", '[model]\ncontrol_cross_shrinkage = "auto"\n'))
+    paths, files = [], []
+    for person in range(3):
+        for take in range(2):
+            rec = synthetic_recording(10 * person, n_strides=12, n_observed_extra=2, n_latent=2)
+            name = f"walk{2 * person + take}.csv"  # nothing in the name says who walked
+            paths.append(str(write_recording(tmp_path / name, rec)))
+            files.append({"file": name, "subject_id": person})
+    manifest = tmp_path / "manifest.json"
+
+    def train(*extra):
+        code = main(["train", "--config", str(cfg), "--recordings", *paths,
+                     "--out", str(tmp_path / "m.npz"), *extra])
+        report = json.loads((tmp_path / "m.npz.report.json").read_text()) if code == 0 else None
+        return code, report
+
+    code, by_file = train()
+    assert code == 0 and "every file counts as one person" in capsys.readouterr().err
+    manifest.write_text(json.dumps({"files": files}))
+    code, by_manifest = train()
+    assert code == 0 and "persons: 3 (from manifest.json)" in capsys.readouterr().out
+    code, by_pattern = train("--group-pattern", r"walk(\d)")  # the pattern overrides it
+    assert code == 0 and "persons: 6 (from --group-pattern)" in capsys.readouterr().out
+    assert by_pattern["control_cross_shrinkage"] == by_file["control_cross_shrinkage"]
+    lam = "control_cross_shrinkage"
+    assert by_manifest[lam]["lat0"] > by_file[lam]["lat0"]
+    manifest.write_text(json.dumps({"files": [{"name": "walk0.csv"}]}))
+    assert train()[0] == 2
+    assert "not a recordings manifest" in capsys.readouterr().err

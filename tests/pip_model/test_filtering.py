@@ -155,3 +155,69 @@ def test_cluster_intensity_counts_clusters_not_samples():
     assert cluster_cross_intensity(x, np.zeros(400), block) == 1.0
     with pytest.raises(PIPValueError, match="clusters"):
         cluster_cross_intensity(x, np.arange(10), block)
+
+
+def _people_with_cross_relation(shared: bool, seed: int = 5):
+    """20 people x 30 cycles; block dims 0:2 follow observed dims 2:6 by a linear map that is
+    the same for everyone (``shared``) or drawn per person (a relation that does not carry
+    over to a new person)."""
+    rng = np.random.default_rng(seed)
+    common = rng.normal(size=(2, 4))
+    rows, labels = [], []
+    for p in range(20):
+        gain = common if shared else rng.normal(size=(2, 4))
+        obs = rng.normal(size=4) + 0.3 * rng.normal(size=(30, 4))
+        blk = obs @ gain.T + 0.3 * rng.normal(size=(30, 2))
+        rows.append(np.hstack([blk, obs]))
+        labels += [f"person {p}"] * 30
+    return np.vstack(rows), labels
+
+
+def test_cv_intensity_keeps_a_relation_that_generalises_and_drops_one_that_does_not():
+    from pip_model.errors import PIPValueError
+    from pip_model.weights import cv_cross_intensity
+
+    block, observed = slice(0, 2), slice(2, 6)
+    noise, metric = 1e-3 * np.eye(4), np.eye(2)
+    x, labels = _people_with_cross_relation(shared=True)
+    assert cv_cross_intensity(x, labels, block, observed, noise, metric) < 0.1
+    x, labels = _people_with_cross_relation(shared=False)
+    assert cv_cross_intensity(x, labels, block, observed, noise, metric) > 0.7
+    # the folds do not depend on the samples' order
+    order = np.random.default_rng(0).permutation(len(labels))
+    a = cv_cross_intensity(x, labels, block, observed, noise, metric, max_folds=7)
+    b = cv_cross_intensity(x[order], [labels[i] for i in order], block, observed, noise,
+                           metric, max_folds=7)
+    assert a == pytest.approx(b, rel=1e-9)
+    assert cv_cross_intensity(x, ["one"] * len(labels), block, observed, noise, metric) == 1.0
+    with pytest.raises(PIPValueError, match="clusters"):
+        cv_cross_intensity(x, labels[:5], block, observed, noise, metric)
+    with pytest.raises(PIPValueError, match="max_folds"):
+        cv_cross_intensity(x, labels, block, observed, noise, metric, max_folds=1)
+
+
+def test_cv_cross_shrinkage_of_a_fitted_model_is_reported_and_applied(small_config):
+    from dataclasses import replace
+
+    from pip_model.config import PIPConfig
+    from pip_model.errors import PIPValueError
+    from pip_model.primitive import PeriodicInteractionPrimitive
+    from pip_model.synthetic import synthetic_recording
+
+    recs = [synthetic_recording(s, n_observed_extra=2, n_latent=2) for s in range(4)]
+    plain = PeriodicInteractionPrimitive(small_config).fit(recs)
+    cv = PeriodicInteractionPrimitive(replace(small_config, control_cross_shrinkage="cv")).fit(
+        recs, groups=["a", "a", "b", "b"]
+    )
+    name = small_config.control[0]
+    lam = cv.report_.control_cross_shrinkage[name]
+    assert 0.0 <= lam <= 1.0
+    b = small_config.n_basis
+    j = small_config.channel_names.index(name)
+    blk = slice(j * b, (j + 1) * b)
+    rest = np.r_[0 : j * b, (j + 1) * b : plain.weight_cov_.shape[0]]
+    np.testing.assert_allclose(cv.weight_cov_[blk][:, rest],
+                               (1 - lam) * plain.weight_cov_[blk][:, rest], rtol=1e-9)
+    assert PIPConfig.from_dict(cv.config.to_dict()) == cv.config
+    with pytest.raises(PIPValueError, match="control_cross_shrinkage"):
+        replace(small_config, control_cross_shrinkage="loo")
