@@ -1,8 +1,9 @@
 """Choices the paper leaves open, decided by measurement (leave-one-subject-out).
 
-For each variant (forgetting time constant, observation-noise scale, alignment method, basis
-size, heel-strike re-anchoring), the PIP is fitted on all training subjects but one and streamed
-over the held-out subject's recordings; the mean over folds of ankle / knee angle MAE and phase
+For each variant (forgetting time constant, observation-noise scale, velocity channels' noise,
+command cross-covariance shrinkage, alignment method, basis size, heel-strike re-anchoring),
+the PIP is fitted on all training subjects but one and streamed over the held-out subject's
+recordings; the mean over folds of ankle / knee angle MAE and phase
 RMSE is written to JSON (default ``out/bench/filter_choices.json``). The population is drawn with
 its own seed (7), so the subjects that the paper experiment and the demo test on are never used.
 """
@@ -47,7 +48,13 @@ VARIANTS: dict[str, dict] = {
     "control_cross_0": {"cfg": {"control_cross_shrinkage": 0.0}},
     "control_cross_0.6": {"cfg": {"control_cross_shrinkage": 0.6}},
     "control_cross_auto": {"cfg": {"control_cross_shrinkage": "auto"}},
-    "control_cross_cv": {"cfg": {"control_cross_shrinkage": "cv"}},
+    "control_cross_0.3": {"cfg": {"control_cross_shrinkage": 0.3}},
+    "velocity_noise_1": {"cfg_filter": {"channel_noise_scale": {}}},
+    "velocity_noise_3": {
+        "cfg_filter": {
+            "channel_noise_scale": {"shank_velocity_dps": 3.0, "thigh_velocity_dps": 3.0}
+        }
+    },
     "basis_12": {"cfg": {"n_basis": 12}},
     "basis_20": {"cfg": {"n_basis": 20}},
     "no_heel_strike_anchor": {"cfg_tracker": {"heel_strike_gain": 0.0, "cadence_gain": 0.0}},
@@ -90,6 +97,10 @@ def run(
         if "cfg_tracker" in spec:
             cfg = dataclasses.replace(
                 cfg, tracker=dataclasses.replace(cfg.tracker, **spec["cfg_tracker"])
+            )
+        if "cfg_filter" in spec:
+            cfg = dataclasses.replace(
+                cfg, filter=dataclasses.replace(cfg.filter, **spec["cfg_filter"])
             )
         folds = []
         t0 = time.perf_counter()

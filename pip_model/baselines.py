@@ -83,7 +83,8 @@ class ProMPDTWBaseline:
             self._event_threshold = curve.min() + frac * (curve.max() - curve.min())
         # The same observation noise as the PIP's (the model's own scale included), so the
         # comparison isolates the method.
-        self._noise = model.noise_var_ * model.config.filter.noise_scale
+        self._noise = (model.noise_var_ * model.config.filter.noise_scale
+                       * model.config.channel_noise_factors())
         self.reset()
 
     def reset(self) -> None:

@@ -7,6 +7,8 @@ import sys
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
+import numpy as np
+
 from pip_model.alignment import AlignmentConfig
 from pip_model.cycles import CycleConfig
 from pip_model.errors import PIPFileError, PIPValueError
@@ -47,6 +49,12 @@ class FilterConfig:
         lookup is ambiguous where stance and late swing overlap, and conditioning the weights
         on the wrong part of the cycle swings the command (on the demo's start: 30 deg of
         plantarflexion in stance); the estimate stays near the prior until the phase is sure.
+    channel_noise_scale : dict of str to float
+        Further multiplies single observed channels' noise (> 0; others 1). Each sample's
+        residuals are treated as independent, but an angular velocity is the derivative of an
+        angle that is observed too, and its residual is as smooth as the angle's: without a
+        scale the filter counts the same deviation twice (measured in README "Choices made by
+        measurement"). Given as a TOML inline table; kept as sorted ``(name, scale)`` pairs.
     """
 
     forgetting_tau_s: float = 0.2
@@ -55,8 +63,23 @@ class FilterConfig:
     gate_sigma: float = 5.0
     noise_scale: float = 1.0
     acquisition_noise_scale: float = 100.0
+    channel_noise_scale: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
+        scales = self.channel_noise_scale
+        items = scales.items() if isinstance(scales, dict) else scales
+        try:
+            pairs = tuple(sorted((str(k), v) for k, v in items))
+        except (TypeError, ValueError):
+            raise PIPValueError(f"channel_noise_scale: expected a table of channel = scale, got "
+                                f"{scales!r}") from None
+        for name, v in pairs:
+            number = isinstance(v, (int, float)) and not isinstance(v, bool)
+            if not (number and math.isfinite(v) and v > 0):
+                raise PIPValueError(f"channel_noise_scale.{name}: expected a finite value > 0, "
+                                    f"got {v!r}")
+        object.__setattr__(self, "channel_noise_scale",
+                           tuple((k, float(v)) for k, v in pairs))
         for name in ("forgetting_tau_s", "distance_inflation", "gate_sigma"):
             if getattr(self, name) < 0:
                 raise PIPValueError(f"{name}: expected >= 0, got {getattr(self, name)!r}")
@@ -155,6 +178,10 @@ class PIPConfig:
         object.__setattr__(self, "lookup_shape", tuple(int(s) for s in self.lookup_shape))
         if self.ridge < 0:
             raise PIPValueError(f"ridge: expected >= 0, got {self.ridge!r}")
+        unknown = [k for k, _ in self.filter.channel_noise_scale if k not in self.observed]
+        if unknown:
+            raise PIPValueError(f"[filter] channel_noise_scale: {unknown} are not observed "
+                                f"channels; observed: {list(self.observed)}")
         c = self.control_cross_shrinkage
         if c not in ("auto", "cv"):
             if not (isinstance(c, (int, float)) and math.isfinite(c) and 0.0 <= c <= 1.0):
@@ -168,6 +195,11 @@ class PIPConfig:
     def channel_names(self) -> tuple[str, ...]:
         """All channels, observed first, then latent."""
         return self.observed + self.latent
+
+    def channel_noise_factors(self) -> np.ndarray:
+        """``[filter] channel_noise_scale`` per channel, shape (n_channels,), 1 where unset."""
+        scales = dict(self.filter.channel_noise_scale)
+        return np.array([scales.get(name, 1.0) for name in self.channel_names])
 
     @classmethod
     def from_toml(cls, path: str | Path) -> PIPConfig:
@@ -247,5 +279,7 @@ class PIPConfig:
             values = d.pop(section)
             if "feature_weights" in values:
                 values["feature_weights"] = list(values["feature_weights"])
+            if "channel_noise_scale" in values:
+                values["channel_noise_scale"] = dict(values["channel_noise_scale"])
             out[section] = values
         return out

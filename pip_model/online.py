@@ -248,7 +248,8 @@ class OnlineEstimator:
         self._lookup = model.lookup_
         self._prior_mean = model.weight_mean_.copy()
         self._prior_cov = model.weight_cov_.copy()
-        self._noise_var = model.noise_var_ * (fcfg.noise_scale * self.noise_scale)
+        self._noise_var = (model.noise_var_ * (fcfg.noise_scale * self.noise_scale)
+                           * cfg.channel_noise_factors())
         self._obs_noise = self._noise_var[: self._n_obs].copy()
         self._acq_noise = float(
             fcfg.acquisition_noise_scale if acquisition_noise_scale is None

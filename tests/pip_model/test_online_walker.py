@@ -251,3 +251,54 @@ def test_start_match_uses_the_insoles_to_place_a_cold_start(walker_model):
 
     matched, lookup = first_phase_error(True), first_phase_error(False)
     assert matched < 0.7 * lookup, (matched, lookup)
+
+
+def test_channel_noise_scale_weighs_one_channel_down(walker_model):
+    """A huge noise scale on one sensor makes the filter ignore it, as if it were missing;
+    the configured scale multiplies that channel's noise and no other."""
+    import copy
+
+    rec = simulate_walk(draw_subject(77), SpeedProfile.constant(1.0), 12.0, 100.0, seed=8)
+    x = rec.select(walker_model.observed_names)
+    iv = walker_model.observed_names.index("thigh_velocity_dps")
+
+    def with_scales(scales):
+        model = copy.copy(walker_model)
+        model.config = replace(
+            walker_model.config, filter=replace(walker_model.config.filter,
+                                                channel_noise_scale=scales)
+        )
+        return model
+
+    def ankle(model, rows):
+        est = model.start_estimator(sample_period_s=0.01)
+        return np.array([est.step(row).mean[model.channel_names.index("ankle_angle_deg")]
+                         for row in rows])[500:]
+
+    x_missing = x.copy()
+    x_missing[:, iv] = np.nan
+    missing = ankle(walker_model, x_missing)
+    used = ankle(walker_model, x)
+    ignored = ankle(with_scales({"thigh_velocity_dps": 1e8}), x)
+    assert np.max(np.abs(used - missing)) > 1.0  # the channel matters at scale 1
+    assert np.max(np.abs(ignored - missing)) < 1e-3 * np.max(np.abs(used - missing))
+    factors = with_scales({"thigh_velocity_dps": 4.0}).config.channel_noise_factors()
+    expected = np.ones(walker_model.n_channels)
+    expected[walker_model.channel_names.index("thigh_velocity_dps")] = 4.0
+    np.testing.assert_array_equal(factors, expected)
+
+
+def test_channel_noise_scale_config_is_validated_and_round_trips():
+    cfg = PIPConfig.from_dict({"channels": CHANNELS,
+                               "filter": {"channel_noise_scale": {"shank_velocity_dps": 10}}})
+    assert cfg.filter.channel_noise_scale == (("shank_velocity_dps", 10.0),)
+    assert PIPConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(PIPValueError, match="not observed channels"):
+        PIPConfig.from_dict({"channels": CHANNELS,
+                             "filter": {"channel_noise_scale": {"ankle_angle_deg": 2.0}}})
+    for bad in (0.0, -1.0, float("nan"), "x"):
+        with pytest.raises(PIPValueError, match="channel_noise_scale"):
+            PIPConfig.from_dict({"channels": CHANNELS,
+                                 "filter": {"channel_noise_scale": {"shank_velocity_dps": bad}}})
+    with pytest.raises(PIPValueError, match="channel_noise_scale"):
+        PIPConfig.from_dict({"channels": CHANNELS, "filter": {"channel_noise_scale": 3.0}})
