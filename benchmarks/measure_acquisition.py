@@ -2,17 +2,17 @@
 
 The estimator starts at an arbitrary point of a walk, knowing nothing of the person: its
 phase comes from the lookup (ambiguous where stance and late swing overlap), its cadence from
-the prior's mean (35 % too fast at 0.5 m/s), until heel strikes have measured a stride. Four
+the prior's mean (35 % too fast at 0.5 m/s), until heel strikes have measured a stride. Five
 aids act in that time (``pip_model.phase.PhaseTrackerConfig``, ``pip_model.config.FilterConfig``):
 
 - ``start_match``: the first phase from all sensors matched against the prior's curves;
-
 - ``unload_cadence``: the heel unload after the first strike sets cadence and phase;
+- ``toe_off_cadence``: toe-off after the first strike sets them again, more precisely;
 - ``acquisition_phase_gain``: a raised lookup gain until the first strike;
 - ``acquisition_noise_scale``: observation noise x100 until the first strike, so the weights
   are not conditioned on the wrong part of the cycle.
 
-Each variant switches one aid off (``none``: all four off, the behaviour before them). The
+Each variant switches one aid off (``none``: all five off, the behaviour before them). The
 model is the demo's (``make demo`` writes it), the walkers are unseen subjects
 ``draw_subject(3000 + i)`` (no other script of the project uses them; the aids were tuned on
 subjects 2000-2007): constant speeds 0.5-1.3 m/s, 10 s at 100 Hz, default sensors, and four
@@ -56,14 +56,15 @@ SCORED_S = 8.0  # of each start: 0 .. 8 s after it
 WINDOWS_S = ((0.0, 0.5), (0.5, 1.5), (1.5, 3.0), (5.0, SCORED_S))
 LOCK_PCT = 5.0
 VARIANTS = {
-    # name: (start_match, unload_cadence, acquisition_phase_gain, acquisition_noise_scale),
-    # None = the model's setting
+    # name: (start_match, unload_cadence, toe_off_cadence, acquisition_phase_gain,
+    # acquisition_noise_scale); None = the model's setting
     "default": None,
-    "no_start_match": (False, None, None, None),
-    "no_unload_cadence": (None, False, None, None),
-    "no_acquisition_gain": (None, None, 0.0, None),
-    "no_acquisition_noise": (None, None, None, 1.0),
-    "none": (False, False, 0.0, 1.0),
+    "no_start_match": (False, None, None, None, None),
+    "no_unload_cadence": (None, False, None, None, None),
+    "no_toe_off_cadence": (None, None, False, None, None),
+    "no_acquisition_gain": (None, None, None, 0.0, None),
+    "no_acquisition_noise": (None, None, None, None, 1.0),
+    "none": (False, False, False, 0.0, 1.0),
 }
 
 
@@ -71,12 +72,14 @@ def _estimator(model, variant):
     tracker, noise = model.config.tracker, None
     spec = VARIANTS[variant]
     if spec is not None:
-        match, unload, gain, noise = spec
+        match, unload, toe_off, gain, noise = spec
         changes = {}
         if match is not None:
             changes["start_match"] = match
         if unload is not None:
             changes["unload_cadence"] = unload
+        if toe_off is not None:
+            changes["toe_off_cadence"] = toe_off
         if gain is not None:
             changes["acquisition_phase_gain"] = gain
         tracker = dataclasses.replace(tracker, **changes)

@@ -50,9 +50,9 @@ VARIANTS: dict[str, dict] = {
     "control_cross_auto": {"cfg": {"control_cross_shrinkage": "auto"}},
     "control_cross_0.3": {"cfg": {"control_cross_shrinkage": 0.3}},
     "velocity_noise_1": {"cfg_filter": {"channel_noise_scale": {}}},
-    "velocity_noise_3": {
+    "velocity_noise_10": {
         "cfg_filter": {
-            "channel_noise_scale": {"shank_velocity_dps": 3.0, "thigh_velocity_dps": 3.0}
+            "channel_noise_scale": {"shank_velocity_dps": 10.0, "thigh_velocity_dps": 10.0}
         }
     },
     "basis_12": {"cfg": {"n_basis": 12}},

@@ -70,6 +70,10 @@ UNLOAD_RATE_MARGIN = (0.5, 1.25)
 heel dropout after the strike gives a too fast one; slower than trained is the tracker's own
 bound)."""
 
+TOE_OFF_FRACTION = 0.5
+"""Toe-off is where the toe pressure falls through this fraction of its rise (the steepest part
+of the fall, the least moved by noise)."""
+
 HEEL_STRIKE_CONFIRM_PCT = 8.0
 """A heel strike within this phase distance of the running phase confirms it (see gating)."""
 
@@ -293,6 +297,25 @@ class OnlineEstimator:
             )
         else:
             self._event_idx = None
+        self._toe_idx = None
+        toe = self.tracker.toe_off_channel
+        if self._event_idx is not None and self.tracker.toe_off_cadence and toe in cfg.observed:
+            # Toe-off: the toe pressure's fall through half its rise since the strike, after
+            # its peak, as the advance from the strike. Relative to the person's own peak, so
+            # the insole's gain and the body's weight do not move it (an absolute level did,
+            # by 4-6 % of the cadence).
+            curve = prior_mean[:, cfg.observed.index(toe)]
+            lo, hi = np.percentile(curve, [5, 95])
+            self._toe_high = lo + cfg.cycles.event_threshold_fraction * (hi - lo)  # armed
+            peak = int(np.argmax(curve))
+            half = curve.min() + TOE_OFF_FRACTION * (curve[peak] - curve.min())
+            after = np.roll(curve, -peak)  # from the peak on
+            falls = np.flatnonzero(after < half)
+            if falls.size:
+                fall = ((peak + falls[0]) % PRIOR_GRID_POINTS) * grid_pct
+                self._toe_advance = float((fall - self._event_phase) % 100.0)
+                if self._toe_advance > self._unload_advance:
+                    self._toe_idx = cfg.observed.index(toe)
         # Cold start: the first phase from all observed channels against the prior's curves
         # (mean and between-person SD per 0.5 % of phase), not from the shank pair alone, whose
         # cells are ambiguous where stance and late swing overlap; the insoles tell them apart.
@@ -384,6 +407,8 @@ class OnlineEstimator:
         self._event_above = True  # no strike until the signal has been below threshold
         self._event_count = 0
         self._last_strike_k = -1
+        # Toe-off cadence: the toe's lowest and highest value since the last strike.
+        self._toe_min, self._toe_peak = math.inf, -math.inf
         # Acquisition: until the cadence has been measured, heel strikes anchor the phase fully;
         # the first measured stride sets the cadence fully (the prior's mean cadence can be
         # 30 % off at the ends of the speed range); later ones are blended in with the gains.
@@ -418,6 +443,8 @@ class OnlineEstimator:
                     float(self._gate_grace),
                     *self._phase_pred,
                     float(self._fold_at),
+                    self._toe_min,
+                    self._toe_peak,
                 ]
             ),
         }
@@ -434,7 +461,7 @@ class OnlineEstimator:
         if (
             mean.shape != (self._n_w,)
             or cov.shape != (self._n_w, self._n_w)
-            or scalars.shape != (19,)
+            or scalars.shape != (21,)
             or deferred.ndim != 2
             or deferred.shape[0] != self._n_w
             or deferred.shape[1] > self._wt.shape[0]
@@ -463,6 +490,7 @@ class OnlineEstimator:
         self._phase_pred = tuple(float(v) for v in scalars[14:18])
         self._fold_at = fold_at
         self._folded_blocks = self._fold_chunks[fold_at - 1][1] if fold_at > 0 else 0
+        self._toe_min, self._toe_peak = float(scalars[19]), float(scalars[20])
 
     @property
     def cov(self) -> np.ndarray:
@@ -572,28 +600,42 @@ class OnlineEstimator:
         z = (x[finite] - self._start_mean[:, finite]) * self._start_inv_sd[:, finite]
         return float(np.argmin(np.einsum("pc,pc->p", z, z))) * (100.0 / PRIOR_GRID_POINTS)
 
-    def _acquire_cadence(self) -> None:
-        """Cadence and phase from the heel unload after the first strike (acquisition).
+    def _acquire_cadence(self, advance_pct: float) -> None:
+        """Cadence and phase from an event ``advance_pct`` after the first strike (acquisition).
 
         Until a second strike measures a stride, the prior's mean cadence can be 35 % off (slow
         walking) and the phase drifts by that much. The time from the strike to the heel's
         unload spans a known part of the stride (its phase in the prior; on the walker 28 %
         with an SD of 1.8 % between people and strides, at every speed), so it measures the
-        cadence to about 7 % half a stride earlier. Called on the first fall of the event
-        channel below its re-arm level after an accepted strike.
+        cadence to about 7 % half a stride earlier; toe-off, at about 2/3 of the stride, to
+        about 2 %. Called on the first fall of the event channel below its re-arm level after
+        an accepted strike, and on the toe's fall after it.
         """
         if not self._anchored or self._last_strike_k < 0:
             return
         # The strike was detected (debounce - 1) samples after its crossing; the fall is not
         # debounced.
         elapsed = (self._k - self._last_strike_k + self._event_debounce - 1) * self.sample_period_s
-        rate = self._unload_advance / elapsed
+        rate = advance_pct / elapsed
         # A heel dropout soon after the strike must not set a running cadence: accept only
         # cadences up to 1.25x the fastest trained (the tracker's own bound is 2x).
         lo, hi = self.model.phase_rate_range_pct_per_s_
         if UNLOAD_RATE_MARGIN[0] * lo <= rate <= UNLOAD_RATE_MARGIN[1] * hi:
             self.rate_pct_per_s = rate
-            self.phase_pct = (self._event_phase + self._unload_advance) % 100.0
+            self.phase_pct = (self._event_phase + advance_pct) % 100.0
+
+    def _toe_off(self, value: float) -> None:
+        """Toe-off cadence between the first two strikes: once the toe has been loaded, its
+        fall through half its rise since the strike (NaN changes nothing)."""
+        if not math.isfinite(value):
+            return
+        self._toe_min = min(self._toe_min, value)
+        self._toe_peak = max(self._toe_peak, value)
+        if self._toe_peak > self._toe_high and value < self._toe_min + TOE_OFF_FRACTION * (
+            self._toe_peak - self._toe_min
+        ):
+            self._acquire_cadence(self._toe_advance)
+            self._toe_peak = -math.inf  # once per stride
 
     def _heel_strike(self, value: float) -> None:
         """Re-anchor phase and cadence on a heel strike of the event channel."""
@@ -601,7 +643,7 @@ class OnlineEstimator:
             return
         if value < self._event_rearm:
             if self._event_above and self._unload_advance and not self._cadence_known:
-                self._acquire_cadence()
+                self._acquire_cadence(self._unload_advance)
             self._event_above = False
             self._event_count = 0
             return
@@ -645,6 +687,7 @@ class OnlineEstimator:
                     self.rate_pct_per_s += gain * (rate - self.rate_pct_per_s)
                     self._cadence_known = True
         self._last_strike_k = self._k
+        self._toe_min, self._toe_peak = math.inf, -math.inf
 
     # -- filter ---------------------------------------------------------------------------
     def _forget(self) -> None:
@@ -762,6 +805,8 @@ class OnlineEstimator:
                 ev > self._event_threshold and not self._event_above
             ):
                 self._heel_strike(ev)
+            if self._toe_idx is not None and not self._cadence_known and self._last_strike_k >= 0:
+                self._toe_off(float(x[self._toe_idx]))
         self._k += 1
         if self._forget_mean is not None and self._k % self._forget_every == self._forget_offset:
             self._forget()

@@ -189,6 +189,14 @@ class PhaseTrackerConfig:
         channels matched against the prior's curves (mean and SD every 0.5 % of phase)
         instead of the shank lookup alone: the insoles tell stance from late swing, which the
         lookup confuses.
+    toe_off_channel : str
+        Observed channel whose fall at the end of stance marks toe-off (the toe insole
+        bladder); unused when it is not observed.
+    toe_off_cadence : bool
+        Between the first two heel strikes, set the cadence and phase again at the toe-off
+        after the first strike (the ``toe_off_channel``'s fall below its re-arm level, at the
+        phase the prior puts it): it spans about 2/3 of the stride, so it measures the cadence
+        more precisely than the heel unload, a third of a stride before the second strike.
     """
 
     phase_gain: float = 0.05
@@ -201,6 +209,8 @@ class PhaseTrackerConfig:
     acquisition_phase_gain: float = 0.2
     unload_cadence: bool = True
     start_match: bool = True
+    toe_off_channel: str = "toe_pressure_mbar"
+    toe_off_cadence: bool = True
 
     def __post_init__(self) -> None:
         if not 0 < self.phase_gain <= 1:
@@ -217,7 +227,11 @@ class PhaseTrackerConfig:
                 raise PIPValueError(
                     f"{name}: expected a value in [0, 1], got {getattr(self, name)!r}"
                 )
-        for name in ("unload_cadence", "start_match"):
+        if not isinstance(self.toe_off_channel, str):
+            raise PIPValueError(
+                f"toe_off_channel: expected a channel name, got {self.toe_off_channel!r}"
+            )
+        for name in ("unload_cadence", "start_match", "toe_off_cadence"):
             if not isinstance(getattr(self, name), bool):
                 raise PIPValueError(
                     f"{name}: expected true or false, got {getattr(self, name)!r}"

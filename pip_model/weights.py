@@ -140,6 +140,19 @@ def shrink_cross_block(cov: np.ndarray, block: slice, intensity: float) -> np.nd
     return out
 
 
+def _cluster_codes(clusters, n_samples: int) -> tuple[np.ndarray, int]:
+    """Cluster index of each sample, shape (n_samples,), and the number of clusters.
+
+    Labels are numbered in sorted order (by ``repr``), so the numbering does not depend on the
+    samples' order; a dict codes them (``hash`` would merge ``-1`` and ``-2``).
+    """
+    labels = list(clusters)
+    if len(labels) != n_samples:
+        raise PIPValueError(f"clusters: expected {n_samples} labels, got {len(labels)}")
+    codes = {c: k for k, c in enumerate(sorted(set(labels), key=repr))}
+    return np.array([codes[c] for c in labels], dtype=np.int64), len(codes)
+
+
 def cluster_cross_intensity(samples: np.ndarray, clusters, block: slice) -> float:
     """Schaefer-Strimmer intensity for one block's cross-correlations, samples clustered.
 
@@ -163,11 +176,8 @@ def cluster_cross_intensity(samples: np.ndarray, clusters, block: slice) -> floa
     """
     x = np.asarray(samples, dtype=float)
     n, d = x.shape
-    codes: dict = {}  # label -> cluster index, in order of appearance
-    inverse = np.array([codes.setdefault(c, len(codes)) for c in clusters], dtype=np.int64)
-    if inverse.shape != (n,):
-        raise PIPValueError(f"clusters: expected {n} labels, got {inverse.shape[0]}")
-    if len(codes) < 2:
+    inverse, n_clusters = _cluster_codes(clusters, n)
+    if n_clusters < 2:
         return 1.0
     sd = x.std(axis=0, ddof=1)
     z = (x - x.mean(axis=0)) / np.where(sd > 0, sd, 1.0)
@@ -175,7 +185,7 @@ def cluster_cross_intensity(samples: np.ndarray, clusters, block: slice) -> floa
     zb, zr = z[:, inside], z[:, ~inside]
     r = zb.T @ zr / (n - 1)  # (block, rest)
     var = np.zeros_like(r)
-    for c in range(len(codes)):
+    for c in range(n_clusters):
         m = inverse == c
         s = zb[m].T @ zr[m] - m.sum() * r
         var += s * s
@@ -231,16 +241,10 @@ def cv_cross_intensity(
         In [0, 1]; 1 with a single cluster (nothing is known between clusters).
     """
     x = np.asarray(samples, dtype=float)
-    n, _ = x.shape
-    labels = list(clusters)
-    if len(labels) != n:
-        raise PIPValueError(f"clusters: expected {n} labels, got {len(labels)}")
-    # Clusters numbered in sorted order, so the folds do not depend on the samples' order.
-    codes = {c: k for k, c in enumerate(sorted(set(labels), key=repr))}
-    inverse = np.array([codes[c] for c in labels], dtype=np.int64)
+    inverse, n_clusters = _cluster_codes(clusters, x.shape[0])
     if max_folds < 2:
         raise PIPValueError(f"max_folds: expected >= 2, got {max_folds!r}")
-    n_folds = min(len(codes), max_folds)
+    n_folds = min(n_clusters, max_folds)
     if n_folds < 2:
         return 1.0
     fold = inverse % n_folds

@@ -202,7 +202,7 @@ def test_state_restored_in_the_middle_of_a_fold_continues_exactly(
     twin.set_state(state)
     second = [twin.step(row).sd.copy() for row in x[k : k + 40]]
     assert np.array_equal(np.array(first), np.array(second))
-    bad = dict(state, scalars=np.r_[state["scalars"][:18], 99.0])
+    bad = dict(state, scalars=np.r_[state["scalars"][:18], 99.0, state["scalars"][19:]])
     with pytest.raises(PIPValueError, match="fold progress"):
         twin.set_state(bad)
 

@@ -105,7 +105,8 @@ def test_heel_unload_sets_cadence_in_the_first_stride(walker_model, speed_mps):
     first = slice(hs[0] + 10, hs[1])
 
     def run(use_unload):
-        tracker = replace(walker_model.config.tracker, unload_cadence=use_unload)
+        tracker = replace(walker_model.config.tracker, unload_cadence=use_unload,
+                          toe_off_cadence=False)  # the unload cue alone
         est = walker_model.start_estimator(sample_period_s=0.01, tracker=tracker)
         out = [(r.phase_pct, r.phase_rate_pct_per_s) for r in map(est.step, x)]
         phase, rate = np.array(out).T
@@ -121,6 +122,44 @@ def test_heel_unload_sets_cadence_in_the_first_stride(walker_model, speed_mps):
         assert with_cue < 0.4 * without_cue, (with_cue, without_cue)
     else:  # near the prior's cadence: no harm
         assert with_cue < without_cue, (with_cue, without_cue)
+
+
+def test_toe_off_refines_the_first_cadence(walker_model):
+    """Toe-off, about 2/3 of the stride after the first strike, measures the cadence again
+    before the second strike, more precisely than the heel unload at about 1/4 (over 18
+    starts: 6 unseen people x 3 speeds); a toe sensor that reads NaN leaves the unload's."""
+    rate_err, phase_err = {True: [], False: []}, {True: [], False: []}
+    for subject in range(90, 96):
+        for speed_mps in (0.6, 0.9, 1.2):
+            rec = simulate_walk(draw_subject(subject), SpeedProfile.constant(speed_mps), 6.0,
+                                100.0, seed=subject)
+            x = rec.select(walker_model.observed_names)
+            hs = np.flatnonzero(rec.gait_event)
+            true_rate = 100.0 / (np.diff(hs[:4]).mean() * 0.01)
+            last_quarter = slice(hs[0] + int(0.75 * (hs[1] - hs[0])), hs[1])
+            for toe_off in (True, False):
+                tracker = replace(walker_model.config.tracker, toe_off_cadence=toe_off)
+                est = walker_model.start_estimator(sample_period_s=0.01, tracker=tracker)
+                out = np.array([(r.phase_pct, r.phase_rate_pct_per_s) for r in map(est.step, x)])
+                rate_err[toe_off].append(out[hs[1] - 1, 1] / true_rate - 1.0)
+                err = phase_difference(out[last_quarter, 0], rec.phase_pct[last_quarter])
+                phase_err[toe_off].append(np.sqrt(np.mean(err**2)))
+
+    def rms(v):
+        return float(np.sqrt(np.mean(np.square(v))))
+
+    assert rms(rate_err[True]) < 0.85 * rms(rate_err[False]), rate_err
+    assert rms(rate_err[True]) < 0.04
+    assert rms(phase_err[True]) <= 1.02 * rms(phase_err[False]), phase_err
+    # NaN on the toe channel: no toe-off, the unload's cadence
+    x_nan = x.copy()
+    x_nan[:, walker_model.observed_names.index("toe_pressure_mbar")] = np.nan
+    tracker = replace(walker_model.config.tracker, toe_off_cadence=False)
+    est = walker_model.start_estimator(sample_period_s=0.01, tracker=tracker)
+    unload_only = np.array([est.step(row).phase_rate_pct_per_s for row in x_nan])
+    est = walker_model.start_estimator(sample_period_s=0.01)
+    rates = np.array([est.step(row).phase_rate_pct_per_s for row in x_nan])
+    np.testing.assert_array_equal(rates[: hs[1]], unload_only[: hs[1]])
 
 
 def test_acquisition_gain_pulls_a_start_out_of_an_ambiguous_cell(walker_model):
