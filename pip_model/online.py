@@ -608,7 +608,7 @@ class OnlineEstimator:
         unload spans a known part of the stride (its phase in the prior; on the walker 28 %
         with an SD of 1.8 % between people and strides, at every speed), so it measures the
         cadence to about 7 % half a stride earlier; toe-off, at about 2/3 of the stride, to
-        about 2 %. Called on the first fall of the event channel below its re-arm level after
+        about 2-3 %. Called on the first fall of the event channel below its re-arm level after
         an accepted strike, and on the toe's fall after it.
         """
         if not self._anchored or self._last_strike_k < 0:
