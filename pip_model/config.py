@@ -128,7 +128,7 @@ class PIPConfig:
         carry nothing about it (swing, push-off). Measured in README "Choices made by
         measurement". ``"cv"`` (``configs/pip.toml``): the intensity that minimises the
         command's leave-one-person-out prediction error, in closed form
-        (:func:`pip_model.weights.cv_cross_intensity`). ``"auto"``: the Schaefer-Strimmer
+        (:func:`pip_model.weights.cv_cross_intensities`). ``"auto"``: the Schaefer-Strimmer
         intensity of that block with the training cycles clustered by person
         (:func:`pip_model.weights.cluster_cross_intensity`). Both need the persons: the
         ``groups`` of :meth:`PeriodicInteractionPrimitive.fit`.

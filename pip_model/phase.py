@@ -194,9 +194,10 @@ class PhaseTrackerConfig:
         bladder); unused when it is not observed.
     toe_off_cadence : bool
         Between the first two heel strikes, set the cadence and phase again at the toe-off
-        after the first strike (the ``toe_off_channel``'s fall below its re-arm level, at the
-        phase the prior puts it): it spans about 2/3 of the stride, so it measures the cadence
-        more precisely than the heel unload, a third of a stride before the second strike.
+        after the first strike (the ``toe_off_channel``'s fall through half its rise since the
+        strike, at the phase the prior puts it): it spans about 2/3 of the stride, so it
+        measures the cadence more precisely than the heel unload, a third of a stride before
+        the second strike.
     """
 
     phase_gain: float = 0.05

@@ -18,7 +18,7 @@ from pip_model.online import OnlineEstimator, Status
 from pip_model.phase import PhaseLookupTable
 from pip_model.weights import (
     cluster_cross_intensity,
-    cv_cross_intensity,
+    cv_cross_intensities,
     fit_weights,
     shrink_cross_block,
     shrunk_covariance,
@@ -188,8 +188,9 @@ class PeriodicInteractionPrimitive:
             Each must contain every configured channel.
         groups : list, optional
             One label per recording: the person it is of (used by ``control_cross_shrinkage
-            = "auto"``). Default: the walker's ``metadata["subject"]["subject_id"]`` when every
-            recording has one, else each recording is its own person.
+            = "cv"`` and ``"auto"``). Default: the walker's
+            ``metadata["subject"]["subject_id"]`` when every recording has one, else each
+            recording is its own person.
         """
         t0 = time.perf_counter()
         cfg = self.config
@@ -260,20 +261,23 @@ class PeriodicInteractionPrimitive:
         rule = cfg.control_cross_shrinkage
         if rule in ("auto", "cv"):
             clusters = [c.source if c.group is None else c.group for c in cycles]
-        if rule == "cv":
+        blocks = [
+            slice(j * cfg.n_basis, (j + 1) * cfg.n_basis)
+            for j in (self.channel_names.index(name) for name in cfg.control)
+        ]
+        if rule == "auto":
+            intensities = [cluster_cross_intensity(weights, clusters, b) for b in blocks]
+        elif rule == "cv":
             samples_per_cycle = res_count.max() / len(cycles)
             noise_w, metric = _cv_noise_and_metric(basis, noise_var, len(cfg.observed),
                                                    samples_per_cycle)
             observed = slice(0, len(cfg.observed) * cfg.n_basis)
-        for name in cfg.control:
-            j = self.channel_names.index(name)
-            block = slice(j * cfg.n_basis, (j + 1) * cfg.n_basis)
-            if rule == "auto":
-                intensity = cluster_cross_intensity(weights, clusters, block)
-            elif rule == "cv":
-                intensity = cv_cross_intensity(weights, clusters, block, observed, noise_w, metric)
-            else:
-                intensity = rule
+            # One pass over the folds for every control channel.
+            intensities = cv_cross_intensities(weights, clusters, blocks, observed, noise_w,
+                                               metric)
+        else:
+            intensities = [rule] * len(blocks)
+        for name, block, intensity in zip(cfg.control, blocks, intensities, strict=True):
             cross_used[name] = float(intensity)
             if intensity > 0:
                 cov = shrink_cross_block(cov, block, intensity)

@@ -203,9 +203,25 @@ def cv_cross_intensity(
     metric: np.ndarray,
     max_folds: int = 20,
 ) -> float:
-    """Cross-validated intensity for one block's cross-covariance, folds by cluster.
+    """Cross-validated intensity for one block's cross-covariance (see
+    :func:`cv_cross_intensities`, of which this is the one-block case)."""
+    return cv_cross_intensities(
+        samples, clusters, [block], observed, observed_noise_cov, metric, max_folds
+    )[0]
 
-    With the block's cross-covariance scaled by ``1 - s`` (:func:`shrink_cross_block`), the
+
+def cv_cross_intensities(
+    samples: np.ndarray,
+    clusters,
+    blocks,
+    observed: slice,
+    observed_noise_cov: np.ndarray,
+    metric: np.ndarray,
+    max_folds: int = 20,
+) -> list[float]:
+    """Cross-validated intensity for each block's cross-covariance, folds by cluster.
+
+    With a block's cross-covariance scaled by ``1 - s`` (:func:`shrink_cross_block`), the
     block's conditional mean given the observed dimensions is ``mu_b + (1 - s) * K (x_o -
     mu_o)``, ``K = S_bo (S_oo + R)^-1`` (the observed block is not touched by the shrinkage).
     The prediction is linear in ``1 - s``, so the held-out squared error in the ``metric`` has a
@@ -213,32 +229,34 @@ def cv_cross_intensity(
     samples, ``d`` their observed deviation and ``r`` their block deviation from the fold's
     mean. Each fold leaves out whole clusters (the cycles of one person, or of several when there
     are more than ``max_folds`` clusters), and its mean and covariance are the same estimators
-    as the fit's (:func:`shrunk_covariance`). Unlike :func:`cluster_cross_intensity`, which
-    targets the covariance, this targets what the shrinkage is for: the prediction of the block
-    on an unseen person.
+    as the fit's (:func:`shrunk_covariance`); every block is scored on the same folds. Unlike
+    :func:`cluster_cross_intensity`, which targets the covariance, this targets what the
+    shrinkage is for: the prediction of the block on an unseen person.
 
     Parameters
     ----------
     samples : ndarray, shape (n_samples, n_dims)
     clusters : sequence, length n_samples
         A hashable label per sample (the person).
-    block : slice
-        The block's dimensions (one control channel's weights).
+    blocks : sequence of slice
+        Each block's dimensions (one control channel's weights), all of one size ``n_block``.
     observed : slice
-        The dimensions conditioned on (the observed channels' weights), disjoint from ``block``.
+        The dimensions conditioned on (the observed channels' weights), disjoint from every
+        block.
     observed_noise_cov : ndarray, shape (n_observed, n_observed)
         Observation noise of the observed dimensions, ``R`` (weights of one cycle observed with
         the channels' noise).
     metric : ndarray, shape (n_block, n_block)
-        Positive semidefinite metric of the block's error (``Phi^T Phi`` / n: the mean squared
+        Positive semidefinite metric of a block's error (``Phi^T Phi`` / n: the mean squared
         error of the curve over the cycle).
     max_folds : int
         At most this many folds; the clusters, in sorted order, are dealt to them in turn.
 
     Returns
     -------
-    float
-        In [0, 1]; 1 with a single cluster (nothing is known between clusters).
+    list of float
+        One intensity per block, in [0, 1]; 1 with a single cluster (nothing is known between
+        clusters).
     """
     x = np.asarray(samples, dtype=float)
     inverse, n_clusters = _cluster_codes(clusters, x.shape[0])
@@ -246,21 +264,24 @@ def cv_cross_intensity(
         raise PIPValueError(f"max_folds: expected >= 2, got {max_folds!r}")
     n_folds = min(n_clusters, max_folds)
     if n_folds < 2:
-        return 1.0
+        return [1.0] * len(blocks)
     fold = inverse % n_folds
-    num = den = 0.0
+    num = np.zeros(len(blocks))
+    den = np.zeros(len(blocks))
     for f in range(n_folds):
         held = fold == f
-        if held.all() or np.count_nonzero(~held) < 2:
+        if np.count_nonzero(~held) < 2:
             continue
         mean, cov, _ = shrunk_covariance(x[~held])
-        s_oo = cov[observed, observed] + observed_noise_cov
-        gain = cho_solve(cho_factor(s_oo), cov[observed, block]).T  # (n_block, n_observed)
-        pred = (x[held, observed] - mean[observed]) @ gain.T  # (n_held, n_block)
-        resid = x[held, block] - mean[block]
-        pm = pred @ metric
-        num += float(np.sum(pm * resid))
-        den += float(np.sum(pm * pred))
-    if den <= 0:
-        return 1.0
-    return float(np.clip(1.0 - num / den, 0.0, 1.0))
+        factor = cho_factor(cov[observed, observed] + observed_noise_cov)
+        # The held-out observed deviations through (S_oo + R)^-1, shared by every block.
+        z = cho_solve(factor, (x[held, observed] - mean[observed]).T).T  # (n_held, n_observed)
+        for i, block in enumerate(blocks):
+            pred = z @ cov[block, observed].T  # (n_held, n_block)
+            pm = pred @ metric
+            num[i] += float(np.sum(pm * (x[held, block] - mean[block])))
+            den[i] += float(np.sum(pm * pred))
+    return [
+        1.0 if d <= 0 else float(np.clip(1.0 - n / d, 0.0, 1.0))
+        for n, d in zip(num, den, strict=True)
+    ]

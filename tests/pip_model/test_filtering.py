@@ -221,3 +221,15 @@ def test_cv_cross_shrinkage_of_a_fitted_model_is_reported_and_applied(small_conf
     assert PIPConfig.from_dict(cv.config.to_dict()) == cv.config
     with pytest.raises(PIPValueError, match="control_cross_shrinkage"):
         replace(small_config, control_cross_shrinkage="loo")
+
+
+def test_cv_intensities_of_several_blocks_share_one_pass_over_the_folds():
+    from pip_model.weights import cv_cross_intensities, cv_cross_intensity
+
+    x, labels = _people_with_cross_relation(shared=False)
+    x = np.hstack([x, x[:, :2] + 0.1 * np.random.default_rng(1).normal(size=(x.shape[0], 2))])
+    blocks, observed = [slice(0, 2), slice(6, 8)], slice(2, 6)
+    noise, metric = 1e-3 * np.eye(4), np.eye(2)
+    both = cv_cross_intensities(x, labels, blocks, observed, noise, metric)
+    one_by_one = [cv_cross_intensity(x, labels, b, observed, noise, metric) for b in blocks]
+    np.testing.assert_allclose(both, one_by_one, rtol=1e-12)
