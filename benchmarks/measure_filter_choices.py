@@ -49,6 +49,10 @@ VARIANTS: dict[str, dict] = {
     "control_cross_0.6": {"cfg": {"control_cross_shrinkage": 0.6}},
     "control_cross_auto": {"cfg": {"control_cross_shrinkage": "auto"}},
     "control_cross_0.3": {"cfg": {"control_cross_shrinkage": 0.3}},
+    # Persons not given: inferred from similar recordings (pip_model.persons), or, as before
+    # that existed, every recording counted as a person.
+    "control_cross_cv_persons_inferred": {"persons": "inferred"},
+    "control_cross_cv_persons_per_file": {"persons": "per_file"},
     "velocity_noise_1": {"cfg_filter": {"channel_noise_scale": {}}},
     "velocity_noise_10": {
         "cfg_filter": {
@@ -102,16 +106,22 @@ def run(
             cfg = dataclasses.replace(
                 cfg, filter=dataclasses.replace(cfg.filter, **spec["cfg_filter"])
             )
-        folds = []
+        folds, shrink, persons_seen = [], [], []
         t0 = time.perf_counter()
         for held in recs:
             train = [r for sid, rs in recs.items() if sid != held for r in rs]
-            model = PeriodicInteractionPrimitive(cfg).fit(train)
+            persons = spec.get("persons")
+            if persons == "inferred":
+                train = [dataclasses.replace(r, metadata={}) for r in train]
+            groups = list(range(len(train))) if persons == "per_file" else None
+            model = PeriodicInteractionPrimitive(cfg).fit(train, groups=groups)
             streamed = [
                 stream_recording(model, r, "pip", estimator_options=spec.get("est"))
                 for r in recs[held]
             ]
             folds.append(score(streamed, model.channel_names, 3.0, 100.0))
+            shrink.append(model.report_.control_cross_shrinkage)
+            persons_seen.append(model.report_.persons)
         results[name] = {
             "ankle_angle_mae_deg": float(np.mean([f["mae"]["ankle_angle_deg"] for f in folds])),
             "knee_angle_mae_deg": float(np.mean([f["mae"]["knee_angle_deg"] for f in folds])),
@@ -119,9 +129,11 @@ def run(
                 np.mean([f["mae"]["ankle_moment_Nmm_per_kg"] for f in folds])
             ),
             "phase_rmse_pct": float(np.mean([f["phase_rmse_pct"] for f in folds])),
+            "control_cross_shrinkage": [m["ankle_angle_deg"] for m in shrink],
+            "persons_per_fold": persons_seen,
             "seconds": time.perf_counter() - t0,
         }
-        print(name, {k: round(v, 3) for k, v in results[name].items()}, flush=True)
+        print(name, {k: np.round(v, 3).tolist() for k, v in results[name].items()}, flush=True)
     doc = {
         "protocol": "leave-one-subject-out",
         "n_subjects": n_subjects,

@@ -15,6 +15,7 @@ from pip_model.cycles import Cycle, CycleSet, segment_recordings
 from pip_model.errors import NotFittedError, PIPValueError
 from pip_model.io import Recording
 from pip_model.online import OnlineEstimator, Status
+from pip_model.persons import infer_persons
 from pip_model.phase import PhaseLookupTable
 from pip_model.weights import (
     cluster_cross_intensity,
@@ -30,15 +31,15 @@ NOISE_FLOOR_FRACTION = 1e-4
 """Observation noise variance floor, as a fraction of the channel's variance over the data."""
 
 
-def recording_groups(recordings: list[Recording]) -> list:
-    """The person of each recording: the walker's subject id when every recording has one,
-    else each recording its own person (an index)."""
+def recording_groups(recordings: list[Recording]) -> list | None:
+    """The person of each recording from the walker's metadata (its subject id), or None when
+    a recording has none."""
     ids = []
     for rec in recordings:
         subject = (rec.metadata or {}).get("subject")
         sid = subject.get("subject_id") if isinstance(subject, dict) else None
         if sid is None:
-            return list(range(len(recordings)))
+            return None
         ids.append(f"subject {sid}")
     return ids
 
@@ -67,6 +68,23 @@ def _cv_noise_and_metric(
     return noise_cov, grid.T @ grid / grid.shape[0]
 
 
+def _inferred_persons(cycles: list[Cycle], weights: np.ndarray, n_observed_w: int) -> list[str]:
+    """Person label of each cycle from groups of similar recordings.
+
+    ``cycles[k].group`` is the index of the cycle's recording; a recording's features are the
+    mean of its cycles' observed weights (``weights[:, :n_observed_w]``, shape (n_cycles,
+    n_weights)) and its mean cycle duration.
+    """
+    recording = np.array([c.group for c in cycles])
+    ids, inverse = np.unique(recording, return_inverse=True)
+    counts = np.bincount(inverse).astype(float)
+    features = np.zeros((ids.size, n_observed_w))
+    np.add.at(features, inverse, weights[:, :n_observed_w])
+    durations = np.bincount(inverse, weights=[c.duration_s for c in cycles])
+    labels = infer_persons(features / counts[:, None], durations / counts)
+    return [f"inferred person {labels[i]}" for i in inverse]
+
+
 @dataclass
 class TrainingReport:
     """What ``fit`` did: counts, residuals, timing."""
@@ -78,6 +96,10 @@ class TrainingReport:
     residual_rms: dict[str, float] = field(default_factory=dict)
     shrinkage: float = 0.0
     control_cross_shrinkage: dict[str, float] = field(default_factory=dict)
+    persons: int = 0
+    """Persons (or inferred groups of recordings) the cross-shrinkage rule held out in turn."""
+    persons_source: str = ""
+    """Where they came from: "given", "metadata", "inferred" or "cycle sources"."""
     mean_cycle_duration_s: float = 0.0
     fit_time_s: float = 0.0
     alignment_time_s: float = 0.0
@@ -96,7 +118,9 @@ class TrainingReport:
             f"covariance shrinkage: {self.shrinkage:.3f}",
             "command cross-covariance shrinkage: "
             + (", ".join(f"{k} {v:.3f}" for k, v in self.control_cross_shrinkage.items())
-               or "none"),
+               or "none")
+            + (f" (over {self.persons} persons, {self.persons_source})"
+               if self.persons_source else ""),
             "fit residual (RMS) per channel:",
         ]
         lines += [f"  {k:28s} {v:10.4g}" for k, v in self.residual_rms.items()]
@@ -189,8 +213,8 @@ class PeriodicInteractionPrimitive:
         groups : list, optional
             One label per recording: the person it is of (used by ``control_cross_shrinkage
             = "cv"`` and ``"auto"``). Default: the walker's
-            ``metadata["subject"]["subject_id"]`` when every recording has one, else each
-            recording is its own person.
+            ``metadata["subject"]["subject_id"]`` when every recording has one, else groups
+            of similar recordings (:func:`pip_model.persons.infer_persons`).
         """
         t0 = time.perf_counter()
         cfg = self.config
@@ -203,26 +227,32 @@ class PeriodicInteractionPrimitive:
                     f"recording {rec.source or '?'} lacks channels {missing}; "
                     f"it has {list(rec.channel_names)}"
                 )
+        source = "given"
         if groups is None:
-            groups = recording_groups(recordings)
+            groups, source = recording_groups(recordings), "metadata"
         elif len(groups) != len(recordings):
             raise PIPValueError(
                 f"groups: expected one label per recording ({len(recordings)}), got {len(groups)}"
             )
+        if groups is None:  # each cycle carries its recording's index, to be grouped later
+            groups, source = list(range(len(recordings))), "inferred"
         cycle_set = segment_recordings(
             list(recordings), cfg.channel_names, cfg.cycles, list(groups)
         )
         periods = np.concatenate([np.diff(r.time_s) for r in recordings if r.n_samples > 1])
-        self._fit_cycles(cycle_set, t0, n_recordings=len(recordings))
+        self._fit_cycles(cycle_set, t0, n_recordings=len(recordings), persons_source=source)
         self.sample_period_s_ = float(np.median(periods)) if periods.size else 0.01
         return self
 
     def fit_cycles(self, cycle_set: CycleSet) -> PeriodicInteractionPrimitive:
         """Fit on already segmented cycles (channels in ``channel_names`` order)."""
-        self._fit_cycles(cycle_set, time.perf_counter(), n_recordings=0)
+        self._fit_cycles(cycle_set, time.perf_counter(), n_recordings=0,
+                         persons_source="cycle sources")
         return self
 
-    def _fit_cycles(self, cycle_set: CycleSet, t0: float, n_recordings: int) -> None:
+    def _fit_cycles(
+        self, cycle_set: CycleSet, t0: float, n_recordings: int, persons_source: str
+    ) -> None:
         cfg = self.config
         cycles: list[Cycle] = cycle_set.cycles
         n_w = self.n_channels * cfg.n_basis
@@ -260,7 +290,13 @@ class PeriodicInteractionPrimitive:
         cross_used = {}
         rule = cfg.control_cross_shrinkage
         if rule in ("auto", "cv"):
-            clusters = [c.source if c.group is None else c.group for c in cycles]
+            if persons_source == "inferred":
+                clusters = _inferred_persons(cycles, weights, len(cfg.observed) * cfg.n_basis)
+            else:
+                clusters = [c.source if c.group is None else c.group for c in cycles]
+            cross_persons = len(set(clusters))
+        else:
+            cross_persons, persons_source = 0, ""
         blocks = [
             slice(j * cfg.n_basis, (j + 1) * cfg.n_basis)
             for j in (self.channel_names.index(name) for name in cfg.control)
@@ -306,6 +342,8 @@ class PeriodicInteractionPrimitive:
             },
             shrinkage=lam,
             control_cross_shrinkage=cross_used,
+            persons=cross_persons,
+            persons_source=persons_source,
             mean_cycle_duration_s=self.mean_cycle_duration_s_,
             fit_time_s=time.perf_counter() - t0,
             alignment_time_s=alignment_time,

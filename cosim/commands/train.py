@@ -19,7 +19,8 @@ file (versioned .npz, no pickle) plus <out>.report.json.
 With [model] control_cross_shrinkage = "cv" (configs/pip.toml) or "auto" the command's
 cross-covariance shrinkage is chosen with the training cycles grouped by person. Who each file
 is comes from --group-pattern, else from the manifest.json beside the files (as `pipcosim data`
-writes it); without either every file counts as one person, with a warning.
+writes it); without either, persons are inferred as groups of similar recordings (each file's
+two nearest neighbours by its mean cycle, speed trend removed), with a warning.
 
 example:
   pipcosim train --config configs/pip.toml --recordings data/subject[0-2]_*.csv --out model.npz
@@ -113,9 +114,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"persons: {len(set(groups))} (from {source})")
     elif config.control_cross_shrinkage in ("auto", "cv"):
         print(f"warning: control_cross_shrinkage = {config.control_cross_shrinkage!r} needs the "
-              "person of each recording; no --group-pattern and no manifest.json entry, so every "
-              "file counts as one person (a person's other files then leak into the choice)",
-              file=sys.stderr)
+              "person of each recording; with no --group-pattern and no manifest.json entry, "
+              "persons are inferred as groups of similar recordings (the report says how many); "
+              "give --group-pattern if you know them", file=sys.stderr)
     recordings = [read_recording(p) for p in tqdm(args.recordings, desc="reading", unit="file")]
     model = PeriodicInteractionPrimitive(config).fit(recordings, groups=groups)
     path = model.save(args.out)

@@ -155,7 +155,7 @@ def test_train_takes_the_persons_from_the_manifest_beside_the_files(tmp_path, ca
         return code, report
 
     code, by_file = train()
-    assert code == 0 and "every file counts as one person" in capsys.readouterr().err
+    assert code == 0 and "persons are inferred" in capsys.readouterr().err
     manifest.write_text(json.dumps({"files": files}))
     code, by_manifest = train()
     assert code == 0 and "persons: 3 (from manifest.json)" in capsys.readouterr().out
