@@ -49,10 +49,11 @@ VARIANTS: dict[str, dict] = {
     "control_cross_0.6": {"cfg": {"control_cross_shrinkage": 0.6}},
     "control_cross_auto": {"cfg": {"control_cross_shrinkage": "auto"}},
     "control_cross_0.3": {"cfg": {"control_cross_shrinkage": 0.3}},
+    "control_cross_cv": {"cfg": {"control_cross_shrinkage": "cv"}},
     # Persons not given: inferred from similar recordings (pip_model.persons), or, as before
     # that existed, every recording counted as a person.
-    "control_cross_cv_persons_inferred": {"persons": "inferred"},
-    "control_cross_cv_persons_per_file": {"persons": "per_file"},
+    "control_cross_persons_inferred": {"persons": "inferred"},
+    "control_cross_persons_per_file": {"persons": "per_file"},
     "velocity_noise_1": {"cfg_filter": {"channel_noise_scale": {}}},
     "velocity_noise_10": {
         "cfg_filter": {

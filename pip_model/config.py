@@ -118,7 +118,7 @@ class PIPConfig:
         Ridge penalty of the per-cycle weight fit (relative to the Gram diagonal).
     lookup_shape : tuple of int
         The E x F phase lookup grid.
-    control_cross_shrinkage : float or {"cv", "auto"}
+    control_cross_shrinkage : float or {"cv1se", "cv", "auto"}
         In [0, 1]: further shrinks the covariance between each control channel's weights and
         every other channel's weights toward zero, by this fraction (a convex combination with
         the block-diagonal, so the covariance stays positive definite). The weight covariance's
@@ -128,7 +128,9 @@ class PIPConfig:
         carry nothing about it (swing, push-off). Measured in README "Choices made by
         measurement". ``"cv"`` (``configs/pip.toml``): the intensity that minimises the
         command's leave-one-person-out prediction error, in closed form
-        (:func:`pip_model.weights.cv_cross_intensities`). ``"auto"``: the Schaefer-Strimmer
+        (:func:`pip_model.weights.cv_cross_intensities`). ``"cv1se"``: the same minimum moved
+        toward more shrinkage by the paired one-standard-error rule over the folds (far with
+        few people, whose folds disagree; little with many). ``"auto"``: the Schaefer-Strimmer
         intensity of that block with the training cycles clustered by person
         (:func:`pip_model.weights.cluster_cross_intensity`). Both need the persons: the
         ``groups`` of :meth:`PeriodicInteractionPrimitive.fit`.
@@ -183,10 +185,11 @@ class PIPConfig:
             raise PIPValueError(f"[filter] channel_noise_scale: {unknown} are not observed "
                                 f"channels; observed: {list(self.observed)}")
         c = self.control_cross_shrinkage
-        if c not in ("auto", "cv"):
+        if c not in ("auto", "cv", "cv1se"):
             if not (isinstance(c, (int, float)) and math.isfinite(c) and 0.0 <= c <= 1.0):
                 raise PIPValueError(
-                    "control_cross_shrinkage: expected a value in [0, 1], \"auto\" or \"cv\", "
+                    "control_cross_shrinkage: expected a value in [0, 1], \"cv1se\", \"cv\" or "
+                    "\"auto\", "
                     f"got {c!r}"
                 )
             object.__setattr__(self, "control_cross_shrinkage", float(c))

@@ -289,7 +289,7 @@ class PeriodicInteractionPrimitive:
         mean, cov, lam = shrunk_covariance(weights)
         cross_used = {}
         rule = cfg.control_cross_shrinkage
-        if rule in ("auto", "cv"):
+        if rule in ("auto", "cv", "cv1se"):
             if persons_source == "inferred":
                 clusters = _inferred_persons(cycles, weights, len(cfg.observed) * cfg.n_basis)
             else:
@@ -303,14 +303,14 @@ class PeriodicInteractionPrimitive:
         ]
         if rule == "auto":
             intensities = [cluster_cross_intensity(weights, clusters, b) for b in blocks]
-        elif rule == "cv":
+        elif rule in ("cv", "cv1se"):
             samples_per_cycle = res_count.max() / len(cycles)
             noise_w, metric = _cv_noise_and_metric(basis, noise_var, len(cfg.observed),
                                                    samples_per_cycle)
             observed = slice(0, len(cfg.observed) * cfg.n_basis)
             # One pass over the folds for every control channel.
             intensities = cv_cross_intensities(weights, clusters, blocks, observed, noise_w,
-                                               metric)
+                                               metric, one_se=rule == "cv1se")
         else:
             intensities = [rule] * len(blocks)
         for name, block, intensity in zip(cfg.control, blocks, intensities, strict=True):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 
@@ -202,12 +204,34 @@ def cv_cross_intensity(
     observed_noise_cov: np.ndarray,
     metric: np.ndarray,
     max_folds: int = 20,
+    one_se: bool = False,
 ) -> float:
     """Cross-validated intensity for one block's cross-covariance (see
     :func:`cv_cross_intensities`, of which this is the one-block case)."""
     return cv_cross_intensities(
-        samples, clusters, [block], observed, observed_noise_cov, metric, max_folds
+        samples, clusters, [block], observed, observed_noise_cov, metric, max_folds, one_se
     )[0]
+
+
+def _one_se_step(num: np.ndarray, den: np.ndarray, t: float) -> float:
+    """How much more shrinkage the paired one-standard-error rule adds to the minimum ``t``.
+
+    Fold ``f``'s held-out error at ``t* - delta`` exceeds its error at ``t*`` by ``delta h_f +
+    delta**2 den_f``, ``h_f = 2 (num_f - t* den_f)`` (the ``h_f`` sum to 0), so the summed
+    excess is ``delta**2 D``. The rule takes the largest ``delta`` whose summed excess is
+    within one standard error of itself over the folds: ``(delta D)**2 = K var(h + delta
+    den)``, a quadratic in ``delta``. Returns ``delta`` (1 when no finite root exists).
+    """
+    k = num.size
+    h = 2.0 * (num - t * den)
+    d = float(den.sum())
+    var_h, var_d = float(np.var(h, ddof=1)), float(np.var(den, ddof=1))
+    cov = float(np.cov(h, den, ddof=1)[0, 1])
+    a = d * d - k * var_d
+    if a <= 0.0:
+        return 1.0
+    b, c = -2.0 * k * cov, -k * var_h
+    return float((-b + math.sqrt(b * b - 4.0 * a * c)) / (2.0 * a))
 
 
 def cv_cross_intensities(
@@ -218,6 +242,7 @@ def cv_cross_intensities(
     observed_noise_cov: np.ndarray,
     metric: np.ndarray,
     max_folds: int = 20,
+    one_se: bool = False,
 ) -> list[float]:
     """Cross-validated intensity for each block's cross-covariance, folds by cluster.
 
@@ -251,6 +276,12 @@ def cv_cross_intensities(
         error of the curve over the cycle).
     max_folds : int
         At most this many folds; the clusters, in sorted order, are dealt to them in turn.
+    one_se : bool
+        Move each intensity from the minimum toward more shrinkage by the paired
+        one-standard-error rule (:func:`_one_se_step`): the most shrinkage whose excess
+        held-out error is within one standard error, over the folds, of that excess. With few
+        people the folds disagree and the step is large; erring toward the population's mean
+        command is the safe side of the two errors.
 
     Returns
     -------
@@ -266,8 +297,9 @@ def cv_cross_intensities(
     if n_folds < 2:
         return [1.0] * len(blocks)
     fold = inverse % n_folds
-    num = np.zeros(len(blocks))
-    den = np.zeros(len(blocks))
+    num = np.zeros((n_folds, len(blocks)))
+    den = np.zeros((n_folds, len(blocks)))
+    sq = np.zeros((n_folds, len(blocks)))
     for f in range(n_folds):
         held = fold == f
         if np.count_nonzero(~held) < 2:
@@ -279,9 +311,19 @@ def cv_cross_intensities(
         for i, block in enumerate(blocks):
             pred = z @ cov[block, observed].T  # (n_held, n_block)
             pm = pred @ metric
-            num[i] += float(np.sum(pm * (x[held, block] - mean[block])))
-            den[i] += float(np.sum(pm * pred))
-    return [
-        1.0 if d <= 0 else float(np.clip(1.0 - n / d, 0.0, 1.0))
-        for n, d in zip(num, den, strict=True)
-    ]
+            r = x[held, block] - mean[block]
+            num[f, i] = float(np.sum(pm * r))
+            den[f, i] = float(np.sum(pm * pred))
+            sq[f, i] = float(np.sum((r @ metric) * r))
+    out = []
+    for i in range(len(blocks)):
+        n, d = num[:, i].sum(), den[:, i].sum()
+        if d <= 0:
+            out.append(1.0)
+            continue
+        t = n / d  # 1 - s at the minimum of the summed held-out error
+        s = 1.0 - t
+        if one_se and n_folds > 1:
+            s = s + _one_se_step(num[:, i], den[:, i], t)
+        out.append(float(np.clip(s, 0.0, 1.0)))
+    return out

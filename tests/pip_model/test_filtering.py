@@ -233,3 +233,35 @@ def test_cv_intensities_of_several_blocks_share_one_pass_over_the_folds():
     both = cv_cross_intensities(x, labels, blocks, observed, noise, metric)
     one_by_one = [cv_cross_intensity(x, labels, b, observed, noise, metric) for b in blocks]
     np.testing.assert_allclose(both, one_by_one, rtol=1e-12)
+
+
+def test_one_standard_error_rule_shrinks_more_the_fewer_the_people():
+    """The paired 1-SE rule takes the most shrinkage whose excess held-out error over the
+    cross-validated minimum is within one standard error (over the folds) of that excess:
+    never less than the minimum, and a larger share of the way to full shrinkage with few
+    people, whose folds disagree more."""
+    from pip_model.weights import cv_cross_intensity
+
+    block, observed = slice(0, 2), slice(2, 6)
+    noise, metric = 1e-3 * np.eye(4), np.eye(2)
+    rng = np.random.default_rng(8)
+    common = rng.normal(size=(2, 4))
+    rows, labels = [], []
+    for p in range(20):  # a relation partly shared, partly each person's own
+        gain = common + rng.normal(size=(2, 4))
+        obs = rng.normal(size=4) + 0.3 * rng.normal(size=(30, 4))
+        rows.append(np.hstack([obs @ gain.T + 0.3 * rng.normal(size=(30, 2)), obs]))
+        labels += [f"person {p}"] * 30
+    x = np.vstack(rows)
+    few = np.isin(labels, [f"person {p}" for p in range(4)])
+    gaps = []
+    for rows in (np.ones(len(labels), bool), few):
+        lab = [lbl for lbl, keep in zip(labels, rows, strict=True) if keep]
+        plain = cv_cross_intensity(x[rows], lab, block, observed, noise, metric)
+        one_se = cv_cross_intensity(x[rows], lab, block, observed, noise, metric, one_se=True)
+        assert 0.0 < plain <= one_se <= 1.0
+        gaps.append((one_se - plain) / (1.0 - plain))  # share of the way to full shrinkage
+    assert gaps[1] > 2 * gaps[0] > 0, gaps
+    # a relation everyone shares is kept by both
+    x, labels = _people_with_cross_relation(shared=True)
+    assert cv_cross_intensity(x, labels, block, observed, noise, metric, one_se=True) < 0.2

@@ -64,8 +64,8 @@ def test_fit_without_persons_infers_them_for_the_cv_shrinkage():
         for i, s in enumerate(draw_subjects(5, 21))
         for j, v in enumerate((0.7, 1.0, 1.3))
     ]
-    cfg = PIPConfig.from_toml(CONFIG)
-    assert cfg.control_cross_shrinkage == "cv"
+    # the plain leave-one-person-out minimum shows the folds' leak most directly
+    cfg = dataclasses.replace(PIPConfig.from_toml(CONFIG), control_cross_shrinkage="cv")
     anonymous = [dataclasses.replace(r, metadata={}) for r in recs]
     inferred = PeriodicInteractionPrimitive(cfg).fit(anonymous)
     by_person = PeriodicInteractionPrimitive(cfg).fit(recs)
