@@ -1,9 +1,10 @@
 """Who walked which recording, when nobody said: groups of similar recordings.
 
 The leave-one-person-out choice of the command's cross-shrinkage (``control_cross_shrinkage =
-"cv"``) must hold out all of a person's recordings together: a person's other recordings left in
-the training folds leak that person's relation between sensors and command into the score, and
-the rule then shrinks too little (0 on the demo's files, each counted as a person). The two
+"cv1se"`` or ``"cv"``) must hold out all of a person's recordings together: a person's other
+recordings left in the training folds leak that person's relation between sensors and command
+into the score, and the rule then shrinks too little ("cv" chooses 0 on the demo's files, each
+counted as a person). The two
 possible errors of a grouping are not alike:
 
 - a person split over two groups leaks, as above;

@@ -212,7 +212,7 @@ class PeriodicInteractionPrimitive:
             Each must contain every configured channel.
         groups : list, optional
             One label per recording: the person it is of (used by ``control_cross_shrinkage
-            = "cv"`` and ``"auto"``). Default: the walker's
+            = "cv1se"``, ``"cv"`` and ``"auto"``). Default: the walker's
             ``metadata["subject"]["subject_id"]`` when every recording has one, else groups
             of similar recordings (:func:`pip_model.persons.infer_persons`).
         """
