@@ -99,7 +99,8 @@ class TrainingReport:
     persons: int = 0
     """Persons (or inferred groups of recordings) the cross-shrinkage rule held out in turn."""
     persons_source: str = ""
-    """Where they came from: "given", "metadata", "inferred" or "cycle sources"."""
+    """Where they came from: "given", "metadata", "inferred" (groups of similar recordings;
+    "inferred: no groups found, one person per recording" when none formed) or "cycle sources"."""
     mean_cycle_duration_s: float = 0.0
     fit_time_s: float = 0.0
     alignment_time_s: float = 0.0
@@ -292,6 +293,8 @@ class PeriodicInteractionPrimitive:
         if rule in ("auto", "cv", "cv1se"):
             if persons_source == "inferred":
                 clusters = _inferred_persons(cycles, weights, len(cfg.observed) * cfg.n_basis)
+                if len(set(clusters)) == len({c.group for c in cycles}):
+                    persons_source = "inferred: no groups found, one person per recording"
             else:
                 clusters = [c.source if c.group is None else c.group for c in cycles]
             cross_persons = len(set(clusters))

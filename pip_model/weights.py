@@ -220,7 +220,8 @@ def _one_se_step(num: np.ndarray, den: np.ndarray, t: float) -> float:
     delta**2 den_f``, ``h_f = 2 (num_f - t* den_f)`` (the ``h_f`` sum to 0), so the summed
     excess is ``delta**2 D``. The rule takes the largest ``delta`` whose summed excess is
     within one standard error of itself over the folds: ``(delta D)**2 = K var(h + delta
-    den)``, a quadratic in ``delta``. Returns ``delta`` (1 when no finite root exists).
+    den)``, a quadratic in ``delta``. ``num`` and ``den``, shape (K,), are the folds' terms of
+    :func:`cv_cross_intensities`. Returns ``delta`` (1 when no finite root exists).
     """
     k = num.size
     h = 2.0 * (num - t * den)
@@ -299,11 +300,12 @@ def cv_cross_intensities(
     fold = inverse % n_folds
     num = np.zeros((n_folds, len(blocks)))
     den = np.zeros((n_folds, len(blocks)))
-    sq = np.zeros((n_folds, len(blocks)))
+    used = np.zeros(n_folds, dtype=bool)
     for f in range(n_folds):
         held = fold == f
         if np.count_nonzero(~held) < 2:
             continue
+        used[f] = True
         mean, cov, _ = shrunk_covariance(x[~held])
         factor = cho_factor(cov[observed, observed] + observed_noise_cov)
         # The held-out observed deviations through (S_oo + R)^-1, shared by every block.
@@ -311,10 +313,9 @@ def cv_cross_intensities(
         for i, block in enumerate(blocks):
             pred = z @ cov[block, observed].T  # (n_held, n_block)
             pm = pred @ metric
-            r = x[held, block] - mean[block]
-            num[f, i] = float(np.sum(pm * r))
+            num[f, i] = float(np.sum(pm * (x[held, block] - mean[block])))
             den[f, i] = float(np.sum(pm * pred))
-            sq[f, i] = float(np.sum((r @ metric) * r))
+    num, den = num[used], den[used]
     out = []
     for i in range(len(blocks)):
         n, d = num[:, i].sum(), den[:, i].sum()
@@ -323,7 +324,7 @@ def cv_cross_intensities(
             continue
         t = n / d  # 1 - s at the minimum of the summed held-out error
         s = 1.0 - t
-        if one_se and n_folds > 1:
-            s = s + _one_se_step(num[:, i], den[:, i], t)
+        if one_se and num.shape[0] > 1:
+            s += _one_se_step(num[:, i], den[:, i], t)
         out.append(float(np.clip(s, 0.0, 1.0)))
     return out

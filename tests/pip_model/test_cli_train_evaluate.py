@@ -156,6 +156,10 @@ def test_train_takes_the_persons_from_the_manifest_beside_the_files(tmp_path, ca
 
     code, by_file = train()
     assert code == 0 and "persons are inferred" in capsys.readouterr().err
+    # 3 persons x 2 takes: every file's two nearest neighbours reach another person, the graph
+    # is connected, and the inference falls back to one person per file, saying so
+    assert by_file["persons_source"] == "inferred: no groups found, one person per recording"
+    assert by_file["persons"] == 6
     manifest.write_text(json.dumps({"files": files}))
     code, by_manifest = train()
     assert code == 0 and "persons: 3 (from manifest.json)" in capsys.readouterr().out
