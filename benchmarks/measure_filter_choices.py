@@ -49,7 +49,7 @@ VARIANTS: dict[str, dict] = {
     "control_cross_0.6": {"cfg": {"control_cross_shrinkage": 0.6}},
     "control_cross_auto": {"cfg": {"control_cross_shrinkage": "auto"}},
     "control_cross_0.3": {"cfg": {"control_cross_shrinkage": 0.3}},
-    "control_cross_cv": {"cfg": {"control_cross_shrinkage": "cv"}},
+    "control_cross_cv1se": {"cfg": {"control_cross_shrinkage": "cv1se"}},
     # Persons not given: inferred from similar recordings (pip_model.persons), or, as before
     # that existed, every recording counted as a person.
     "control_cross_persons_inferred": {"persons": "inferred"},

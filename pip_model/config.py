@@ -118,7 +118,7 @@ class PIPConfig:
         Ridge penalty of the per-cycle weight fit (relative to the Gram diagonal).
     lookup_shape : tuple of int
         The E x F phase lookup grid.
-    control_cross_shrinkage : float or {"cv1se", "cv", "auto"}
+    control_cross_shrinkage : float or {"cv", "cv1se", "auto"}
         In [0, 1]: further shrinks the covariance between each control channel's weights and
         every other channel's weights toward zero, by this fraction (a convex combination with
         the block-diagonal, so the covariance stays positive definite). The weight covariance's
@@ -126,13 +126,13 @@ class PIPConfig:
         of the command's cross-covariance rests on as many people as were recorded (20 for the
         demo): spurious correlations with the sensors then move the command where the sensors
         carry nothing about it (swing, push-off). Measured in README "Choices made by
-        measurement". ``"cv"``: the intensity that minimises the command's leave-one-person-out
-        prediction error, in closed form (:func:`pip_model.weights.cv_cross_intensities`).
-        ``"cv1se"`` (``configs/pip.toml``): that minimum moved toward more shrinkage by the
-        paired one-standard-error rule over the folds (far with few people, whose folds
-        disagree; little with many). ``"auto"``: the Schaefer-Strimmer
+        measurement". ``"cv"`` (``configs/pip.toml``): the intensity that minimises the
+        command's leave-one-person-out prediction error, in closed form
+        (:func:`pip_model.weights.cv_cross_intensities`). ``"cv1se"``: that minimum moved
+        toward more shrinkage by the paired one-standard-error rule over the folds (far with
+        few people, whose folds disagree; little with many). ``"auto"``: the Schaefer-Strimmer
         intensity of that block with the training cycles clustered by person
-        (:func:`pip_model.weights.cluster_cross_intensity`). Both need the persons: the
+        (:func:`pip_model.weights.cluster_cross_intensity`). All three need the persons: the
         ``groups`` of :meth:`PeriodicInteractionPrimitive.fit`.
     """
 

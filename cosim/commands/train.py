@@ -16,7 +16,7 @@ distribution with shrinkage, the observation noise and the phase lookup table. P
 training report (cycles used / rejected, fit residual per channel, time) and writes the model
 file (versioned .npz, no pickle) plus <out>.report.json.
 
-With [model] control_cross_shrinkage = "cv1se" (configs/pip.toml), "cv" or "auto" the command's
+With [model] control_cross_shrinkage = "cv" (configs/pip.toml), "cv1se" or "auto" the command's
 cross-covariance shrinkage is chosen with the training cycles grouped by person. Who each file
 is comes from --group-pattern, else from the manifest.json beside the files (as `pipcosim data`
 writes it); without either, persons are inferred as groups of similar recordings (each file's
