@@ -4,8 +4,7 @@ The leave-one-person-out choice of the command's cross-shrinkage (``control_cros
 "cv1se"`` or ``"cv"``) must hold out all of a person's recordings together: a person's other
 recordings left in the training folds leak that person's relation between sensors and command
 into the score, and the rule then shrinks too little ("cv" chooses 0 on the demo's files, each
-counted as a person). The two
-possible errors of a grouping are not alike:
+counted as a person). The two possible errors of a grouping are not alike:
 
 - a person split over two groups leaks, as above;
 - two persons in one group only make one fold hold out more data, which costs a little
@@ -17,7 +16,9 @@ cycle (basis weights of the observed channels) after the population's trend with
 (walking speed) is regressed out. Insole gains, sensor placement and a person's own curve shapes
 make a person's recordings each other's nearest neighbours across speeds; on the walker's 22
 persons x 5 speeds no person was ever split and the components were nearly the persons
-(``benchmarks/measure_filter_choices.py`` scores the shrinkage it leads to).
+(``benchmarks/measure_filter_choices.py`` scores the shrinkage it leads to). When every person
+has a single recording, every recording's neighbours are other people's and the graph connects;
+:func:`infer_persons` then keeps one person per recording, which is right for such data.
 """
 
 from __future__ import annotations

@@ -79,3 +79,6 @@ def test_fit_without_persons_infers_them_for_the_cv_shrinkage():
     assert lam["file"] < 0.5 * lam["person"], lam  # the leak the inference is for
     assert abs(lam["inferred"] - lam["person"]) < abs(lam["file"] - lam["person"]), lam
     assert "over 5 persons, metadata" in by_person.report_.format()
+    # the 1-SE variant is a valid setting that round-trips through the config
+    assert PIPConfig.from_dict(dataclasses.replace(cfg, control_cross_shrinkage="cv1se")
+                               .to_dict()).control_cross_shrinkage == "cv1se"
