@@ -19,6 +19,11 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+CV_CROSS_RULES = ("cv", "cv1se")
+"""``control_cross_shrinkage`` rules that cross-validate over the persons."""
+PERSON_CROSS_RULES = (*CV_CROSS_RULES, "auto")
+"""``control_cross_shrinkage`` rules that need the person of each recording."""
+
 
 @dataclass(frozen=True)
 class FilterConfig:
@@ -185,12 +190,11 @@ class PIPConfig:
             raise PIPValueError(f"[filter] channel_noise_scale: {unknown} are not observed "
                                 f"channels; observed: {list(self.observed)}")
         c = self.control_cross_shrinkage
-        if c not in ("auto", "cv", "cv1se"):
+        if c not in PERSON_CROSS_RULES:
             if not (isinstance(c, (int, float)) and math.isfinite(c) and 0.0 <= c <= 1.0):
                 raise PIPValueError(
-                    "control_cross_shrinkage: expected a value in [0, 1], \"cv1se\", \"cv\" or "
-                    "\"auto\", "
-                    f"got {c!r}"
+                    "control_cross_shrinkage: expected a value in [0, 1] or one of "
+                    f"{list(PERSON_CROSS_RULES)}, got {c!r}"
                 )
             object.__setattr__(self, "control_cross_shrinkage", float(c))
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from pip_model.alignment import align_cycles
 from pip_model.basis import PHASE_PERIOD_PCT, VonMisesBasis
-from pip_model.config import PIPConfig
+from pip_model.config import CV_CROSS_RULES, PERSON_CROSS_RULES, PIPConfig
 from pip_model.cycles import Cycle, CycleSet, segment_recordings
 from pip_model.errors import NotFittedError, PIPValueError
 from pip_model.io import Recording
@@ -290,7 +290,7 @@ class PeriodicInteractionPrimitive:
         mean, cov, lam = shrunk_covariance(weights)
         cross_used = {}
         rule = cfg.control_cross_shrinkage
-        if rule in ("auto", "cv", "cv1se"):
+        if rule in PERSON_CROSS_RULES:
             if persons_source == "inferred":
                 clusters = _inferred_persons(cycles, weights, len(cfg.observed) * cfg.n_basis)
                 if len(set(clusters)) == len({c.group for c in cycles}):
@@ -306,7 +306,7 @@ class PeriodicInteractionPrimitive:
         ]
         if rule == "auto":
             intensities = [cluster_cross_intensity(weights, clusters, b) for b in blocks]
-        elif rule in ("cv", "cv1se"):
+        elif rule in CV_CROSS_RULES:
             samples_per_cycle = res_count.max() / len(cycles)
             noise_w, metric = _cv_noise_and_metric(basis, noise_var, len(cfg.observed),
                                                    samples_per_cycle)

@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
     """Train and save."""
     from tqdm import tqdm
 
-    from pip_model.config import PIPConfig
+    from pip_model.config import PERSON_CROSS_RULES, PIPConfig
     from pip_model.io import read_recording
     from pip_model.primitive import PeriodicInteractionPrimitive
 
@@ -112,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
         groups, source = groups_from_manifests(args.recordings), "manifest.json"
     if groups is not None:
         print(f"persons: {len(set(groups))} (from {source})")
-    elif config.control_cross_shrinkage in ("auto", "cv", "cv1se"):
+    elif config.control_cross_shrinkage in PERSON_CROSS_RULES:
         print(f"warning: control_cross_shrinkage = {config.control_cross_shrinkage!r} needs the "
               "person of each recording; with no --group-pattern and no manifest.json entry, "
               "persons are inferred as groups of similar recordings (the report says how many); "
