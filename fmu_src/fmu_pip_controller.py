@@ -106,6 +106,9 @@ class PipController(CommandLimitedSlave):
         # The model's own memory is the default, so the description shows what it was fitted
         # with.
         self.forgetting_tau_s = float(pip.config.filter.forgetting_tau_s)
+        # Off for a model file without the training range the check needs (older builds).
+        self.frozen_input_s = (float(pip.config.filter.frozen_input_s)
+                               if getattr(pip, "observed_limits_", None) is not None else 0.0)
         self._smooth_deg = math.nan  # state of the command low-pass (deg); NaN = not started
         self._phase_lost_s = -math.inf  # time of the last phase-sensor loss (s)
 
@@ -146,6 +149,12 @@ class PipController(CommandLimitedSlave):
             "forgetting_tau_s", description="Memory of the weight posterior (s), >= 0: it "
             "relaxes toward the population prior with this time constant (the start value is "
             "the model's own); 0 = no forgetting", **par))
+        self.register_variable(Real(
+            "frozen_input_s", description="A sensor value that stays bit-identical for longer "
+            "than this (s) is treated as missing until it changes (a stuck sensor or bus "
+            "frame), unless it is at or beyond the channel's training range (a clip level); "
+            ">= 0, 0 = off; longer than the slowest sensor's sample period (the start value "
+            "is the model's own)", **par))
         self.register_variable(Real(
             "gate_sigma", description="Innovation gate (in innovation SDs), >= 0; a sensor "
             "value further than this from the prediction is treated as missing; 0 = no gating",
@@ -202,11 +211,14 @@ class PipController(CommandLimitedSlave):
         require(math.isfinite(self.forgetting_tau_s) and self.forgetting_tau_s >= 0.0, _FMU,
                 "forgetting_tau_s", "finite and >= 0 s (0 = no forgetting)",
                 self.forgetting_tau_s)
+        require(math.isfinite(self.frozen_input_s) and self.frozen_input_s >= 0.0, _FMU,
+                "frozen_input_s", "finite and >= 0 s (0 = off)", self.frozen_input_s)
         self._estimator = self._pip.start_estimator(
             sample_period_s=float(self.sample_period_s),
             lookahead_s=float(self.lookahead_s) + float(self.cmd_smoothing_s),
             noise_scale=float(self.noise_scale), gate_sigma=float(self.gate_sigma),
             forgetting_tau_s=float(self.forgetting_tau_s),
+            frozen_input_s=float(self.frozen_input_s),
             # Only what the outputs read: the latent channels now, the command channel ahead.
             predict_channels=self._lat_names, lookahead_channels=(self._control,))
         self._phase_lost_s = -math.inf

@@ -60,6 +60,13 @@ class FilterConfig:
         angle that is observed too, and its residual is as smooth as the angle's: without a
         scale the filter counts the same deviation twice (measured in README "Choices made by
         measurement"). Given as a TOML inline table; kept as sorted ``(name, scale)`` pairs.
+    frozen_input_s : float
+        An observed value that stays bit-identical for longer than this (s) is treated as
+        missing until it changes (0 turns the check off): a sensor or a bus frame stuck at its
+        last value. Live sensors are never bit-identical that long (their noise changes the
+        value every sample; must exceed the slowest sensor's sample period), while a value at or
+        beyond the channel's training range (an unloaded insole at its clip level) is exempt.
+        Measured in README "The sensor-fault campaign".
     """
 
     forgetting_tau_s: float = 0.2
@@ -69,6 +76,7 @@ class FilterConfig:
     noise_scale: float = 1.0
     acquisition_noise_scale: float = 100.0
     channel_noise_scale: tuple[tuple[str, float], ...] = ()
+    frozen_input_s: float = 0.1
 
     def __post_init__(self) -> None:
         scales = self.channel_noise_scale
@@ -91,6 +99,9 @@ class FilterConfig:
         if not (math.isfinite(self.noise_scale) and self.noise_scale > 0):
             raise PIPValueError(f"noise_scale: expected a finite value > 0, got "
                                 f"{self.noise_scale!r}")
+        if not (math.isfinite(self.frozen_input_s) and self.frozen_input_s >= 0):
+            raise PIPValueError(f"frozen_input_s: expected a finite value >= 0 s (0 = off), got "
+                                f"{self.frozen_input_s!r}")
         if not (math.isfinite(self.acquisition_noise_scale) and self.acquisition_noise_scale >= 1):
             raise PIPValueError(f"acquisition_noise_scale: expected a finite value >= 1, got "
                                 f"{self.acquisition_noise_scale!r}")

@@ -32,6 +32,9 @@ ARRAYS = (
     "lookup_scale",
     "phase_rate_range_pct_per_s",
 )
+OPTIONAL_ARRAYS = ("observed_limits",)
+"""Arrays newer builds write; a file without them loads with the feature they serve off
+(``observed_limits``: the online frozen-input check)."""
 
 
 def save_model(model, path: str | Path) -> Path:
@@ -61,6 +64,8 @@ def save_model(model, path: str | Path) -> Path:
         "lookup_scale": lk.scale_,
         "phase_rate_range_pct_per_s": model.phase_rate_range_pct_per_s_,
     }
+    if getattr(model, "observed_limits_", None) is not None:
+        arrays["observed_limits"] = model.observed_limits_
     tmp = path.with_name(path.name + ".tmp.npz")
     header_bytes = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
     np.savez(
@@ -92,7 +97,7 @@ def load_model(path: str | Path):
             if missing:
                 raise _fail(path, f"missing arrays {missing}")
             header_raw = npz["header_json"]
-            arrays = {a: npz[a] for a in ARRAYS}
+            arrays = {a: npz[a] for a in ARRAYS + OPTIONAL_ARRAYS if a in names}
     except PIPFileError:
         raise
     except ValueError as exc:
@@ -137,8 +142,11 @@ def load_model(path: str | Path):
         "lookup_upper": (2,),
         "lookup_scale": (2,),
         "phase_rate_range_pct_per_s": (2,),
+        "observed_limits": (2, len(config.observed)),
     }
     for name, shape in expected.items():
+        if name not in arrays:  # an optional array (checked present above otherwise)
+            continue
         arr = arrays[name]
         if arr.dtype.kind != "f":
             raise _fail(path, f"{name} has dtype {arr.dtype}, expected float")
@@ -155,6 +163,9 @@ def load_model(path: str | Path):
         raise _fail(path, "weight_cov is not positive definite") from None
     if np.any(arrays["noise_var"] <= 0) or mean_duration <= 0 or not sample_period > 0:
         raise _fail(path, "noise variances and cycle duration must be positive")
+    limits = arrays.get("observed_limits")
+    if limits is not None and np.any(limits[0] > limits[1]):
+        raise _fail(path, "observed_limits: a channel's lowest value exceeds its highest")
     if np.any(arrays["lookup_upper"] <= arrays["lookup_lower"]) or np.any(
         arrays["lookup_scale"] <= 0
     ):
@@ -177,5 +188,6 @@ def load_model(path: str | Path):
     model.mean_cycle_duration_s_ = mean_duration
     model.sample_period_s_ = sample_period
     model.phase_rate_range_pct_per_s_ = arrays["phase_rate_range_pct_per_s"]
+    model.observed_limits_ = limits
     model.header_ = header
     return model

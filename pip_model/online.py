@@ -28,7 +28,7 @@ import numpy as np
 from scipy.linalg.blas import dsyrk
 from scipy.linalg.lapack import dpotrf
 
-from pip_model import kalman_kernel
+from pip_model import frozen_inputs, kalman_kernel
 from pip_model.basis import ALPHA_RAD_PER_PCT, PHASE_PERIOD_PCT, VonMisesBasis
 from pip_model.errors import PIPValueError
 from pip_model.phase import PhaseTrackerConfig
@@ -100,6 +100,9 @@ class Status(enum.IntFlag):
     """Within 1.5 strides of a (re)start, and no heel strike has anchored the phase or no
     stride has been measured yet: phase and cadence may still be far off (a host may hold
     back assistance)."""
+    FROZEN_INPUT = 64
+    """At least one observed value has not changed for longer than ``frozen_input_s`` and was
+    treated as missing (a stuck sensor or bus frame; see :mod:`pip_model.frozen_inputs`)."""
 
 
 class StepResult(NamedTuple):
@@ -192,6 +195,10 @@ class OnlineEstimator:
         Use the Joseph-form covariance update instead of the (default, faster) symmetric
         square-root downdate ``P - W W^T``; both are exactly symmetric and agree to round-off
         (tested), and both stay positive definite over a million steps (soak test).
+    frozen_input_s : float, optional
+        Override the model's ``[filter] frozen_input_s`` (0 = off). The check needs the
+        training range of the observed channels, which model files written before it lack:
+        for those it is off.
     predict_channels, lookahead_channels : sequence of str, optional
         Channel names to predict at the current and at the lookahead phase (default: all).
         The others are NaN in :class:`StepResult`; a host that reads a few channels (the
@@ -215,6 +222,7 @@ class OnlineEstimator:
         phase_time_constant_s: float | None = None,
         joseph: bool = False,
         update_period_s: float | None = None,
+        frozen_input_s: float | None = None,
         predict_channels: Sequence[str] | None = None,
         lookahead_channels: Sequence[str] | None = None,
     ):
@@ -227,6 +235,7 @@ class OnlineEstimator:
                 raise PIPValueError(f"{name}: expected a finite value in range, got {value!r}")
         limit_blas_threads()
         kalman_kernel.warm_up()
+        frozen_inputs.warm_up()
         self.joseph = bool(joseph)
         cfg = model.config
         fcfg = cfg.filter
@@ -385,6 +394,19 @@ class OnlineEstimator:
             if self._update_every > 1 and not self.joseph
             else ()
         )
+        frozen_s = fcfg.frozen_input_s if frozen_input_s is None else frozen_input_s
+        if not (math.isfinite(frozen_s) and frozen_s >= 0):
+            raise PIPValueError(f"frozen_input_s: expected a finite value >= 0, got {frozen_s!r}")
+        limits = getattr(model, "observed_limits_", None)
+        self.frozen_input_s = float(frozen_s) if limits is not None else 0.0
+        # Repeats after the first sample of a value; 0 = check off.
+        self._frozen_k = (
+            max(1, round(self.frozen_input_s / self.sample_period_s)) if self.frozen_input_s else 0
+        )
+        if self._frozen_k:
+            self._frozen_lo = np.ascontiguousarray(limits[0], dtype=float)
+            self._frozen_hi = np.ascontiguousarray(limits[1], dtype=float)
+        self._frozen_out = np.empty(self._n_obs)
         self._n_forget = 0
         self.reset()
 
@@ -418,6 +440,9 @@ class OnlineEstimator:
         self._phase_rejects = 0
         self._phase_ok = 0
         self._gate_grace = self._max_phase_rejects
+        # Frozen-input check: each channel's last value and how many samples repeated it.
+        self._frozen = np.zeros((2, self._n_obs))
+        self._frozen[0] = math.nan
 
     def get_state(self) -> dict[str, np.ndarray]:
         """Everything that determines future outputs, as arrays (for FMU state)."""
@@ -447,6 +472,7 @@ class OnlineEstimator:
                     self._toe_peak,
                 ]
             ),
+            "frozen": self._frozen.copy(),
         }
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
@@ -491,6 +517,14 @@ class OnlineEstimator:
         self._fold_at = fold_at
         self._folded_blocks = self._fold_chunks[fold_at - 1][1] if fold_at > 0 else 0
         self._toe_min, self._toe_peak = float(scalars[19]), float(scalars[20])
+        frozen = state.get("frozen")
+        if frozen is None:  # a state from before the frozen-input check: counting restarts
+            self._frozen[0], self._frozen[1] = math.nan, 0.0
+        else:
+            frozen = np.asarray(frozen, dtype=float)
+            if frozen.shape != self._frozen.shape:
+                raise PIPValueError("set_state: frozen-input state has the wrong shape")
+            self._frozen[:] = frozen
 
     @property
     def cov(self) -> np.ndarray:
@@ -757,9 +791,15 @@ class OnlineEstimator:
         x = np.asarray(sample, dtype=float)
         if x.shape != (self._n_obs,):
             raise PIPValueError(f"sample: expected shape ({self._n_obs},), got {x.shape}")
+        status = 0
+        if self._frozen_k and frozen_inputs.mark_frozen(
+            x, self._frozen[0], self._frozen[1], self._frozen_k, self._frozen_lo,
+            self._frozen_hi, self._frozen_out,
+        ):  # fmt: skip
+            x = self._frozen_out  # a copy: the caller's sample is never modified
+            status = Status.FROZEN_INPUT
         update = self._k % self._update_every == 0
         angle, velocity = float(x[self._ia]), float(x[self._iv])
-        status = 0
         if update and self._gate_grace > 0:
             self._gate_grace -= 1
         elif update and self.gate_sigma > 0 and self._initialised:

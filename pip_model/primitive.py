@@ -85,6 +85,26 @@ def _inferred_persons(cycles: list[Cycle], weights: np.ndarray, n_observed_w: in
     return [f"inferred person {labels[i]}" for i in inverse]
 
 
+def observed_limits(values: np.ndarray) -> np.ndarray:
+    """Lowest and highest training value of each observed channel, shape (2, n_observed).
+
+    The online estimator's frozen-input check exempts values at or beyond them: a sensor at
+    its clip level (an unloaded insole reads its floor) repeats the same value legitimately. A
+    channel with no finite training value gets ``(0, 0)``, which exempts every value.
+
+    Parameters
+    ----------
+    values : ndarray, shape (n_samples, n_observed)
+        Training samples of the observed channels; NaN = missing.
+    """
+    values = np.asarray(values, dtype=float)
+    finite = np.isfinite(values)
+    seen = finite.any(axis=0)
+    lo = np.where(finite, values, np.inf).min(axis=0)
+    hi = np.where(finite, values, -np.inf).max(axis=0)
+    return np.vstack([np.where(seen, lo, 0.0), np.where(seen, hi, 0.0)])
+
+
 @dataclass
 class TrainingReport:
     """What ``fit`` did: counts, residuals, timing."""
@@ -334,6 +354,7 @@ class PeriodicInteractionPrimitive:
         self.phase_rate_range_pct_per_s_ = PHASE_PERIOD_PCT / np.array(
             [durations.max(), durations.min()]
         )
+        self.observed_limits_ = observed_limits(all_values[:, : len(cfg.observed)])
         self.report_ = TrainingReport(
             n_recordings=n_recordings,
             n_cycles_used=len(cycles),

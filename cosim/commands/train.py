@@ -119,6 +119,13 @@ def run(args: argparse.Namespace) -> int:
               "give --group-pattern if you know them", file=sys.stderr)
     recordings = [read_recording(p) for p in tqdm(args.recordings, desc="reading", unit="file")]
     model = PeriodicInteractionPrimitive(config).fit(recordings, groups=groups)
+    if model.report_.persons_source.startswith("inferred: no groups"):
+        # Measured on the walker: with 2 recordings per person, or 3 at speeds 0.4 m/s apart,
+        # a person's recordings are often further apart than two persons' at one speed.
+        print("warning: no groups of similar recordings were found, so every file counts as a "
+              "person; if persons walked several files (a few speeds each), the held-out "
+              "persons leak and the cross-shrinkage comes out too small: give --group-pattern",
+              file=sys.stderr)
     path = model.save(args.out)
     report = model.report_.to_dict()
     report["model_file"] = str(path)

@@ -131,6 +131,7 @@ def test_fmu_state_restores_numpy_filter_state(built_fmus, walk, smoothing_s):
         ("cmd_smoothing_s", -0.1, "cmd_smoothing_s must be finite and >= 0 s (0 = off), got -0.1"),
         ("forgetting_tau_s", -1.0,
          "forgetting_tau_s must be finite and >= 0 s (0 = no forgetting), got -1.0"),
+        ("frozen_input_s", -0.1, "frozen_input_s must be finite and >= 0 s (0 = off), got -0.1"),
     ],
 )
 def test_invalid_parameter_fails_initialization_with_message(built_fmus, name, value,

@@ -155,7 +155,9 @@ def test_train_takes_the_persons_from_the_manifest_beside_the_files(tmp_path, ca
         return code, report
 
     code, by_file = train()
-    assert code == 0 and "persons are inferred" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert code == 0 and "persons are inferred" in err
+    assert "no groups of similar recordings were found" in err  # and what to do about it
     # 3 persons x 2 takes: every file's two nearest neighbours reach another person, the graph
     # is connected, and the inference falls back to one person per file, saying so
     assert by_file["persons_source"] == "inferred: no groups found, one person per recording"

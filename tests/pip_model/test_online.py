@@ -216,7 +216,9 @@ def test_implausible_phase_sensor_is_held_out_of_the_lookup(small_model, small_t
     faulty[window, ia] = 10.0  # inside the range seen in training: the lookup accepts it
     errs = {}
     for gate in (0.0, 5.0):
-        est = small_model.start_estimator(sample_period_s=0.01, gate_sigma=gate)
+        # the frozen-input check off: it would catch this constant value by itself
+        est = small_model.start_estimator(sample_period_s=0.01, gate_sigma=gate,
+                                          frozen_input_s=0.0)
         res = [est.step(row) for row in faulty]
         phase = np.array([r.phase_pct for r in res])
         d = phase_difference(phase[window], rec.phase_pct[window])
