@@ -19,41 +19,31 @@ from numba import njit
 
 
 @njit(cache=True)
-def mark_frozen(
-    x: np.ndarray,
-    last: np.ndarray,
-    count: np.ndarray,
-    limit: int,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    out: np.ndarray,
-) -> bool:
+def mark_frozen(x: np.ndarray, state: np.ndarray, limit: int, out: np.ndarray) -> bool:
     """Copy ``x`` to ``out`` with the frozen values replaced by NaN; True if any was.
 
     Parameters
     ----------
     x : ndarray, shape (n,)
         This sample (NaN = missing; not modified).
-    last : ndarray, shape (n,)
-        Each channel's previous value (updated in place).
-    count : ndarray of float, shape (n,)
-        Samples for which each channel has repeated ``last`` (updated in place).
+    state : ndarray, shape (4, n)
+        Rows: each channel's previous value and the samples for which it has repeated
+        (both updated in place), then the bounds ``lo``, ``hi``: values ``<= lo`` or
+        ``>= hi`` are never frozen (clip levels). One array, so that a call unboxes few.
     limit : int
         A value repeated on this many consecutive samples after its first is frozen.
-    lo, hi : ndarray, shape (n,)
-        Values ``<= lo`` or ``>= hi`` are never frozen (clip levels).
     out : ndarray, shape (n,)
         Receives the checked sample.
     """
     frozen = False
     for i in range(x.size):
         v = x[i]
-        if v == last[i]:  # NaN never equals: a missing value resets the count
-            count[i] += 1.0
+        if v == state[0, i]:  # NaN never equals: a missing value resets the count
+            state[1, i] += 1.0
         else:
-            count[i] = 0.0
-            last[i] = v
-        if count[i] >= limit and lo[i] < v < hi[i]:
+            state[1, i] = 0.0
+            state[0, i] = v
+        if state[1, i] >= limit and state[2, i] < v < state[3, i]:
             out[i] = np.nan
             frozen = True
         else:
@@ -61,7 +51,13 @@ def mark_frozen(
     return frozen
 
 
+def new_state(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The ``state`` of :func:`mark_frozen` before the first sample, shape (4, n)."""
+    lo = np.asarray(lo, dtype=float)
+    return np.vstack([np.full(lo.shape, np.nan), np.zeros(lo.shape), lo,
+                      np.asarray(hi, dtype=float)])
+
+
 def warm_up() -> None:
     """Load (or compile) the kernel before the first real-time step."""
-    one = np.zeros(1)
-    mark_frozen(one, one.copy(), one.copy(), 1, one - 1.0, one + 1.0, np.empty(1))
+    mark_frozen(np.zeros(1), new_state(np.full(1, -1.0), np.ones(1)), 1, np.empty(1))

@@ -403,9 +403,9 @@ class OnlineEstimator:
         self._frozen_k = (
             max(1, round(self.frozen_input_s / self.sample_period_s)) if self.frozen_input_s else 0
         )
-        if self._frozen_k:
-            self._frozen_lo = np.ascontiguousarray(limits[0], dtype=float)
-            self._frozen_hi = np.ascontiguousarray(limits[1], dtype=float)
+        self._frozen_bounds = (
+            (limits[0], limits[1]) if self._frozen_k else (np.zeros(self._n_obs),) * 2
+        )
         self._frozen_out = np.empty(self._n_obs)
         self._n_forget = 0
         self.reset()
@@ -440,9 +440,9 @@ class OnlineEstimator:
         self._phase_rejects = 0
         self._phase_ok = 0
         self._gate_grace = self._max_phase_rejects
-        # Frozen-input check: each channel's last value and how many samples repeated it.
-        self._frozen = np.zeros((2, self._n_obs))
-        self._frozen[0] = math.nan
+        # Frozen-input check: each channel's last value, how many samples repeated it, and the
+        # bounds of its clip levels (rows 0-3).
+        self._frozen = frozen_inputs.new_state(*self._frozen_bounds)
 
     def get_state(self) -> dict[str, np.ndarray]:
         """Everything that determines future outputs, as arrays (for FMU state)."""
@@ -472,7 +472,7 @@ class OnlineEstimator:
                     self._toe_peak,
                 ]
             ),
-            "frozen": self._frozen.copy(),
+            "frozen": self._frozen[:2].copy(),
         }
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
@@ -522,9 +522,9 @@ class OnlineEstimator:
             self._frozen[0], self._frozen[1] = math.nan, 0.0
         else:
             frozen = np.asarray(frozen, dtype=float)
-            if frozen.shape != self._frozen.shape:
+            if frozen.shape != (2, self._n_obs):
                 raise PIPValueError("set_state: frozen-input state has the wrong shape")
-            self._frozen[:] = frozen
+            self._frozen[:2] = frozen
 
     @property
     def cov(self) -> np.ndarray:
@@ -793,9 +793,8 @@ class OnlineEstimator:
             raise PIPValueError(f"sample: expected shape ({self._n_obs},), got {x.shape}")
         status = 0
         if self._frozen_k and frozen_inputs.mark_frozen(
-            x, self._frozen[0], self._frozen[1], self._frozen_k, self._frozen_lo,
-            self._frozen_hi, self._frozen_out,
-        ):  # fmt: skip
+            x, self._frozen, self._frozen_k, self._frozen_out
+        ):
             x = self._frozen_out  # a copy: the caller's sample is never modified
             status = Status.FROZEN_INPUT
         update = self._k % self._update_every == 0

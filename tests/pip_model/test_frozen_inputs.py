@@ -7,27 +7,26 @@ import pytest
 
 from pip_model.config import FilterConfig
 from pip_model.errors import PIPFileError, PIPValueError
-from pip_model.phase import phase_difference
-from pip_model.frozen_inputs import mark_frozen
+from pip_model.frozen_inputs import mark_frozen, new_state
 from pip_model.online import Status
+from pip_model.phase import phase_difference
 from pip_model.primitive import PeriodicInteractionPrimitive
 
 
 def test_kernel_flags_a_value_repeated_limit_times_and_exempts_clip_levels():
-    lo, hi = np.array([0.0, 0.0]), np.array([10.0, 10.0])
-    last, count, out = np.full(2, np.nan), np.zeros(2), np.empty(2)
+    state, out = new_state(np.array([0.0, 0.0]), np.array([10.0, 10.0])), np.empty(2)
     flags = []
     # channel 0 sticks at 5 (inside the range), channel 1 at 0 (its clip level)
     for _ in range(6):
-        flags.append(mark_frozen(np.array([5.0, 0.0]), last, count, 3, lo, hi, out))
+        flags.append(mark_frozen(np.array([5.0, 0.0]), state, 3, out))
     assert flags == [False, False, False, True, True, True]  # 3 repeats after the first
     assert np.isnan(out[0]) and out[1] == 0.0
     # a change ends it at once; NaN never counts as a repeat
-    assert not mark_frozen(np.array([5.5, 0.0]), last, count, 3, lo, hi, out)
-    assert out[0] == 5.5 and count[0] == 0
+    assert not mark_frozen(np.array([5.5, 0.0]), state, 3, out)
+    assert out[0] == 5.5 and state[1, 0] == 0
     for _ in range(5):
-        assert not mark_frozen(np.array([np.nan, 0.0]), last, count, 3, lo, hi, out)
-    assert count[0] == 0
+        assert not mark_frozen(np.array([np.nan, 0.0]), state, 3, out)
+    assert state[1, 0] == 0
 
 
 def test_stuck_sensor_is_dropped_exactly_like_a_missing_one(small_model, small_test_recording):
