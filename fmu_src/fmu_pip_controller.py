@@ -30,6 +30,7 @@ from fmu_src.runtime import (
 MODEL_RESOURCE = "pip_controller_model.npz"
 _FMU = "PipController"
 _PHASE_EXTRAPOLATED = 1  # pip_model.online.Status.PHASE_EXTRAPOLATED
+_FROZEN_INPUT = 64  # pip_model.online.Status.FROZEN_INPUT
 # The estimator reports phase extrapolation only on its update samples (every training sample
 # period); PHASE_SENSORS_LOST is held this long after the last report so it does not flicker.
 _PHASE_LOST_HOLD_S = 0.025
@@ -124,6 +125,10 @@ class PipController(CommandLimitedSlave):
         self._smooth_a = 0.0
         self._fallback_sd = 0.0
         self._status = 0
+        # Frozen-input check on the host's inputs (see _configure); None = off.
+        self._frozen = None
+        self._frozen_k = 0
+        self._frozen_out = np.empty(len(self._obs_names))
         self._estimator = None
         self._limiter = None
 
@@ -218,10 +223,19 @@ class PipController(CommandLimitedSlave):
             lookahead_s=float(self.lookahead_s) + float(self.cmd_smoothing_s),
             noise_scale=float(self.noise_scale), gate_sigma=float(self.gate_sigma),
             forgetting_tau_s=float(self.forgetting_tau_s),
-            frozen_input_s=float(self.frozen_input_s),
+            # The host's inputs are checked here, per communication step: the estimator sees
+            # each one repeated for the step's samples, which would count as frozen once the
+            # step reaches frozen_input_s, however live the sensor.
+            frozen_input_s=0.0,
             # Only what the outputs read: the latent channels now, the command channel ahead.
             predict_channels=self._lat_names, lookahead_channels=(self._control,))
         self._phase_lost_s = -math.inf
+        from pip_model import frozen_inputs
+
+        self._mark_frozen = frozen_inputs.mark_frozen
+        limits = getattr(self._pip, "observed_limits_", None)
+        self._frozen = (frozen_inputs.new_state(limits[0], limits[1])
+                        if self.frozen_input_s > 0.0 and limits is not None else None)
         self._fallback_sd = float(self.fallback_sd_deg)
         self._smooth_deg = math.nan
         self._prior = self._prior_trajectory()
@@ -252,12 +266,22 @@ class PipController(CommandLimitedSlave):
             self._n_samples = substeps(step_size, self.sample_period_s, _FMU)
             tau = self.cmd_smoothing_s
             self._smooth_a = 1.0 - math.exp(-step_size / tau) if tau > 0.0 else 0.0
+            # Repeats of a host value (one per communication step) that make it frozen.
+            self._frozen_k = max(1, round(self.frozen_input_s / step_size))
             self._step_size_s = step_size
         # NaN/Inf are missing data; the estimator drops them itself (and never modifies its
-        # input), so the inputs go in as they are. One sum decides the common case.
+        # input), so the inputs go in as they are, frozen ones as NaN. One sum decides the
+        # common case.
         x = self._in
+        status = 0
+        if self._frozen is not None and self._mark_frozen(
+            x, self._frozen, self._frozen_k, self._frozen_out
+        ):
+            x = self._frozen_out
+            status = _FROZEN_INPUT
         all_finite = math.isfinite(float(x.sum())) or bool(np.isfinite(x).all())
-        status = 0 if all_finite else STATUS_INPUT_MISSING
+        if not all_finite:
+            status |= STATUS_INPUT_MISSING
         est = self._estimator
         try:
             for _ in range(self._n_samples):
@@ -316,6 +340,7 @@ class PipController(CommandLimitedSlave):
         state["_pc_last_cmd"] = self._limiter.last_deg if self._limiter is not None else None
         state["_pc_phase_lost_s"] = self._phase_lost_s
         state["_pc_smooth_deg"] = self._smooth_deg
+        state["_pc_frozen"] = None if self._frozen is None else self._frozen.copy()
         return state
 
     def _set_fmu_state(self, state):
@@ -325,6 +350,9 @@ class PipController(CommandLimitedSlave):
         last_cmd = state.pop("_pc_last_cmd")
         self._phase_lost_s = state.pop("_pc_phase_lost_s", -math.inf)
         self._smooth_deg = state.pop("_pc_smooth_deg", math.nan)
+        frozen = state.pop("_pc_frozen", None)
+        if frozen is not None and self._frozen is not None:
+            self._frozen[:] = frozen
         super()._set_fmu_state(state)
         self._in[:], self._out[:] = arrays[0], arrays[3]
         self._mean_ch, self._sd_ch = arrays[1].copy(), arrays[2].copy()

@@ -198,3 +198,17 @@ def test_forgetting_time_constant_sets_the_posterior_memory(built_fmus, walk):
         sd[tau] = float(np.mean(_col(names, out, "ankle_angle_deg_sd")[1000:]))
     # A longer memory accumulates more evidence: a narrower posterior.
     assert sd[3.0] < 0.9 * sd[0.05], sd
+
+
+def test_frozen_inputs_are_judged_per_communication_step(built_fmus, walk):
+    """A stuck sensor is caught after frozen_input_s at a 1 ms step; at a 0.2 s step every
+    input repeats over 200 estimator samples, and a live sensor must still not look stuck."""
+    observed, _ = walk
+    stuck = observed.copy()
+    stuck[1500:, 0] = stuck[1499, 0]
+    names, out = run_controller(built_fmus.fmus["PipController"], stuck, outputs=["status"])
+    frozen = (out[:, 0].astype(int) & 64) > 0
+    assert not frozen[:1599].any() and frozen[1599:].all()  # 100 repeats = 0.1 s
+    names, out = run_controller(built_fmus.fmus["PipController"], observed[::200], step_s=0.2,
+                                outputs=["status"])
+    assert not ((out[:, 0].astype(int) & 64) > 0).any()
