@@ -110,6 +110,7 @@ class PipController(CommandLimitedSlave):
         # Off for a model file without the training range the check needs (older builds).
         self.frozen_input_s = (float(pip.config.filter.frozen_input_s)
                                if getattr(pip, "observed_limits_", None) is not None else 0.0)
+        self.delayed_input_s = float(getattr(pip.config.filter, "delayed_input_s", 0.0))
         self._smooth_deg = math.nan  # state of the command low-pass (deg); NaN = not started
         self._phase_lost_s = -math.inf  # time of the last phase-sensor loss (s)
 
@@ -160,6 +161,11 @@ class PipController(CommandLimitedSlave):
             "frame), unless it is at or beyond the channel's training range (a clip level); "
             ">= 0, 0 = off; longer than the slowest sensor's sample period (the start value "
             "is the model's own)", **par))
+        self.register_variable(Real(
+            "delayed_input_s", description="A sensor whose timing, relative to the other "
+            "sensors, moves later by at least this much (s) and stays there is treated as "
+            "missing until it recovers (a late sensor or link); in [0, 0.15], 0 = off (the "
+            "start value is the model's own)", **par))
         self.register_variable(Real(
             "gate_sigma", description="Innovation gate (in innovation SDs), >= 0; a sensor "
             "value further than this from the prediction is treated as missing; 0 = no gating",
@@ -218,6 +224,9 @@ class PipController(CommandLimitedSlave):
                 self.forgetting_tau_s)
         require(math.isfinite(self.frozen_input_s) and self.frozen_input_s >= 0.0, _FMU,
                 "frozen_input_s", "finite and >= 0 s (0 = off)", self.frozen_input_s)
+        require(math.isfinite(self.delayed_input_s) and 0.0 <= self.delayed_input_s <= 0.15,
+                _FMU, "delayed_input_s", "finite and in [0, 0.15] s (0 = off)",
+                self.delayed_input_s)
         self._estimator = self._pip.start_estimator(
             sample_period_s=float(self.sample_period_s),
             lookahead_s=float(self.lookahead_s) + float(self.cmd_smoothing_s),
@@ -227,6 +236,9 @@ class PipController(CommandLimitedSlave):
             # each one repeated for the step's samples, which would count as frozen once the
             # step reaches frozen_input_s, however live the sensor.
             frozen_input_s=0.0,
+            # Relative timing: inputs held over a long communication step lag together, which
+            # the check's common-mode removal leaves alone.
+            delayed_input_s=float(self.delayed_input_s),
             # Only what the outputs read: the latent channels now, the command channel ahead.
             predict_channels=self._lat_names, lookahead_channels=(self._control,))
         self._phase_lost_s = -math.inf

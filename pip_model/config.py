@@ -67,6 +67,12 @@ class FilterConfig:
         value every sample; must exceed the slowest sensor's sample period), while a value at or
         beyond the channel's training range (an unloaded insole at its clip level) is exempt.
         Measured in README "The sensor-fault campaign".
+    delayed_input_s : float
+        A channel whose timing, relative to the other channels, moves later by at least this
+        much (s) and stays there is treated as missing until it recovers (0 turns the check
+        off): a sensor or link that has started to deliver late. A change-point test on each
+        channel's best-fitting lag against the prior's curves at the running phase (see
+        :mod:`pip_model.delayed_inputs`). Measured in README "The sensor-fault campaign".
     """
 
     forgetting_tau_s: float = 0.2
@@ -77,6 +83,7 @@ class FilterConfig:
     acquisition_noise_scale: float = 100.0
     channel_noise_scale: tuple[tuple[str, float], ...] = ()
     frozen_input_s: float = 0.1
+    delayed_input_s: float = 0.03
 
     def __post_init__(self) -> None:
         scales = self.channel_noise_scale
@@ -102,6 +109,10 @@ class FilterConfig:
         if not (math.isfinite(self.frozen_input_s) and self.frozen_input_s >= 0):
             raise PIPValueError(f"frozen_input_s: expected a finite value >= 0 s (0 = off), got "
                                 f"{self.frozen_input_s!r}")
+        if not (math.isfinite(self.delayed_input_s) and 0 <= self.delayed_input_s <= 0.15):
+            raise PIPValueError(f"delayed_input_s: expected a finite value in [0, 0.15] s (0 = "
+                                f"off; the lags tried end at 0.15 s), got "
+                                f"{self.delayed_input_s!r}")
         if not (math.isfinite(self.acquisition_noise_scale) and self.acquisition_noise_scale >= 1):
             raise PIPValueError(f"acquisition_noise_scale: expected a finite value >= 1, got "
                                 f"{self.acquisition_noise_scale!r}")

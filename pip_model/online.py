@@ -28,7 +28,7 @@ import numpy as np
 from scipy.linalg.blas import dsyrk
 from scipy.linalg.lapack import dpotrf
 
-from pip_model import frozen_inputs, kalman_kernel
+from pip_model import delayed_inputs, frozen_inputs, kalman_kernel
 from pip_model.basis import ALPHA_RAD_PER_PCT, PHASE_PERIOD_PCT, VonMisesBasis
 from pip_model.errors import PIPValueError
 from pip_model.phase import PhaseTrackerConfig
@@ -103,6 +103,10 @@ class Status(enum.IntFlag):
     FROZEN_INPUT = 64
     """At least one observed value has not changed for longer than ``frozen_input_s`` and was
     treated as missing (a stuck sensor or bus frame; see :mod:`pip_model.frozen_inputs`)."""
+    DELAYED_INPUT = 128
+    """At least one observed channel has started to lag the others by ``delayed_input_s`` or
+    more and was treated as missing (a late sensor or link; see
+    :mod:`pip_model.delayed_inputs`)."""
 
 
 class StepResult(NamedTuple):
@@ -199,6 +203,8 @@ class OnlineEstimator:
         Override the model's ``[filter] frozen_input_s`` (0 = off). The check needs the
         training range of the observed channels, which model files written before it lack:
         for those it is off.
+    delayed_input_s : float, optional
+        Override the model's ``[filter] delayed_input_s`` (0 = off), in [0, 0.15] s.
     predict_channels, lookahead_channels : sequence of str, optional
         Channel names to predict at the current and at the lookahead phase (default: all).
         The others are NaN in :class:`StepResult`; a host that reads a few channels (the
@@ -223,6 +229,7 @@ class OnlineEstimator:
         joseph: bool = False,
         update_period_s: float | None = None,
         frozen_input_s: float | None = None,
+        delayed_input_s: float | None = None,
         predict_channels: Sequence[str] | None = None,
         lookahead_channels: Sequence[str] | None = None,
     ):
@@ -236,6 +243,7 @@ class OnlineEstimator:
         limit_blas_threads()
         kalman_kernel.warm_up()
         frozen_inputs.warm_up()
+        delayed_inputs.warm_up()
         self.joseph = bool(joseph)
         cfg = model.config
         fcfg = cfg.filter
@@ -407,6 +415,26 @@ class OnlineEstimator:
             (limits[0], limits[1]) if self._frozen_k else (np.zeros(self._n_obs),) * 2
         )
         self._frozen_out = np.empty(self._n_obs)
+        delayed_s = fcfg.delayed_input_s if delayed_input_s is None else delayed_input_s
+        if not (math.isfinite(delayed_s) and 0 <= delayed_s <= delayed_inputs.LAGS_S[-1]):
+            raise PIPValueError(
+                f"delayed_input_s: expected a finite value in [0, {delayed_inputs.LAGS_S[-1]:g}] "
+                f"s (0 = off), got {delayed_s!r}"
+            )
+        self.delayed_input_s = float(delayed_s)
+        # Checked every CHECK_PERIOD_S against the prior's observed curves, on samples that
+        # are neither updates nor forgetting steps when there are such (at 1 kHz: every 40th
+        # sample, the 2nd after an update; forgetting falls on odd samples).
+        self._delay = None
+        if self.delayed_input_s > 0:
+            self._delay_every = max(
+                1, round(delayed_inputs.CHECK_PERIOD_S / self.sample_period_s)
+            )
+            self._delay_offset = 2 % self._delay_every if self._update_every > 2 else 0
+            self._delay = delayed_inputs.DelayCheck(
+                prior_mean[:, : self._n_obs], self.delayed_input_s,
+                self._delay_every * self.sample_period_s,
+            )
         self._n_forget = 0
         self.reset()
 
@@ -443,6 +471,9 @@ class OnlineEstimator:
         # Frozen-input check: each channel's last value, how many samples repeated it, and the
         # bounds of its clip levels (rows 0-3).
         self._frozen = frozen_inputs.new_state(*self._frozen_bounds)
+        if self._delay is not None:
+            self._delay.reset()
+        self._delayed_any = False
 
     def get_state(self) -> dict[str, np.ndarray]:
         """Everything that determines future outputs, as arrays (for FMU state)."""
@@ -473,6 +504,7 @@ class OnlineEstimator:
                 ]
             ),
             "frozen": self._frozen[:2].copy(),
+            **({"delayed": self._delay.get_state()} if self._delay is not None else {}),
         }
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
@@ -525,6 +557,16 @@ class OnlineEstimator:
             if frozen.shape != (2, self._n_obs):
                 raise PIPValueError("set_state: frozen-input state has the wrong shape")
             self._frozen[:2] = frozen
+        if self._delay is not None:
+            delayed = state.get("delayed")
+            if delayed is None:  # a state from before the check, or with it off: it restarts
+                self._delay.reset()
+            else:
+                delayed = np.asarray(delayed, dtype=float)
+                if delayed.shape != self._delay.get_state().shape:
+                    raise PIPValueError("set_state: delayed-input state has the wrong shape")
+                self._delay.set_state(delayed)
+            self._delayed_any = bool(self._delay.flagged.any())
 
     @property
     def cov(self) -> np.ndarray:
@@ -798,6 +840,18 @@ class OnlineEstimator:
             x = self._frozen_out  # a copy: the caller's sample is never modified
             status = Status.FROZEN_INPUT
         update = self._k % self._update_every == 0
+        if self._delay is not None:
+            if self._initialised and self._k % self._delay_every == self._delay_offset:
+                # Against the phase this sample will have (the lookup, which may use a
+                # delayed channel, comes after).
+                phase = self.phase_pct + self.rate_pct_per_s * self.sample_period_s
+                self._delayed_any = self._delay.mark(x, phase, self.rate_pct_per_s)
+                if self._delayed_any:
+                    x = self._delay.out  # a copy: the caller's sample is never modified
+            elif self._delayed_any:  # on every sample (heel strikes are found on each)
+                x = np.where(self._delay.flagged, math.nan, x)
+            if self._delayed_any:
+                status |= Status.DELAYED_INPUT
         angle, velocity = float(x[self._ia]), float(x[self._iv])
         if update and self._gate_grace > 0:
             self._gate_grace -= 1

@@ -132,6 +132,8 @@ def test_fmu_state_restores_numpy_filter_state(built_fmus, walk, smoothing_s):
         ("forgetting_tau_s", -1.0,
          "forgetting_tau_s must be finite and >= 0 s (0 = no forgetting), got -1.0"),
         ("frozen_input_s", -0.1, "frozen_input_s must be finite and >= 0 s (0 = off), got -0.1"),
+        ("delayed_input_s", 0.2,
+         "delayed_input_s must be finite and in [0, 0.15] s (0 = off), got 0.2"),
     ],
 )
 def test_invalid_parameter_fails_initialization_with_message(built_fmus, name, value,
@@ -212,3 +214,19 @@ def test_frozen_inputs_are_judged_per_communication_step(built_fmus, walk):
     names, out = run_controller(built_fmus.fmus["PipController"], observed[::200], step_s=0.2,
                                 outputs=["status"])
     assert not ((out[:, 0].astype(int) & 64) > 0).any()
+
+
+def test_a_sensor_that_starts_to_lag_is_flagged(built_fmus):
+    """A toe sensor 100 ms late from 10 s raises DELAYED_INPUT (128), never before; inputs
+    held over a 20 ms communication step lag together, which is not a fault."""
+    rec = synthetic_recording(seed=78, duration_s=20.0, sample_period_s=0.001)
+    observed = rec.data[:, :8]
+    late = observed.copy()
+    late[10000:, 7] = observed[9900:-100, 7]
+    fmu = built_fmus.fmus["PipController"]
+    _, out = run_controller(fmu, late, start={"delayed_input_s": 0.03}, outputs=["status"])
+    delayed = (out[:, 0].astype(int) & 128) > 0
+    assert not delayed[:10000].any() and delayed[10000:].mean() > 0.3, delayed[10000:].mean()
+    _, out = run_controller(fmu, observed[::20], step_s=0.02,
+                            start={"delayed_input_s": 0.03}, outputs=["status"])
+    assert not ((out[:, 0].astype(int) & 128) > 0).any()

@@ -1,0 +1,233 @@
+"""Delayed-input check: a channel that starts to lag the others is a fault, not a person.
+
+A wireless insole or IMU whose link congests delivers its data late, by tens of milliseconds.
+A consistently late channel looks like a person whose events are late; the posterior adapts to
+it as it should for such a person, and the ankle follows the wrong timing. A delayed toe
+sensor (100 ms) costs 4 deg RMSE and a delayed heel sensor (which also drags the phase,
+anchored on its strikes) 2 deg, where losing either sensor costs under 0.5 deg (README, "The
+sensor-fault campaign"). So a delayed channel is better treated as missing.
+
+The statistic is each channel's timing relative to the others:
+
+1. Every :data:`CHECK_PERIOD_S`, each observed channel is compared with the prior's mean
+   curve at the running phase shifted by each lag of a grid (-150..150 ms, rate-scaled to
+   phase): an exponentially weighted squared error per lag (time constant
+   :data:`FAST_TAU_S`). The lag of least error is the channel's lag against the population
+   curve.
+2. The median over the channels is removed: a common lag is the phase's (a delayed heel
+   sensor delays the phase it anchors), not one channel's.
+3. A person's own timing differs from the population's by a lag of their own, up to
+   40 ms on the pressures and 130 ms on the thigh (measured over 12 unseen subjects x 3 walks).
+   So what counts is the change: each channel's relative lag minus its slow baseline
+   (time constant :data:`BASELINE_TAU_S`, frozen while the channel is flagged).
+4. A change of at least the threshold (``[filter] delayed_input_s``) held for
+   :data:`HOLD_S` flags the channel; it is treated as missing until the change has stayed
+   below half the threshold for as long.
+
+Being a change-point test, it does not see a delay present from the start, and a channel must
+lag the median: several channels delayed together by one device (a whole insole) shift the
+median with them. Measured (README, "The sensor-fault campaign"): at the default 30 ms, in the
+closed loop, a toe sensor 100 ms late costs 7.50 deg RMSE instead of 10.54 (fault-free 6.15),
+and 6.4 s of 1440 s of fault-free walking were flagged offline (ankle RMSE 5.161 -> 5.163 deg).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+LAGS_S = np.arange(-0.15, 0.1501, 0.01)
+"""Lags tried for each channel, s (positive = the channel lags the phase)."""
+
+FAST_TAU_S = 3.0
+"""Time constant of each lag's squared error, s: about three strides."""
+
+BASELINE_TAU_S = 20.0
+"""Time constant of each channel's baseline relative lag, s (a person's own timing, which
+drifts as the speed changes)."""
+
+HOLD_S = 0.5
+"""A change must hold this long to flag a channel, and its end as long to clear it, s."""
+
+CHECK_PERIOD_S = 0.04
+"""The check runs every this long (s): its statistics span seconds, and a call costs about
+6 us on this project's 2-core host, too much for every 1 ms sample of a real-time step."""
+
+WARM_UP_S = 2.0 * FAST_TAU_S
+"""Data a channel must have seen before its lag counts, s."""
+
+@njit(cache=True)
+def mark_delayed(
+    x: np.ndarray,
+    phase_pct: float,
+    rate_pct_per_s: float,
+    table: np.ndarray,
+    state: np.ndarray,
+    params: np.ndarray,
+    out: np.ndarray,
+) -> bool:
+    """Update the lag statistics with one update sample; copy ``x`` to ``out`` with the
+    flagged channels replaced by NaN. True if any channel is flagged.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n,)
+        This update sample (NaN = missing; not modified).
+    phase_pct, rate_pct_per_s : float
+        The running phase at this sample and its rate.
+    table : ndarray, shape (n, n_grid + 1)
+        The prior's mean curve of each channel at ``100 * j / n_grid`` % phase, the first
+        column repeated at the end (so interpolation needs no wrap).
+    state : ndarray, shape (n, n_lags + 5)
+        Per channel, updated in place: the exponentially weighted squared error of each lag,
+        then the baseline relative lag (s; NaN = none yet), the hold counter and the updates
+        seen, the flag (0/1), and scratch (the channel's lag now, s).
+    params : ndarray, shape (5 + n_lags,)
+        Error weight ``1 - exp(-dt / FAST_TAU_S)``, baseline weight ``1 - exp(-dt /
+        BASELINE_TAU_S)``, threshold (s), hold (updates), warm-up (updates), then the lags
+        tried (s, ascending). One array each for state and parameters, so that a call unboxes
+        few (each array argument costs about 0.3 us here).
+    out : ndarray, shape (n,)
+        Receives the checked sample.
+    """
+    n = x.size
+    n_lags = params.size - 5
+    n_grid = table.shape[1] - 1
+    a_fast, a_base, thr, hold, warm = params[0], params[1], params[2], params[3], params[4]
+    base, count, seen, flag, now = n_lags, n_lags + 1, n_lags + 2, n_lags + 3, n_lags + 4
+    scale = n_grid / 100.0
+    g0 = (phase_pct % 100.0) * scale
+    dg = rate_pct_per_s * scale
+    n_lag_now = 0
+    for c in range(n):
+        v = x[c]
+        out[c] = v
+        state[c, now] = np.nan
+        if not math.isfinite(v):
+            continue
+        best = math.inf
+        best_j = 0
+        for j in range(n_lags):
+            g = g0 - params[5 + j] * dg
+            while g < 0.0:
+                g += n_grid
+            while g >= n_grid:
+                g -= n_grid
+            i0 = int(g)
+            f = g - i0
+            e = v - (table[c, i0] + f * (table[c, i0 + 1] - table[c, i0]))
+            s = state[c, j] + a_fast * (e * e - state[c, j])
+            state[c, j] = s
+            if s < best:
+                best = s
+                best_j = j
+        state[c, seen] += 1.0
+        if state[c, seen] >= warm:
+            state[c, now] = params[5 + best_j]
+            n_lag_now += 1
+    if n_lag_now < 3:  # too few channels to tell one channel's lag from the phase's
+        med = np.nan
+    else:
+        # Median of the channels' lags without allocating: the value with as many below as
+        # above (the mean of the two middle ones for an even count).
+        med_lo = med_hi = np.nan
+        k_lo, k_hi = (n_lag_now - 1) // 2, n_lag_now // 2
+        for c in range(n):
+            v = state[c, now]
+            if not math.isfinite(v):
+                continue
+            below = equal = 0
+            for d in range(n):
+                w = state[d, now]
+                if math.isfinite(w):
+                    if w < v:
+                        below += 1
+                    elif w == v:
+                        equal += 1
+            if below <= k_lo < below + equal:
+                med_lo = v
+            if below <= k_hi < below + equal:
+                med_hi = v
+        med = 0.5 * (med_lo + med_hi)
+    flagged = False
+    for c in range(n):
+        lag = state[c, now]
+        if math.isfinite(lag) and math.isfinite(med):
+            rel = lag - med
+            if not math.isfinite(state[c, base]):
+                state[c, base] = rel
+            change = rel - state[c, base]
+            if state[c, flag] == 0.0:
+                state[c, count] = state[c, count] + 1.0 if change >= thr else 0.0
+                if state[c, count] >= hold:
+                    state[c, flag], state[c, count] = 1.0, 0.0
+                else:  # the baseline follows the person, never a flagged channel
+                    state[c, base] += a_base * (rel - state[c, base])
+            else:
+                state[c, count] = state[c, count] + 1.0 if change < 0.5 * thr else 0.0
+                if state[c, count] >= hold:
+                    state[c, flag], state[c, count] = 0.0, 0.0
+        if state[c, flag] != 0.0:
+            out[c] = np.nan
+            flagged = True
+    return flagged
+
+
+class DelayCheck:
+    """The check's parameters and state for one estimator.
+
+    Parameters
+    ----------
+    prior_curves : ndarray, shape (n_grid, n)
+        The prior's mean curve of each observed channel over one cycle (equally spaced).
+    threshold_s : float
+        Change of a channel's relative lag that flags it, s (> 0).
+    call_period_s : float
+        Time between the calls to :meth:`mark`, s.
+    """
+
+    def __init__(self, prior_curves: np.ndarray, threshold_s: float, call_period_s: float):
+        curves = np.asarray(prior_curves, dtype=float)
+        self.table = np.ascontiguousarray(np.vstack([curves, curves[:1]]).T)
+        dt = float(call_period_s)
+        self.params = np.concatenate([[
+            1.0 - math.exp(-dt / FAST_TAU_S),
+            1.0 - math.exp(-dt / BASELINE_TAU_S),
+            float(threshold_s),
+            max(1.0, round(HOLD_S / dt)),
+            max(1.0, round(WARM_UP_S / dt)),
+        ], LAGS_S])
+        self.out = np.empty(self.table.shape[0])
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every channel's lag (after a restart)."""
+        k = LAGS_S.size
+        self.state = np.zeros((self.table.shape[0], k + 5))
+        self.state[:, k] = np.nan  # no baseline yet
+
+    def mark(self, x: np.ndarray, phase_pct: float, rate_pct_per_s: float) -> bool:
+        """Run :func:`mark_delayed` on one update sample; the checked sample is in ``out``."""
+        return mark_delayed(x, phase_pct, rate_pct_per_s, self.table, self.state, self.params,
+                            self.out)
+
+    @property
+    def flagged(self) -> np.ndarray:
+        """Which channels are flagged now, shape (n,) of bool."""
+        return self.state[:, LAGS_S.size + 3] != 0.0
+
+    def get_state(self) -> np.ndarray:
+        """The state as one array, shape (n, n_lags + 5) (a copy)."""
+        return self.state.copy()
+
+    def set_state(self, state: np.ndarray) -> None:
+        """Restore :meth:`get_state`'s array (shape checked by the caller)."""
+        self.state[:] = state
+
+
+def warm_up() -> None:
+    """Load (or compile) the kernel before the first real-time step."""
+    check = DelayCheck(np.zeros((4, 3)), 0.04, 0.01)
+    check.mark(np.zeros(3), 0.0, 100.0)

@@ -1,0 +1,149 @@
+"""A channel that starts to lag the others is treated as missing (pip_model.delayed_inputs)."""
+
+import numpy as np
+import pytest
+
+from pip_model.config import FilterConfig
+from pip_model.delayed_inputs import CHECK_PERIOD_S, DelayCheck
+from pip_model.errors import PIPValueError
+from pip_model.online import Status
+
+RATE_PCT_PER_S = 90.0  # a 1.11 s stride
+N_GRID = 200
+
+
+def _curves(phase_pct: np.ndarray) -> np.ndarray:
+    """Four smooth periodic channels of different shapes, shape (n, 4)."""
+    th = 2 * np.pi * np.asarray(phase_pct)[..., None] / 100.0
+    return np.concatenate([np.sin(th + k) + 0.3 * np.cos(2 * th + 2 * k) for k in range(4)],
+                          axis=-1)
+
+
+def _run(check: DelayCheck, lags_s: np.ndarray, seconds: float, t0: float = 0.0):
+    """Feed channels that follow the table, each late by its lag; flags per call."""
+    dt = CHECK_PERIOD_S
+    flags = []
+    for k in range(round(seconds / dt)):
+        t = t0 + k * dt
+        phase = (RATE_PCT_PER_S * t) % 100.0
+        x = np.array([_curves(RATE_PCT_PER_S * (t - lag))[c] for c, lag in enumerate(lags_s)])
+        check.mark(x, phase, RATE_PCT_PER_S)
+        flags.append(check.flagged.copy())
+    return np.array(flags)
+
+
+@pytest.fixture()
+def check():
+    grid = np.arange(N_GRID) * 100.0 / N_GRID
+    return DelayCheck(_curves(grid), threshold_s=0.04, call_period_s=CHECK_PERIOD_S)
+
+
+def test_a_channel_that_starts_to_lag_is_flagged_and_cleared_when_it_recovers(check):
+    on_time = np.zeros(4)
+    assert not _run(check, on_time, 20.0).any()  # in time: never flagged
+    late = np.array([0.0, 0.0, 0.08, 0.0])
+    flags = _run(check, late, 10.0, t0=20.0)
+    assert not flags[:, [0, 1, 3]].any()  # only the late one
+    first = np.flatnonzero(flags[:, 2])[0] * CHECK_PERIOD_S
+    assert 0.3 < first < 5.0, first  # held for HOLD_S, seen within a few strides
+    assert flags[-1, 2]
+    x = _curves(np.array([RATE_PCT_PER_S * 30.0]))[0]
+    check.mark(x, (RATE_PCT_PER_S * 30.0) % 100.0, RATE_PCT_PER_S)
+    assert np.isnan(check.out[2]) and np.array_equal(check.out[[0, 1, 3]], x[[0, 1, 3]])
+    flags = _run(check, on_time, 10.0, t0=30.0)
+    assert not flags[-1].any()  # back in time: cleared
+
+
+def test_a_common_lag_is_the_phase_not_a_channel(check):
+    """Every channel late together is a phase offset (a delayed phase anchor), not a fault."""
+    _run(check, np.zeros(4), 20.0)
+    assert not _run(check, np.full(4, 0.08), 10.0, t0=20.0).any()
+
+
+def test_a_persons_own_timing_is_not_a_fault(check):
+    """A channel late from the start (a person's own timing) sets its baseline."""
+    assert not _run(check, np.array([0.0, 0.1, 0.0, 0.0]), 30.0).any()
+
+
+def test_missing_values_neither_flag_nor_break_the_check(check):
+    grid = np.arange(N_GRID) * 100.0 / N_GRID
+    _run(check, np.zeros(4), 20.0)
+    x = _curves(grid[:1])[0]
+    x[1] = np.nan
+    for _ in range(200):
+        assert not check.mark(x, 0.0, RATE_PCT_PER_S)
+    assert np.isnan(check.out[1])
+    # too few channels left to tell a channel's lag from the phase's: nothing is flagged
+    x[[0, 2]] = np.nan
+    for _ in range(200):
+        assert not check.mark(x, 50.0, RATE_PCT_PER_S)
+
+
+def _delayed(x: np.ndarray, channel: int, k0: int, samples: int) -> np.ndarray:
+    out = x.copy()
+    out[k0:, channel] = x[k0 - samples:-samples, channel]
+    return out
+
+
+def test_estimator_drops_a_channel_that_starts_to_lag(small_model, small_test_recording):
+    x = small_test_recording.select(small_model.observed_names)
+    j = small_model.observed_names.index("obs1")
+    late = _delayed(x, j, 1500, 10)  # 100 ms late from 15 s on
+    est = small_model.start_estimator(sample_period_s=0.01, delayed_input_s=0.04)
+    flagged = np.array([bool(est.step(row).status & Status.DELAYED_INPUT) for row in late])
+    assert not flagged[:1500].any()
+    assert flagged[1500:].mean() > 0.5, flagged[1500:].mean()
+    assert list(np.flatnonzero(est._delay.flagged)) == [j]
+    # never on the live signals, and never with the check off
+    for row, delayed_s in ((x, 0.04), (late, 0.0)):
+        est = small_model.start_estimator(sample_period_s=0.01, delayed_input_s=delayed_s)
+        assert not any(est.step(r).status & Status.DELAYED_INPUT for r in row)
+
+
+def test_a_flagged_channel_is_dropped_exactly_like_a_missing_one(small_model,
+                                                                 small_test_recording):
+    x = small_test_recording.select(small_model.observed_names)
+    j = small_model.observed_names.index("obs1")
+    late = _delayed(x, j, 1500, 10)
+    est = small_model.start_estimator(sample_period_s=0.01, delayed_input_s=0.04)
+    res = [est.step(row) for row in late]
+    flagged = np.array([bool(r.status & Status.DELAYED_INPUT) for r in res])
+    k1 = int(np.flatnonzero(flagged)[0])
+    assert flagged[k1:].all()
+    # the same run with the channel missing from the flag on, and the check's state carried
+    ref = small_model.start_estimator(sample_period_s=0.01, delayed_input_s=0.04)
+    for row in late[:k1]:
+        ref.step(row)
+    state = ref.get_state()
+    off = small_model.start_estimator(sample_period_s=0.01, delayed_input_s=0.0)
+    off.set_state({k: v for k, v in state.items() if k != "delayed"})
+    missing = late[k1:].copy()
+    missing[:, j] = np.nan
+    for r, row in zip(res[k1:], missing, strict=True):
+        s = off.step(row)
+        assert np.array_equal(r.mean, s.mean) and r.phase_pct == s.phase_pct
+
+
+def test_state_round_trip_carries_the_check(small_model, small_test_recording):
+    x = small_test_recording.select(small_model.observed_names)
+    late = _delayed(x, small_model.observed_names.index("obs1"), 1500, 10)
+    a = small_model.start_estimator(sample_period_s=0.01, delayed_input_s=0.04)
+    for row in late[:1800]:
+        a.step(row)
+    b = small_model.start_estimator(sample_period_s=0.01, delayed_input_s=0.04)
+    b.set_state(a.get_state())
+    for row in late[1800:2100]:
+        ra, rb = a.step(row), b.step(row)
+        assert ra.status == rb.status and np.array_equal(ra.mean, rb.mean)
+    bad = a.get_state()
+    bad["delayed"] = bad["delayed"][:, :3]
+    with pytest.raises(PIPValueError, match="delayed-input state"):
+        b.set_state(bad)
+
+
+@pytest.mark.parametrize("value", [-0.01, 0.2, float("nan"), float("inf")])
+def test_bad_threshold_is_rejected(small_model, value):
+    with pytest.raises(PIPValueError, match="delayed_input_s"):
+        FilterConfig(delayed_input_s=value)
+    with pytest.raises(PIPValueError, match="delayed_input_s"):
+        small_model.start_estimator(sample_period_s=0.01, delayed_input_s=value)
