@@ -84,22 +84,33 @@ def mark_delayed(
         Per channel, updated in place: the exponentially weighted squared error of each lag,
         then the baseline relative lag (s; NaN = none yet), the hold counter and the updates
         seen, the flag (0/1), and scratch (the channel's lag now, s).
-    params : ndarray, shape (5 + n_lags,)
+    params : ndarray, shape (5 + 3 * n_lags,)
         Error weight ``1 - exp(-dt / FAST_TAU_S)``, baseline weight ``1 - exp(-dt /
-        BASELINE_TAU_S)``, threshold (s), hold (updates), warm-up (updates), then the lags
-        tried (s, ascending). One array each for state and parameters, so that a call unboxes
-        few (each array argument costs about 0.3 us here).
+        BASELINE_TAU_S)``, threshold (s), hold (calls), warm-up (calls), then the lags tried
+        (s, ascending), then scratch for each lag's grid cell and fraction (shared by all
+        channels). One array each for state and parameters, so that a call unboxes few (each
+        array argument costs about 0.3 us here).
     out : ndarray, shape (n,)
         Receives the checked sample.
     """
     n = x.size
-    n_lags = params.size - 5
+    n_lags = (params.size - 5) // 3
     n_grid = table.shape[1] - 1
     a_fast, a_base, thr, hold, warm = params[0], params[1], params[2], params[3], params[4]
     base, count, seen, flag, now = n_lags, n_lags + 1, n_lags + 2, n_lags + 3, n_lags + 4
     scale = n_grid / 100.0
     g0 = (phase_pct % 100.0) * scale
     dg = rate_pct_per_s * scale
+    cell, frac = 5 + n_lags, 5 + 2 * n_lags
+    for j in range(n_lags):  # each lag's phase, as a grid cell and a fraction of it
+        g = g0 - params[5 + j] * dg
+        while g < 0.0:
+            g += n_grid
+        while g >= n_grid:
+            g -= n_grid
+        i0 = int(g)
+        params[cell + j] = i0
+        params[frac + j] = g - i0
     n_lag_now = 0
     for c in range(n):
         v = x[c]
@@ -110,14 +121,8 @@ def mark_delayed(
         best = math.inf
         best_j = 0
         for j in range(n_lags):
-            g = g0 - params[5 + j] * dg
-            while g < 0.0:
-                g += n_grid
-            while g >= n_grid:
-                g -= n_grid
-            i0 = int(g)
-            f = g - i0
-            e = v - (table[c, i0] + f * (table[c, i0 + 1] - table[c, i0]))
+            i0 = int(params[cell + j])
+            e = v - (table[c, i0] + params[frac + j] * (table[c, i0 + 1] - table[c, i0]))
             s = state[c, j] + a_fast * (e * e - state[c, j])
             state[c, j] = s
             if s < best:
@@ -198,7 +203,7 @@ class DelayCheck:
             float(threshold_s),
             max(1.0, round(HOLD_S / dt)),
             max(1.0, round(WARM_UP_S / dt)),
-        ], LAGS_S])
+        ], LAGS_S, np.zeros(2 * LAGS_S.size)])
         self.out = np.empty(self.table.shape[0])
         self.reset()
 
