@@ -98,17 +98,22 @@ def mark_delayed(
     n_grid = table.shape[1] - 1
     a_fast, a_base, thr, hold, warm = params[0], params[1], params[2], params[3], params[4]
     base, count, seen, flag, now = n_lags, n_lags + 1, n_lags + 2, n_lags + 3, n_lags + 4
+    if not (math.isfinite(phase_pct) and math.isfinite(rate_pct_per_s)):
+        # No phase to compare with: the statistics wait, the flags stand. (A non-finite
+        # index would read outside the table: compiled code does not check bounds.)
+        flagged = False
+        for c in range(n):
+            out[c] = np.nan if state[c, n_lags + 3] != 0.0 else x[c]
+            flagged |= state[c, n_lags + 3] != 0.0
+        return flagged
     scale = n_grid / 100.0
     g0 = (phase_pct % 100.0) * scale
     dg = rate_pct_per_s * scale
     cell, frac = 5 + n_lags, 5 + 2 * n_lags
     for j in range(n_lags):  # each lag's phase, as a grid cell and a fraction of it
         g = g0 - params[5 + j] * dg
-        while g < 0.0:
-            g += n_grid
-        while g >= n_grid:
-            g -= n_grid
-        i0 = int(g)
+        g -= n_grid * math.floor(g / n_grid)
+        i0 = min(int(g), n_grid - 1)  # g can round to n_grid itself
         params[cell + j] = i0
         params[frac + j] = g - i0
     n_lag_now = 0

@@ -147,3 +147,22 @@ def test_bad_threshold_is_rejected(small_model, value):
         FilterConfig(delayed_input_s=value)
     with pytest.raises(PIPValueError, match="delayed_input_s"):
         small_model.start_estimator(sample_period_s=0.01, delayed_input_s=value)
+
+
+@pytest.mark.parametrize("phase, rate", [(np.nan, 90.0), (50.0, np.inf), (1e12, 90.0),
+                                         (-1e-300, 90.0), (99.99999999999999, 1e6)])
+def test_any_phase_and_rate_stay_inside_the_table(check, phase, rate):
+    """Compiled code does not check bounds: odd phases must neither read outside the table
+    nor change the flags' meaning (non-finite ones leave the statistics alone)."""
+    _run(check, np.zeros(4), 20.0)
+    _run(check, np.array([0.0, 0.0, 0.08, 0.0]), 10.0, t0=20.0)
+    assert list(np.flatnonzero(check.flagged)) == [2]
+    before = check.state.copy()
+    x = np.zeros(4)
+    flagged = check.mark(x, phase, rate)
+    assert flagged == bool(check.flagged.any())
+    assert np.array_equal(np.isnan(check.out), check.flagged)
+    if not (np.isfinite(phase) and np.isfinite(rate)):
+        assert np.array_equal(check.state, before, equal_nan=True)
+    else:
+        assert np.isfinite(check.state[:, :-5]).all()
