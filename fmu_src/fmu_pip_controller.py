@@ -110,7 +110,7 @@ class PipController(CommandLimitedSlave):
         # Off for a model file without the training range the check needs (older builds).
         self.frozen_input_s = (float(pip.config.filter.frozen_input_s)
                                if getattr(pip, "observed_limits_", None) is not None else 0.0)
-        self.delayed_input_s = float(getattr(pip.config.filter, "delayed_input_s", 0.0))
+        self.delayed_input_s = float(pip.config.filter.delayed_input_s)
         self._smooth_deg = math.nan  # state of the command low-pass (deg); NaN = not started
         self._phase_lost_s = -math.inf  # time of the last phase-sensor loss (s)
 
@@ -224,8 +224,10 @@ class PipController(CommandLimitedSlave):
                 self.forgetting_tau_s)
         require(math.isfinite(self.frozen_input_s) and self.frozen_input_s >= 0.0, _FMU,
                 "frozen_input_s", "finite and >= 0 s (0 = off)", self.frozen_input_s)
-        require(math.isfinite(self.delayed_input_s) and 0.0 <= self.delayed_input_s <= 0.15,
-                _FMU, "delayed_input_s", "finite and in [0, 0.15] s (0 = off)",
+        from pip_model.delayed_inputs import MAX_LAG_S
+
+        require(math.isfinite(self.delayed_input_s) and 0.0 <= self.delayed_input_s <= MAX_LAG_S,
+                _FMU, "delayed_input_s", f"finite and in [0, {MAX_LAG_S:g}] s (0 = off)",
                 self.delayed_input_s)
         self._estimator = self._pip.start_estimator(
             sample_period_s=float(self.sample_period_s),

@@ -11,6 +11,7 @@ import numpy as np
 
 from pip_model.alignment import AlignmentConfig
 from pip_model.cycles import CycleConfig
+from pip_model.delayed_inputs import MAX_LAG_S
 from pip_model.errors import PIPFileError, PIPValueError
 from pip_model.phase import PhaseTrackerConfig
 
@@ -109,9 +110,9 @@ class FilterConfig:
         if not (math.isfinite(self.frozen_input_s) and self.frozen_input_s >= 0):
             raise PIPValueError(f"frozen_input_s: expected a finite value >= 0 s (0 = off), got "
                                 f"{self.frozen_input_s!r}")
-        if not (math.isfinite(self.delayed_input_s) and 0 <= self.delayed_input_s <= 0.15):
-            raise PIPValueError(f"delayed_input_s: expected a finite value in [0, 0.15] s (0 = "
-                                f"off; the lags tried end at 0.15 s), got "
+        if not (math.isfinite(self.delayed_input_s) and 0 <= self.delayed_input_s <= MAX_LAG_S):
+            raise PIPValueError(f"delayed_input_s: expected a finite value in [0, {MAX_LAG_S:g}] "
+                                f"s (0 = off; the lags tried end there), got "
                                 f"{self.delayed_input_s!r}")
         if not (math.isfinite(self.acquisition_noise_scale) and self.acquisition_noise_scale >= 1):
             raise PIPValueError(f"acquisition_noise_scale: expected a finite value >= 1, got "

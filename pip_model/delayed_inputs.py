@@ -38,7 +38,10 @@ import math
 import numpy as np
 from numba import njit
 
-LAGS_S = np.arange(-0.15, 0.1501, 0.01)
+MAX_LAG_S = 0.15
+"""Largest lag tried, s: also the largest threshold that can be met."""
+
+LAGS_S = np.arange(-MAX_LAG_S, MAX_LAG_S + 1e-4, 0.01)
 """Lags tried for each channel, s (positive = the channel lags the phase)."""
 
 FAST_TAU_S = 3.0
@@ -57,6 +60,72 @@ CHECK_PERIOD_S = 0.04
 
 WARM_UP_S = 2.0 * FAST_TAU_S
 """Data a channel must have seen before its lag counts, s."""
+
+@njit(cache=True)
+def _update_lags(x, phase_pct, rate_pct_per_s, table, state, params) -> int:
+    """Update each finite channel's squared error per lag, and put its lag of least error (s)
+    in its scratch column once it is warm (NaN otherwise). Returns how many have one."""
+    n = x.size
+    n_lags = (params.size - 5) // 3
+    n_grid = table.shape[1] - 1
+    a_fast, warm = params[0], params[4]
+    seen, now = n_lags + 2, n_lags + 4
+    scale = n_grid / 100.0
+    g0 = (phase_pct % 100.0) * scale
+    dg = rate_pct_per_s * scale
+    cell, frac = 5 + n_lags, 5 + 2 * n_lags
+    for j in range(n_lags):  # each lag's phase, as a grid cell and a fraction of it
+        g = g0 - params[5 + j] * dg
+        g -= n_grid * math.floor(g / n_grid)
+        i0 = min(int(g), n_grid - 1)  # g can round to n_grid itself
+        params[cell + j] = i0
+        params[frac + j] = g - i0
+    n_lag_now = 0
+    for c in range(n):
+        v = x[c]
+        state[c, now] = np.nan
+        if not math.isfinite(v):
+            continue
+        best = math.inf
+        best_j = 0
+        for j in range(n_lags):
+            i0 = int(params[cell + j])
+            e = v - (table[c, i0] + params[frac + j] * (table[c, i0 + 1] - table[c, i0]))
+            s = state[c, j] + a_fast * (e * e - state[c, j])
+            state[c, j] = s
+            if s < best:
+                best = s
+                best_j = j
+        state[c, seen] += 1.0
+        if state[c, seen] >= warm:
+            state[c, now] = params[5 + best_j]
+            n_lag_now += 1
+    return n_lag_now
+
+
+@njit(cache=True)
+def _median_of_finite(values, n_finite) -> float:
+    """Median of the finite entries of ``values`` (``n_finite`` of them) without allocating:
+    the value with as many below as above (the mean of the two middle ones for an even
+    count)."""
+    med_lo = med_hi = np.nan
+    k_lo, k_hi = (n_finite - 1) // 2, n_finite // 2
+    for v in values:
+        if not math.isfinite(v):
+            continue
+        below = equal = 0
+        for w in values:
+            if math.isfinite(w):
+                if w < v:
+                    below += 1
+                elif w == v:
+                    equal += 1
+        if below <= k_lo < below + equal:
+            med_lo = v
+        if below <= k_hi < below + equal:
+            med_hi = v
+    return 0.5 * (med_lo + med_hi)
+
 
 @njit(cache=True)
 def mark_delayed(
@@ -95,72 +164,17 @@ def mark_delayed(
     """
     n = x.size
     n_lags = (params.size - 5) // 3
-    n_grid = table.shape[1] - 1
-    a_fast, a_base, thr, hold, warm = params[0], params[1], params[2], params[3], params[4]
-    base, count, seen, flag, now = n_lags, n_lags + 1, n_lags + 2, n_lags + 3, n_lags + 4
-    if not (math.isfinite(phase_pct) and math.isfinite(rate_pct_per_s)):
-        # No phase to compare with: the statistics wait, the flags stand. (A non-finite
-        # index would read outside the table: compiled code does not check bounds.)
-        flagged = False
-        for c in range(n):
-            out[c] = np.nan if state[c, n_lags + 3] != 0.0 else x[c]
-            flagged |= state[c, n_lags + 3] != 0.0
-        return flagged
-    scale = n_grid / 100.0
-    g0 = (phase_pct % 100.0) * scale
-    dg = rate_pct_per_s * scale
-    cell, frac = 5 + n_lags, 5 + 2 * n_lags
-    for j in range(n_lags):  # each lag's phase, as a grid cell and a fraction of it
-        g = g0 - params[5 + j] * dg
-        g -= n_grid * math.floor(g / n_grid)
-        i0 = min(int(g), n_grid - 1)  # g can round to n_grid itself
-        params[cell + j] = i0
-        params[frac + j] = g - i0
-    n_lag_now = 0
+    a_base, thr, hold = params[1], params[2], params[3]
+    base, count, flag, now = n_lags, n_lags + 1, n_lags + 3, n_lags + 4
     for c in range(n):
-        v = x[c]
-        out[c] = v
-        state[c, now] = np.nan
-        if not math.isfinite(v):
-            continue
-        best = math.inf
-        best_j = 0
-        for j in range(n_lags):
-            i0 = int(params[cell + j])
-            e = v - (table[c, i0] + params[frac + j] * (table[c, i0 + 1] - table[c, i0]))
-            s = state[c, j] + a_fast * (e * e - state[c, j])
-            state[c, j] = s
-            if s < best:
-                best = s
-                best_j = j
-        state[c, seen] += 1.0
-        if state[c, seen] >= warm:
-            state[c, now] = params[5 + best_j]
-            n_lag_now += 1
-    if n_lag_now < 3:  # too few channels to tell one channel's lag from the phase's
-        med = np.nan
-    else:
-        # Median of the channels' lags without allocating: the value with as many below as
-        # above (the mean of the two middle ones for an even count).
-        med_lo = med_hi = np.nan
-        k_lo, k_hi = (n_lag_now - 1) // 2, n_lag_now // 2
-        for c in range(n):
-            v = state[c, now]
-            if not math.isfinite(v):
-                continue
-            below = equal = 0
-            for d in range(n):
-                w = state[d, now]
-                if math.isfinite(w):
-                    if w < v:
-                        below += 1
-                    elif w == v:
-                        equal += 1
-            if below <= k_lo < below + equal:
-                med_lo = v
-            if below <= k_hi < below + equal:
-                med_hi = v
-        med = 0.5 * (med_lo + med_hi)
+        out[c] = x[c]
+    med = np.nan
+    # Without a finite phase the statistics wait and the flags stand (a non-finite index
+    # would read outside the table: compiled code does not check bounds).
+    if math.isfinite(phase_pct) and math.isfinite(rate_pct_per_s):
+        n_lag_now = _update_lags(x, phase_pct, rate_pct_per_s, table, state, params)
+        if n_lag_now >= 3:  # fewer cannot tell one channel's lag from the phase's
+            med = _median_of_finite(state[:, now], n_lag_now)
     flagged = False
     for c in range(n):
         lag = state[c, now]

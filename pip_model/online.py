@@ -416,9 +416,9 @@ class OnlineEstimator:
         )
         self._frozen_out = np.empty(self._n_obs)
         delayed_s = fcfg.delayed_input_s if delayed_input_s is None else delayed_input_s
-        if not (math.isfinite(delayed_s) and 0 <= delayed_s <= delayed_inputs.LAGS_S[-1]):
+        if not (math.isfinite(delayed_s) and 0 <= delayed_s <= delayed_inputs.MAX_LAG_S):
             raise PIPValueError(
-                f"delayed_input_s: expected a finite value in [0, {delayed_inputs.LAGS_S[-1]:g}] "
+                f"delayed_input_s: expected a finite value in [0, {delayed_inputs.MAX_LAG_S:g}] "
                 f"s (0 = off), got {delayed_s!r}"
             )
         self.delayed_input_s = float(delayed_s)
@@ -474,6 +474,7 @@ class OnlineEstimator:
         if self._delay is not None:
             self._delay.reset()
         self._delayed_any = False
+        self._delayed_mask = None  # the flagged channels while any is, shape (n_observed,)
 
     def get_state(self) -> dict[str, np.ndarray]:
         """Everything that determines future outputs, as arrays (for FMU state)."""
@@ -563,10 +564,11 @@ class OnlineEstimator:
                 self._delay.reset()
             else:
                 delayed = np.asarray(delayed, dtype=float)
-                if delayed.shape != self._delay.get_state().shape:
+                if delayed.shape != self._delay.state.shape:
                     raise PIPValueError("set_state: delayed-input state has the wrong shape")
                 self._delay.set_state(delayed)
-            self._delayed_any = bool(self._delay.flagged.any())
+            self._delayed_mask = self._delay.flagged
+            self._delayed_any = bool(self._delayed_mask.any())
 
     @property
     def cov(self) -> np.ndarray:
@@ -848,8 +850,9 @@ class OnlineEstimator:
                 self._delayed_any = self._delay.mark(x, phase, self.rate_pct_per_s)
                 if self._delayed_any:
                     x = self._delay.out  # a copy: the caller's sample is never modified
+                    self._delayed_mask = self._delay.flagged  # until the next check
             elif self._delayed_any:  # on every sample (heel strikes are found on each)
-                x = np.where(self._delay.flagged, math.nan, x)
+                x = np.where(self._delayed_mask, math.nan, x)
             if self._delayed_any:
                 status |= Status.DELAYED_INPUT
         angle, velocity = float(x[self._ia]), float(x[self._iv])
