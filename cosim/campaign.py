@@ -13,7 +13,10 @@ Campaign spec (TOML; relative paths are relative to the spec file)::
     severities = [0.5, 1.0, 2.0]           # multiplier of each fault's magnitude
     faults = [ { signal = "gait.heel_pressure_mbar", kind = "bias", offset = 200.0,
                  start_s = 2.0 }, ... ]    # a fault may give `signals = [...]` instead of
-                                           # `signal`: one fault per signal
+                                           # `signal`: one fault per signal; or `group =
+                                           # [...]` (and a `label`): one fault on all of
+                                           # them at once, as when a device or its link
+                                           # fails (its settings apply to each signal)
     [grid.parameters]                      # any other start value axis, "comp.var" = [...]
     "controller.lookahead_s" = [0.0, 0.02]
 
@@ -72,7 +75,7 @@ from typing import Any
 import numpy as np
 
 from cosim.errors import CosimValueError
-from cosim.faults import FAULT_KINDS
+from cosim.faults import CAN_KINDS, FAULT_KINDS
 from cosim.results import write_json_atomic
 from cosim.system import FaultConfig, SystemConfig, load_system
 
@@ -89,7 +92,7 @@ CMD_SIGNAL = "controller.ankle_angle_cmd_deg"
 _TOP_KEYS = {"system", "stop_time_s", "gait_component", "include_nominal", "grid"}
 _GRID_KEYS = {"subjects", "speeds_mps", "controllers", "severities", "faults", "parameters",
               "stop_time_s"}
-_FAULT_BASE_KEYS = {"signal", "signals", "kind", "start_s", "end_s"}
+_FAULT_BASE_KEYS = {"signal", "signals", "group", "label", "kind", "start_s", "end_s"}
 #: fault kind -> settings multiplied by the severity
 SEVERITY_SETTINGS: Mapping[str, tuple[str, ...]] = {
     "bias": ("offset",), "drift": ("rate_per_s",), "gain": ("factor",), "noise": ("sd",),
@@ -114,7 +117,9 @@ class CampaignSpec:
         Empty: the system's own start values.
     parameters : tuple of (``"comp.var"``, tuple of values)
     faults : tuple of dict
-        Fault tables (``signal``, ``kind``, ``start_s``, ``end_s``, settings), one per signal.
+        Fault tables (``signal``, ``kind``, ``start_s``, ``end_s``, settings), one per signal,
+        or, for a fault on several signals at once, ``group`` (list of signals) and ``label``
+        instead of ``signal``.
     severities : tuple of float
     stop_time_s : float or None
     gait_component : str
@@ -215,9 +220,15 @@ def parse_campaign(data: Mapping[str, Any], base_dir: Path | str = ".",
         if f["kind"] not in FAULT_KINDS:
             raise CosimValueError(f"campaign grid.faults[{i}].kind: unknown fault kind "
                                   f"{f['kind']!r}; valid kinds are {list(FAULT_KINDS)}")
-        if ("signal" in f) == ("signals" in f):
-            raise CosimValueError(f"campaign grid.faults[{i}]: give exactly one of 'signal' "
-                                  "and 'signals'")
+        if sum(k in f for k in ("signal", "signals", "group")) != 1:
+            raise CosimValueError(f"campaign grid.faults[{i}]: give exactly one of 'signal', "
+                                  "'signals' and 'group'")
+        if "group" in f:
+            faults.append(_group_fault(f, i))
+            continue
+        if "label" in f:
+            raise CosimValueError(f"campaign grid.faults[{i}].label: only a 'group' fault "
+                                  "has a label")
         signals = [f["signal"]] if "signal" in f else list(_list(f["signals"],
                                                                  f"grid.faults[{i}].signals"))
         for s in signals:
@@ -238,6 +249,28 @@ def parse_campaign(data: Mapping[str, Any], base_dir: Path | str = ".",
         include_nominal=bool(data.get("include_nominal", True)),
         path=path,
     )
+
+
+def _group_fault(f: Mapping[str, Any], i: int) -> dict[str, Any]:
+    """A fault on several signals at once, checked: ``group`` and ``label`` set."""
+    what = f"campaign grid.faults[{i}]"
+    group = list(_list(f["group"], f"grid.faults[{i}].group"))
+    if len(group) < 2 or not all(isinstance(s, str) for s in group):
+        raise CosimValueError(f"{what}.group: expected two or more signal names, got {group!r}")
+    if len(set(group)) != len(group):
+        raise CosimValueError(f"{what}.group: {group} names a signal twice")
+    if f["kind"] in CAN_KINDS:
+        raise CosimValueError(f"{what}: a {f['kind']} fault applies to a link, not to a group "
+                              "of signals")
+    label = f.get("label", "+".join(group))
+    if not isinstance(label, str) or not label:
+        raise CosimValueError(f"{what}.label: expected a name, got {label!r}")
+    return {**f, "group": group, "label": label}
+
+
+def fault_target(fault: Mapping[str, Any]) -> str:
+    """What a scenario's fault applies to: its signal, or a group's label."""
+    return fault["label"] if "group" in fault else fault["signal"]
 
 
 def load_campaign(path: Path | str) -> CampaignSpec:
@@ -267,8 +300,8 @@ def scale_fault(fault: Mapping[str, Any], severity: float, step_size_s: float
     if kind in ("dropout", "stuck"):
         end = f.get("end_s", math.inf)
         if not math.isfinite(end):
-            raise CosimValueError(f"campaign fault {kind} on {f['signal']}: severity scales the "
-                                  "window duration, which needs a finite end_s")
+            raise CosimValueError(f"campaign fault {kind} on {fault_target(f)}: severity "
+                                  "scales the window duration, which needs a finite end_s")
         f["end_s"] = f.get("start_s", 0.0) + s * (end - f.get("start_s", 0.0))
         return f
     for key in SEVERITY_SETTINGS[kind]:
@@ -349,7 +382,7 @@ def expand(spec: CampaignSpec) -> list[dict[str, Any]]:
                     "system_path": str(resolved), "start": start, "subject": subject,
                     "speed_mps": speed, "parameters": params, "fault": fault,
                     "fault_kind": fault["kind"] if fault else "none",
-                    "fault_signal": fault["signal"] if fault else "",
+                    "fault_signal": fault_target(fault) if fault else "",
                     "severity": sev, "stop_time_s": spec.stop_time_s,
                 })
     return scenarios
@@ -367,11 +400,13 @@ def _with_scenario(system: SystemConfig, sc: Mapping[str, Any]) -> SystemConfig:
     faults = system.faults
     if sc.get("fault"):
         f = dict(sc["fault"])
-        signal, kind = f.pop("signal"), f.pop("kind")
+        signals = f.pop("group") if "group" in f else [f.pop("signal")]
+        f.pop("label", None)
+        kind = f.pop("kind")
         start_s = float(f.pop("start_s", 0.0))
         end_s = float(f.pop("end_s", math.inf))
-        faults = (*faults, FaultConfig(signal=signal, kind=kind, start_s=start_s, end_s=end_s,
-                                       settings=f))
+        faults = (*faults, *(FaultConfig(signal=signal, kind=kind, start_s=start_s,
+                                         end_s=end_s, settings=dict(f)) for signal in signals))
     return dataclasses.replace(system, components=comps, faults=faults)
 
 

@@ -139,3 +139,77 @@ def test_spec_errors(tmp_path):
     p.write_text('system = "s.toml"\nbogus = 1\n')
     with pytest.raises(CosimValueError, match=r"unknown keys \['bogus'\]"):
         load_campaign(p)
+
+
+SYS2 = """
+[simulation]
+step_size_s = 0.01
+stop_time_s = 0.5
+[components.a]
+fmu = "{source}"
+start = { amplitude = 2.0, step_time_s = 0.0, ramp_per_s = 1.0 }
+[components.b]
+fmu = "{source}"
+start = { amplitude = 1.0, step_time_s = 0.0, ramp_per_s = 0.5 }
+[components.da]
+fmu = "{delay}"
+[components.db]
+fmu = "{delay}"
+[[connections]]
+from = "a.y"
+to = "da.u"
+[[connections]]
+from = "b.y"
+to = "db.u"
+[metrics.ta]
+kind = "tracking"
+actual = "da.y"
+reference = "a.y"
+start_s = 0.1
+[metrics.tb]
+kind = "tracking"
+actual = "db.y"
+reference = "b.y"
+start_s = 0.1
+"""
+
+GROUP_SPEC = """
+system = "system.toml"
+include_nominal = false
+[grid]
+faults = [
+  { group = ["a.y", "b.y"], label = "device", kind = "bias", offset = 0.5, start_s = 0.2 },
+  { signals = ["a.y", "b.y"], kind = "bias", offset = 0.5, start_s = 0.2 },
+]
+"""
+
+
+def test_a_group_fault_hits_all_its_signals_in_one_scenario(write_system, tmp_path):
+    write_system(SYS2)
+    p = tmp_path / "campaign.toml"
+    p.write_text(GROUP_SPEC, encoding="utf-8")
+    scs = expand(load_campaign(p))
+    assert [s["fault_signal"] for s in scs] == ["device", "a.y", "b.y"]
+    res = run_campaign(p, tmp_path / "out", workers=1, processes=False, progress=False)
+    assert res.n_error == 0
+    by = {r["fault_signal"]: r for r in _csv(tmp_path / "out" / "scenarios.csv")}
+    biased = {k: (float(r["ta_max"]), float(r["tb_max"])) for k, r in by.items()}
+    assert biased["device"] == pytest.approx((0.5, 0.5))
+    assert biased["a.y"] == pytest.approx((0.5, 0.0)) and biased["b.y"] == pytest.approx((0.0, 0.5))
+    assert json.loads(by["device"]["fault_settings"]) == {"offset": 0.5}
+
+
+@pytest.mark.parametrize("fault, match", [
+    ('{ group = ["a.y"], kind = "bias", offset = 1.0 }', "two or more signal names"),
+    ('{ group = ["a.y", "a.y"], kind = "bias", offset = 1.0 }', "names a signal twice"),
+    ('{ group = ["a", "b"], kind = "can_latency", latency_s = 0.01 }', "applies to a link"),
+    ('{ group = ["a.y", "b.y"], label = "", kind = "bias", offset = 1.0 }', "label: expected"),
+    ('{ signal = "a.y", label = "x", kind = "bias", offset = 1.0 }', "only a 'group' fault"),
+    ('{ signal = "a.y", group = ["a.y", "b.y"], kind = "bias", offset = 1.0 }',
+     "exactly one of 'signal', 'signals' and 'group'"),
+])
+def test_group_fault_errors(tmp_path, fault, match):
+    p = tmp_path / "c.toml"
+    p.write_text(f'system = "s.toml"\n[grid]\nfaults = [ {fault} ]\n')
+    with pytest.raises(CosimValueError, match=match):
+        load_campaign(p)
