@@ -734,11 +734,18 @@ class OnlineEstimator:
         self._event_above = True
         if self._last_strike_k >= 0 and self._k - self._last_strike_k < self._event_refractory_k:
             return
+        # The strike happened (debounce - 1) samples ago.
+        event_now = self._event_phase + (
+            self.rate_pct_per_s * (self._event_debounce - 1) * self.sample_period_s
+        )
+        if not self._initialised:
+            # No usable phase lookup since the (re)start: the phase sensors are missing (a
+            # dead IMU at power-up) or far from every trained cycle. The strike starts the
+            # phase, as the lookup would have; heel strikes and the cadence carry it until
+            # the lookup is usable.
+            self.phase_pct = event_now % 100.0
+            self._initialised = True
         if self._initialised:
-            # The strike happened (debounce - 1) samples ago.
-            event_now = self._event_phase + (
-                self.rate_pct_per_s * (self._event_debounce - 1) * self.sample_period_s
-            )
             innovation = (event_now - self.phase_pct + 50.0) % 100.0 - 50.0
             acquired = self._anchored and self._cadence_known
             far = abs(innovation) > HEEL_STRIKE_MAX_INNOVATION_PCT
@@ -845,8 +852,12 @@ class OnlineEstimator:
         if self._delay is not None:
             if self._initialised and self._k % self._delay_every == self._delay_offset:
                 # Against the phase this sample will have (the lookup, which may use a
-                # delayed channel, comes after).
-                phase = self.phase_pct + self.rate_pct_per_s * self.sample_period_s
+                # delayed channel, comes after). Only while the phase sensors are present:
+                # without them the phase runs on heel strikes, and every channel's lag is then
+                # the heel's; NaN leaves the statistics alone (the flags stand).
+                phase = math.nan
+                if math.isfinite(x[self._ia] + x[self._iv]):
+                    phase = self.phase_pct + self.rate_pct_per_s * self.sample_period_s
                 self._delayed_any = self._delay.mark(x, phase, self.rate_pct_per_s)
                 if self._delayed_any:
                     x = self._delay.out  # a copy: the caller's sample is never modified

@@ -341,3 +341,34 @@ def test_channel_noise_scale_config_is_validated_and_round_trips():
                                  "filter": {"channel_noise_scale": {"shank_velocity_dps": bad}}})
     with pytest.raises(PIPValueError, match="channel_noise_scale"):
         PIPConfig.from_dict({"channels": CHANNELS, "filter": {"channel_noise_scale": 3.0}})
+
+
+def test_heel_strikes_start_the_phase_when_the_phase_sensors_are_dead_from_the_start(
+        walker_model):
+    """A shank IMU dead at power-up: no phase lookup ever. The first heel strike starts the
+    phase (it used to wait for the lookup forever: no update, the prior's mean at 0 %), and
+    the strikes then carry it."""
+    rec = simulate_walk(draw_subject(79), SpeedProfile.constant(1.0), 20.0, 100.0, seed=6)
+    x = rec.select(walker_model.observed_names).copy()
+    for name in CHANNELS["phase"]:
+        x[:, walker_model.observed_names.index(name)] = np.nan
+    est = walker_model.start_estimator(sample_period_s=0.01)
+    steps = [est.step(row) for row in x]
+    hs = np.flatnonzero(rec.gait_event)
+    assert all(s.status & online.Status.NO_UPDATE for s in steps[: hs[0]])
+    # from the strike's detection on (its debounce and threshold, < 0.1 s)
+    assert not any(s.status & online.Status.NO_UPDATE for s in steps[hs[0] + 10:])
+    # the phase then rests on the heel: no channel's lag against it is a delay
+    assert not any(s.status & online.Status.DELAYED_INPUT for s in steps)
+    later = slice(hs[2], None)
+    err = phase_difference(np.array([s.phase_pct for s in steps[later]]), rec.phase_pct[later])
+    assert np.sqrt(np.mean(err**2)) < 5.0, np.sqrt(np.mean(err**2))
+    ia = walker_model.channel_names.index("ankle_angle_deg")
+    truth = rec.data[later, rec.index("ankle_angle_deg")]
+    ankle = np.array([s.mean[ia] for s in steps[later]])
+    live = walker_model.start_estimator(sample_period_s=0.01)
+    ankle_live = np.array([live.step(r).mean[ia]
+                           for r in rec.select(walker_model.observed_names)])[later]
+    rmse = float(np.sqrt(np.mean((ankle - truth) ** 2)))
+    rmse_live = float(np.sqrt(np.mean((ankle_live - truth) ** 2)))
+    assert rmse < rmse_live + 2.0, (rmse, rmse_live)
