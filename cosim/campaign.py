@@ -696,7 +696,8 @@ def write_reports(spec: CampaignSpec, result: CampaignResult) -> dict[str, Path]
 
 
 def _grouped(table, metric):
-    """{(fault_kind, fault_signal, controller): {severity: [values]}} plus nominal per ctl."""
+    """{(fault_kind, fault_signal, controller): {severity: [values]}} plus nominal per ctl
+    (a dropout mode other than NaN is named after the signal)."""
     nominal: dict[str, list[float]] = {}
     groups: dict[tuple[str, str, str], dict[float, list[float]]] = {}
     for r in table:
@@ -706,7 +707,11 @@ def _grouped(table, metric):
         if r["fault_kind"] == "none":
             nominal.setdefault(r["controller"], []).append(v)
         else:
-            g = groups.setdefault((r["fault_kind"], r["fault_signal"], r["controller"]), {})
+            signal = r["fault_signal"]
+            mode = json.loads(r.get("fault_settings") or "{}").get("mode", "nan")
+            if mode != "nan":  # a dropout's other modes (zeros, held values) apart from NaN
+                signal = f"{signal} ({mode})"
+            g = groups.setdefault((r["fault_kind"], signal, r["controller"]), {})
             g.setdefault(float(r["severity"]), []).append(v)
     return nominal, groups
 

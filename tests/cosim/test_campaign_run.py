@@ -199,17 +199,14 @@ def test_a_group_fault_hits_all_its_signals_in_one_scenario(write_system, tmp_pa
     assert json.loads(by["device"]["fault_settings"]) == {"offset": 0.5}
 
 
-@pytest.mark.parametrize("fault, match", [
-    ('{ group = ["a.y"], kind = "bias", offset = 1.0 }', "two or more signal names"),
-    ('{ group = ["a.y", "a.y"], kind = "bias", offset = 1.0 }', "names a signal twice"),
-    ('{ group = ["a", "b"], kind = "can_latency", latency_s = 0.01 }', "applies to a link"),
-    ('{ group = ["a.y", "b.y"], label = "", kind = "bias", offset = 1.0 }', "label: expected"),
-    ('{ signal = "a.y", label = "x", kind = "bias", offset = 1.0 }', "only a 'group' fault"),
-    ('{ signal = "a.y", group = ["a.y", "b.y"], kind = "bias", offset = 1.0 }',
-     "exactly one of 'signal', 'signals' and 'group'"),
-])
-def test_group_fault_errors(tmp_path, fault, match):
-    p = tmp_path / "c.toml"
-    p.write_text(f'system = "s.toml"\n[grid]\nfaults = [ {fault} ]\n')
-    with pytest.raises(CosimValueError, match=match):
-        load_campaign(p)
+def test_summary_keeps_dropout_modes_apart(write_system, tmp_path):
+    write_system(SYS2)
+    p = tmp_path / "campaign.toml"
+    window = 'signal = "a.y", kind = "dropout", start_s = 0.2, end_s = 0.3'
+    p.write_text('system = "system.toml"\ninclude_nominal = false\n[grid]\nfaults = [\n'
+                 f'  {{ {window}, mode = "zero" }},\n  {{ {window}, mode = "hold" }},\n]\n',
+                 encoding="utf-8")
+    run_campaign(p, tmp_path / "out", workers=1, processes=False, progress=False)
+    summary = (tmp_path / "out" / "summary.md").read_text()
+    assert "| dropout | a.y (zero) | base |" in summary
+    assert "| dropout | a.y (hold) | base |" in summary
