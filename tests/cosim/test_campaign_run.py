@@ -210,3 +210,19 @@ def test_summary_keeps_dropout_modes_apart(write_system, tmp_path):
     summary = (tmp_path / "out" / "summary.md").read_text()
     assert "| dropout | a.y (zero) | base |" in summary
     assert "| dropout | a.y (hold) | base |" in summary
+
+
+@pytest.mark.parametrize("fault, match", [
+    ('{ group = ["a.y"], kind = "bias", offset = 1.0 }', "two or more signal names"),
+    ('{ group = ["a.y", "a.y"], kind = "bias", offset = 1.0 }', "names a signal twice"),
+    ('{ group = ["a", "b"], kind = "can_latency", latency_s = 0.01 }', "applies to a link"),
+    ('{ group = ["a.y", "b.y"], label = "", kind = "bias", offset = 1.0 }', "label: expected"),
+    ('{ signal = "a.y", label = "x", kind = "bias", offset = 1.0 }', "only a 'group' fault"),
+    ('{ signal = "a.y", group = ["a.y", "b.y"], kind = "bias", offset = 1.0 }',
+     "exactly one of 'signal', 'signals' and 'group'"),
+])
+def test_group_fault_errors(tmp_path, fault, match):
+    p = tmp_path / "c.toml"
+    p.write_text(f'system = "s.toml"\n[grid]\nfaults = [ {fault} ]\n')
+    with pytest.raises(CosimValueError, match=match):
+        load_campaign(p)
