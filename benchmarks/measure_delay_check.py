@@ -1,24 +1,30 @@
 """The delayed-input check offline: false alarms on live sensors, and what it saves on late ones.
 
 A trained model file (default: the demo's, ``out/demo/model.npz``) streams walks at 100 Hz
-through the online estimator, once per threshold of ``delayed_input_s`` (0 = the check off):
+through the online estimator, once per setting: each threshold of ``delayed_input_s`` (0 = the
+check off) with each bound of ``delayed_input_bound_s`` on the ``--bound-channels`` (0 = no
+bound; the model's own bounds are replaced):
 
 - ``fault_free``: 12 unseen subjects (seeds 2000-2011) x 3 walks (60 s ramp 0.6 -> 1.3 m/s,
   30 s at 0.8 and at 1.2 m/s): ankle RMSE from 3 s, over walks (RMS), and the seconds a live
   channel was flagged (a false alarm);
 - ``delayed``: the sensor-fault campaign's 2 subjects (1001, 1002) at 1.1 m/s for 20 s, each
   observed channel 20 / 50 / 100 ms late from 10 s (the walker's own samples, shifted): ankle
-  RMSE from 5 s and the seconds flagged.
+  RMSE from 5 s and the seconds flagged; and each channel 50 / 100 ms late from the start
+  (``... from start``), which only a bound can see.
 
 Usage::
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/measure_delay_check.py \\
-        --model out/demo/model.npz --thresholds 0 0.03 0.04 --out out/bench/delay_check.json
+        --model out/demo/model.npz --thresholds 0 0.03 --bounds 0 0.06 \\
+        --out out/bench/delay_check.json
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
+import dataclasses
 import json
 import os
 import time
@@ -62,71 +68,103 @@ def rmse(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.sqrt(np.mean((a - b) ** 2)))
 
 
+BOUND_CHANNELS = ("shank_angle_deg", "shank_velocity_dps", "heel_pressure_mbar",
+                  "meta1_pressure_mbar", "meta4_pressure_mbar", "toe_pressure_mbar")
+START_DELAYS_SAMPLES = (5, 10)
+
+
+def with_bounds(model, channels, bound_s: float):
+    """The model with ``delayed_input_bound_s`` set to ``bound_s`` on ``channels`` (0: none)."""
+    bounds = {c: bound_s for c in channels} if bound_s > 0 else {}
+    m = copy.copy(model)  # a shallow copy: the fitted arrays are shared
+    m.config = dataclasses.replace(
+        model.config, filter=dataclasses.replace(model.config.filter,
+                                                 delayed_input_bound_s=bounds))
+    return m
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--model", type=Path, default=Path("out/demo/model.npz"))
-    ap.add_argument("--thresholds", type=float, nargs="+", default=[0.0, 0.03, 0.04],
+    ap.add_argument("--thresholds", type=float, nargs="+", default=[0.0, 0.03],
                     help="delayed_input_s values to compare (0 = off)")
+    ap.add_argument("--bounds", type=float, nargs="+", default=[0.0, 0.06],
+                    help="delayed_input_bound_s values on --bound-channels (0 = none)")
+    ap.add_argument("--bound-channels", nargs="+", default=list(BOUND_CHANNELS))
     ap.add_argument("--out", type=Path, default=Path("out/bench/delay_check.json"))
     args = ap.parse_args(argv)
-    model = PeriodicInteractionPrimitive.load(args.model)
-    obs = list(model.observed_names)
+    base = PeriodicInteractionPrimitive.load(args.model)
+    obs = list(base.observed_names)
+    unknown = sorted(set(args.bound_channels) - set(obs))
+    if unknown:
+        ap.error(f"--bound-channels: {unknown} are not observed channels of the model: {obs}")
+    # The check off is off whatever the bound: run it once.
+    settings = [(f"{t}/{b}", with_bounds(base, args.bound_channels, b), t)
+                for t in args.thresholds for b in (args.bounds if t > 0 else args.bounds[:1])]
     t0 = time.perf_counter()
-    out: dict = {"model": str(args.model), "thresholds_s": args.thresholds,
-                 "sample_rate_hz": SAMPLE_RATE_HZ, "fault_free": {}, "delayed": {}}
-    errs = {t: [] for t in args.thresholds}
-    flagged = {t: 0.0 for t in args.thresholds}
+    out: dict = {"model": str(args.model), "settings": [s[0] for s in settings],
+                 "bound_channels": args.bound_channels, "sample_rate_hz": SAMPLE_RATE_HZ,
+                 "fault_free": {}, "delayed": {}}
+    errs = {name: [] for name, _, _ in settings}
+    flagged = {name: 0.0 for name, _, _ in settings}
     total_s = 0.0
     for sid in FREE_SUBJECTS:
-        for name, profile, duration_s, seed in FREE_WALKS:
+        for walk, profile, duration_s, seed in FREE_WALKS:
             rec = simulate_walk(draw_subject(sid), profile(), duration_s, SAMPLE_RATE_HZ,
                                 seed=seed)
             x, truth = rec.select(obs), rec.data[:, rec.channel_names.index("ankle_angle_deg")]
             k0 = round(3.0 * SAMPLE_RATE_HZ)
             total_s += duration_s
-            for t in args.thresholds:
-                ankle, f = stream(model, x, t)
-                errs[t].append(rmse(ankle[k0:], truth[k0:]))
-                flagged[t] += f
+            for name, m, t in settings:
+                ankle, f = stream(m, x, t)
+                errs[name].append(rmse(ankle[k0:], truth[k0:]))
+                flagged[name] += f
                 if f:
                     out["fault_free"].setdefault("walks_flagged", []).append(
-                        {"subject": sid, "walk": name, "threshold_s": t, "flagged_s": f})
+                        {"subject": sid, "walk": walk, "setting": name, "flagged_s": f})
         print(f"fault-free subject {sid} done ({time.perf_counter() - t0:.0f} s)", flush=True)
     out["fault_free"]["walking_s"] = total_s
-    out["fault_free"]["per_threshold"] = {
-        str(t): {"ankle_rmse_deg": float(np.sqrt(np.mean(np.square(errs[t])))),
-                 "flagged_s": flagged[t]} for t in args.thresholds}
+    out["fault_free"]["per_setting"] = {
+        name: {"ankle_rmse_deg": float(np.sqrt(np.mean(np.square(errs[name])))),
+               "flagged_s": flagged[name]} for name, _, _ in settings}
+    keys = []
     for sid in DELAY_SUBJECTS:
         rec = simulate_walk(draw_subject(sid), SpeedProfile.constant(1.1), 20.0, SAMPLE_RATE_HZ,
                             seed=5)
         x, truth = rec.select(obs), rec.data[:, rec.channel_names.index("ankle_angle_deg")]
         k0, kf = round(5.0 * SAMPLE_RATE_HZ), round(FAULT_START_S * SAMPLE_RATE_HZ)
-        rows = {"fault-free": {str(t): rmse(stream(model, x, t)[0][k0:], truth[k0:])
-                               for t in args.thresholds}}
+        rows = {"fault-free": {name: rmse(stream(m, x, t)[0][k0:], truth[k0:])
+                               for name, m, t in settings}}
+        cases = []
         for j, ch in enumerate(obs):
             for d in DELAYS_SAMPLES:
                 late = x.copy()
                 late[kf:, j] = x[kf - d:-d, j]
-                cell = {}
-                for t in args.thresholds:
-                    ankle, f = stream(model, late, t)
-                    cell[str(t)] = {"ankle_rmse_deg": rmse(ankle[k0:], truth[k0:]),
-                                    "flagged_s": f}
-                rows[f"{ch} {1000 * d / SAMPLE_RATE_HZ:.0f} ms"] = cell
+                cases.append((f"{ch} {1000 * d / SAMPLE_RATE_HZ:.0f} ms", late))
+            for d in START_DELAYS_SAMPLES:
+                late = x.copy()
+                late[d:, j], late[:d, j] = x[:-d, j], x[0, j]
+                cases.append((f"{ch} {1000 * d / SAMPLE_RATE_HZ:.0f} ms from start", late))
+        for key, late in cases:
+            cell = {}
+            for name, m, t in settings:
+                ankle, f = stream(m, late, t)
+                cell[name] = {"ankle_rmse_deg": rmse(ankle[k0:], truth[k0:]), "flagged_s": f}
+            rows[key] = cell
+        keys = [k for k, _ in cases]
         out["delayed"][str(sid)] = rows
         print(f"delayed subject {sid} done ({time.perf_counter() - t0:.0f} s)", flush=True)
     out["wall_time_s"] = time.perf_counter() - t0
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(out, indent=1))
-    print(json.dumps(out["fault_free"]["per_threshold"], indent=1))
-    # Mean over the 2 subjects, per channel and delay.
-    for ch in obs:
-        for d in DELAYS_SAMPLES:
-            key = f"{ch} {1000 * d / SAMPLE_RATE_HZ:.0f} ms"
-            cells = [out["delayed"][str(s)][key] for s in DELAY_SUBJECTS]
-            print(f"{key:28s} " + "  ".join(
-                f"{t}: {np.mean([c[str(t)]['ankle_rmse_deg'] for c in cells]):.2f}"
-                for t in args.thresholds))
+    print(json.dumps(out["fault_free"]["per_setting"], indent=1))
+    print(f"{'mean of subjects ' + ', '.join(map(str, DELAY_SUBJECTS)):38s} "
+          + " ".join(f"{name:>10s}" for name, _, _ in settings))
+    for key in keys:
+        cells = [out["delayed"][str(s)][key] for s in DELAY_SUBJECTS]
+        print(f"{key:38s} " + " ".join(
+            f"{np.mean([c[name]['ankle_rmse_deg'] for c in cells]):10.2f}"
+            for name, _, _ in settings))
     print(f"wrote {args.out} ({out['wall_time_s']:.0f} s)")
     return 0
 

@@ -74,6 +74,13 @@ class FilterConfig:
         off): a sensor or link that has started to deliver late. A change-point test on each
         channel's best-fitting lag against the prior's curves at the running phase (see
         :mod:`pip_model.delayed_inputs`). Measured in README "The sensor-fault campaign".
+    delayed_input_bound_s : dict of str to float
+        Channels whose lag relative to the other channels is also bounded (s, in (0, 0.15]):
+        beyond the bound the channel is treated as missing, also when it was late from the
+        start, which the change-point test cannot see. For channels whose relative lag varies
+        little between people (the insoles and the shank on the walker; not the thigh). Given
+        as a TOML inline table; kept as sorted ``(name, bound)`` pairs. Off with
+        ``delayed_input_s = 0``.
     """
 
     forgetting_tau_s: float = 0.2
@@ -85,8 +92,23 @@ class FilterConfig:
     channel_noise_scale: tuple[tuple[str, float], ...] = ()
     frozen_input_s: float = 0.1
     delayed_input_s: float = 0.03
+    delayed_input_bound_s: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
+        bounds = self.delayed_input_bound_s
+        items = bounds.items() if isinstance(bounds, dict) else bounds
+        try:
+            pairs = tuple(sorted((str(k), v) for k, v in items))
+        except (TypeError, ValueError):
+            raise PIPValueError(f"delayed_input_bound_s: expected a table of channel = bound "
+                                f"(s), got {bounds!r}") from None
+        for name, v in pairs:
+            number = isinstance(v, (int, float)) and not isinstance(v, bool)
+            if not (number and math.isfinite(v) and 0 < v <= MAX_LAG_S):
+                raise PIPValueError(f"delayed_input_bound_s.{name}: expected a value in (0, "
+                                    f"{MAX_LAG_S:g}] s, got {v!r}")
+        object.__setattr__(self, "delayed_input_bound_s",
+                           tuple((k, float(v)) for k, v in pairs))
         scales = self.channel_noise_scale
         items = scales.items() if isinstance(scales, dict) else scales
         try:
@@ -208,10 +230,11 @@ class PIPConfig:
         object.__setattr__(self, "lookup_shape", tuple(int(s) for s in self.lookup_shape))
         if self.ridge < 0:
             raise PIPValueError(f"ridge: expected >= 0, got {self.ridge!r}")
-        unknown = [k for k, _ in self.filter.channel_noise_scale if k not in self.observed]
-        if unknown:
-            raise PIPValueError(f"[filter] channel_noise_scale: {unknown} are not observed "
-                                f"channels; observed: {list(self.observed)}")
+        for key in ("channel_noise_scale", "delayed_input_bound_s"):
+            unknown = [k for k, _ in getattr(self.filter, key) if k not in self.observed]
+            if unknown:
+                raise PIPValueError(f"[filter] {key}: {unknown} are not observed channels; "
+                                    f"observed: {list(self.observed)}")
         c = self.control_cross_shrinkage
         if c not in PERSON_CROSS_RULES:
             if not (isinstance(c, (int, float)) and math.isfinite(c) and 0.0 <= c <= 1.0):
@@ -225,6 +248,12 @@ class PIPConfig:
     def channel_names(self) -> tuple[str, ...]:
         """All channels, observed first, then latent."""
         return self.observed + self.latent
+
+    def delayed_input_bounds(self) -> np.ndarray:
+        """``[filter] delayed_input_bound_s`` per observed channel, shape (n_observed,), inf
+        where unset."""
+        bounds = dict(self.filter.delayed_input_bound_s)
+        return np.array([bounds.get(name, math.inf) for name in self.observed])
 
     def channel_noise_factors(self) -> np.ndarray:
         """``[filter] channel_noise_scale`` per channel, shape (n_channels,), 1 where unset."""
@@ -309,7 +338,8 @@ class PIPConfig:
             values = d.pop(section)
             if "feature_weights" in values:
                 values["feature_weights"] = list(values["feature_weights"])
-            if "channel_noise_scale" in values:
-                values["channel_noise_scale"] = dict(values["channel_noise_scale"])
+            for key in ("channel_noise_scale", "delayed_input_bound_s"):
+                if key in values:
+                    values[key] = dict(values[key])
             out[section] = values
         return out

@@ -66,7 +66,7 @@ def _update_lags(x, phase_pct, rate_pct_per_s, table, state, params) -> int:
     """Update each finite channel's squared error per lag, and put its lag of least error (s)
     in its scratch column once it is warm (NaN otherwise). Returns how many have one."""
     n = x.size
-    n_lags = (params.size - 5) // 3
+    n_lags = (params.size - 5 - n) // 3
     n_grid = table.shape[1] - 1
     a_fast, warm = params[0], params[4]
     seen, now = n_lags + 2, n_lags + 4
@@ -153,18 +153,20 @@ def mark_delayed(
         Per channel, updated in place: the exponentially weighted squared error of each lag,
         then the baseline relative lag (s; NaN = none yet), the hold counter and the updates
         seen, the flag (0/1), and scratch (the channel's lag now, s).
-    params : ndarray, shape (5 + 3 * n_lags,)
+    params : ndarray, shape (5 + 3 * n_lags + n,)
         Error weight ``1 - exp(-dt / FAST_TAU_S)``, baseline weight ``1 - exp(-dt /
         BASELINE_TAU_S)``, threshold (s), hold (calls), warm-up (calls), then the lags tried
         (s, ascending), then scratch for each lag's grid cell and fraction (shared by all
-        channels). One array each for state and parameters, so that a call unboxes few (each
-        array argument costs about 0.3 us here).
+        channels), then each channel's bound on its relative lag (s; inf = none). One array
+        each for state and parameters, so that a call unboxes few (each array argument costs
+        about 0.3 us here).
     out : ndarray, shape (n,)
         Receives the checked sample.
     """
     n = x.size
-    n_lags = (params.size - 5) // 3
+    n_lags = (params.size - 5 - n) // 3
     a_base, thr, hold = params[1], params[2], params[3]
+    bound0 = 5 + 3 * n_lags
     base, count, flag, now = n_lags, n_lags + 1, n_lags + 3, n_lags + 4
     for c in range(n):
         out[c] = x[c]
@@ -183,14 +185,17 @@ def mark_delayed(
             if not math.isfinite(state[c, base]):
                 state[c, base] = rel
             change = rel - state[c, base]
+            bound = params[bound0 + c]
             if state[c, flag] == 0.0:
-                state[c, count] = state[c, count] + 1.0 if change >= thr else 0.0
+                late = change >= thr or rel >= bound
+                state[c, count] = state[c, count] + 1.0 if late else 0.0
                 if state[c, count] >= hold:
                     state[c, flag], state[c, count] = 1.0, 0.0
                 else:  # the baseline follows the person, never a flagged channel
                     state[c, base] += a_base * (rel - state[c, base])
             else:
-                state[c, count] = state[c, count] + 1.0 if change < 0.5 * thr else 0.0
+                back = change < 0.5 * thr and rel < 0.5 * bound
+                state[c, count] = state[c, count] + 1.0 if back else 0.0
                 if state[c, count] >= hold:
                     state[c, flag], state[c, count] = 0.0, 0.0
         if state[c, flag] != 0.0:
@@ -210,11 +215,19 @@ class DelayCheck:
         Change of a channel's relative lag that flags it, s (> 0).
     call_period_s : float
         Time between the calls to :meth:`mark`, s.
+    bounds_s : array_like, shape (n,), optional
+        Each channel's bound on its relative lag, s (inf = none, the default).
     """
 
-    def __init__(self, prior_curves: np.ndarray, threshold_s: float, call_period_s: float):
+    def __init__(self, prior_curves: np.ndarray, threshold_s: float, call_period_s: float,
+                 bounds_s: np.ndarray | None = None):
         curves = np.asarray(prior_curves, dtype=float)
         self.table = np.ascontiguousarray(np.vstack([curves, curves[:1]]).T)
+        n = self.table.shape[0]
+        bounds = np.full(n, np.inf) if bounds_s is None else np.asarray(bounds_s, dtype=float)
+        if bounds.shape != (n,) or np.any(~(bounds > 0)):
+            raise ValueError(f"bounds_s: expected {n} values > 0 s (inf = none), got "
+                             f"{bounds_s!r}")
         dt = float(call_period_s)
         self.params = np.concatenate([[
             1.0 - math.exp(-dt / FAST_TAU_S),
@@ -222,7 +235,7 @@ class DelayCheck:
             float(threshold_s),
             max(1.0, round(HOLD_S / dt)),
             max(1.0, round(WARM_UP_S / dt)),
-        ], LAGS_S, np.zeros(2 * LAGS_S.size)])
+        ], LAGS_S, np.zeros(2 * LAGS_S.size), bounds])
         self.out = np.empty(self.table.shape[0])
         self.reset()
 

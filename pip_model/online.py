@@ -433,7 +433,7 @@ class OnlineEstimator:
             self._delay_offset = 2 % self._delay_every if self._update_every > 2 else 0
             self._delay = delayed_inputs.DelayCheck(
                 prior_mean[:, : self._n_obs], self.delayed_input_s,
-                self._delay_every * self.sample_period_s,
+                self._delay_every * self.sample_period_s, cfg.delayed_input_bounds(),
             )
         self._n_forget = 0
         self.reset()

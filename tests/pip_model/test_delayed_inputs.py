@@ -65,6 +65,22 @@ def test_a_persons_own_timing_is_not_a_fault(check):
     assert not _run(check, np.array([0.0, 0.1, 0.0, 0.0]), 30.0).any()
 
 
+def test_a_bound_sees_a_channel_late_from_the_start():
+    """A channel late from the start sets its own baseline: only a bound on its relative lag
+    sees it, and clears it once the channel is back in time."""
+    grid = np.arange(N_GRID) * 100.0 / N_GRID
+    late = np.array([0.0, 0.1, 0.0, 0.0])
+    for bound, expected in ((0.07, True), (0.12, False)):
+        check = DelayCheck(_curves(grid), threshold_s=0.04, call_period_s=CHECK_PERIOD_S,
+                           bounds_s=np.array([np.inf, bound, np.inf, np.inf]))
+        flags = _run(check, late, 20.0)
+        assert flags[-1, 1] == expected and not flags[:, [0, 2, 3]].any()
+        if expected:
+            assert not _run(check, np.zeros(4), 10.0, t0=20.0)[-1].any()
+    with pytest.raises(ValueError, match="bounds_s: expected 4 values > 0"):
+        DelayCheck(_curves(grid), 0.04, CHECK_PERIOD_S, bounds_s=np.array([0.1, 0.0, 1, 1]))
+
+
 def test_missing_values_neither_flag_nor_break_the_check(check):
     grid = np.arange(N_GRID) * 100.0 / N_GRID
     _run(check, np.zeros(4), 20.0)

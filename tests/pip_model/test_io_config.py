@@ -96,3 +96,16 @@ def test_config_needs_only_channels_and_validates(tmp_path):
         path.write_text(text)
         with pytest.raises((PIPValueError, PIPFileError), match=match):
             PIPConfig.from_toml(path)
+
+
+def test_delayed_input_bounds_are_validated_and_round_trip():
+    doc = {"channels": {"observed": ["a", "v", "p"], "phase": ["a", "v"]},
+           "filter": {"delayed_input_bound_s": {"p": 0.07}}}
+    cfg = PIPConfig.from_dict(doc)
+    assert cfg.delayed_input_bounds().tolist() == [np.inf, np.inf, 0.07]
+    assert PIPConfig.from_dict(cfg.to_dict()) == cfg
+    for bounds, match in [({"p": 0.0}, r"delayed_input_bound_s.p: expected a value in \(0, "),
+                          ({"p": 0.2}, "expected a value in"), ({"q": 0.05}, r"\['q'\] are not")]:
+        doc["filter"]["delayed_input_bound_s"] = bounds
+        with pytest.raises(PIPValueError, match=match):
+            PIPConfig.from_dict(doc)
