@@ -26,6 +26,22 @@ PERSON_CROSS_RULES = (*CV_CROSS_RULES, "auto")
 """``control_cross_shrinkage`` rules that need the person of each recording."""
 
 
+def _channel_table(value, key: str, what: str, valid, expected: str
+                   ) -> tuple[tuple[str, float], ...]:
+    """A TOML table of channel = number (or its pairs) as sorted ``(name, value)`` pairs, each
+    value checked by ``valid`` (PIPValueError naming ``key`` and ``expected`` otherwise)."""
+    items = value.items() if isinstance(value, dict) else value
+    try:
+        pairs = tuple(sorted((str(k), v) for k, v in items))
+    except (TypeError, ValueError):
+        raise PIPValueError(f"{key}: expected a table of channel = {what}, got "
+                            f"{value!r}") from None
+    for name, v in pairs:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not valid(v):
+            raise PIPValueError(f"{key}.{name}: expected {expected}, got {v!r}")
+    return tuple((k, float(v)) for k, v in pairs)
+
+
 @dataclass(frozen=True)
 class FilterConfig:
     """Online filter settings.
@@ -95,34 +111,12 @@ class FilterConfig:
     delayed_input_bound_s: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
-        bounds = self.delayed_input_bound_s
-        items = bounds.items() if isinstance(bounds, dict) else bounds
-        try:
-            pairs = tuple(sorted((str(k), v) for k, v in items))
-        except (TypeError, ValueError):
-            raise PIPValueError(f"delayed_input_bound_s: expected a table of channel = bound "
-                                f"(s), got {bounds!r}") from None
-        for name, v in pairs:
-            number = isinstance(v, (int, float)) and not isinstance(v, bool)
-            if not (number and math.isfinite(v) and 0 < v <= MAX_LAG_S):
-                raise PIPValueError(f"delayed_input_bound_s.{name}: expected a value in (0, "
-                                    f"{MAX_LAG_S:g}] s, got {v!r}")
-        object.__setattr__(self, "delayed_input_bound_s",
-                           tuple((k, float(v)) for k, v in pairs))
-        scales = self.channel_noise_scale
-        items = scales.items() if isinstance(scales, dict) else scales
-        try:
-            pairs = tuple(sorted((str(k), v) for k, v in items))
-        except (TypeError, ValueError):
-            raise PIPValueError(f"channel_noise_scale: expected a table of channel = scale, got "
-                                f"{scales!r}") from None
-        for name, v in pairs:
-            number = isinstance(v, (int, float)) and not isinstance(v, bool)
-            if not (number and math.isfinite(v) and v > 0):
-                raise PIPValueError(f"channel_noise_scale.{name}: expected a finite value > 0, "
-                                    f"got {v!r}")
-        object.__setattr__(self, "channel_noise_scale",
-                           tuple((k, float(v)) for k, v in pairs))
+        object.__setattr__(self, "channel_noise_scale", _channel_table(
+            self.channel_noise_scale, "channel_noise_scale", "scale",
+            lambda v: math.isfinite(v) and v > 0, "a finite value > 0"))
+        object.__setattr__(self, "delayed_input_bound_s", _channel_table(
+            self.delayed_input_bound_s, "delayed_input_bound_s", "bound (s)",
+            lambda v: math.isfinite(v) and 0 < v <= MAX_LAG_S, f"a value in (0, {MAX_LAG_S:g}] s"))
         for name in ("forgetting_tau_s", "distance_inflation", "gate_sigma"):
             if getattr(self, name) < 0:
                 raise PIPValueError(f"{name}: expected >= 0, got {getattr(self, name)!r}")
