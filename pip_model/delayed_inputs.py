@@ -23,12 +23,16 @@ The statistic is each channel's timing relative to the others:
 4. A change of at least the threshold (``[filter] delayed_input_s``) held for
    :data:`HOLD_S` flags the channel; it is treated as missing until the change has stayed
    below half the threshold for as long.
+5. A channel whose relative lag varies little between people may also have a bound
+   (``[filter] delayed_input_bound_s``): a relative lag beyond it for :data:`HOLD_S` flags the
+   channel too, and it clears below half the bound. That sees a delay present from the start,
+   which the change-point test cannot (the channel sets its own baseline).
 
-Being a change-point test, it does not see a delay present from the start, and a channel must
-lag the median: several channels delayed together by one device (a whole insole) shift the
-median with them. Measured (README, "The sensor-fault campaign"): at the default 30 ms, in the
-closed loop, a toe sensor 100 ms late costs 7.50 deg RMSE instead of 10.54 (fault-free 6.15),
-and 6.4 s of 1440 s of fault-free walking were flagged offline (ankle RMSE 5.161 -> 5.163 deg).
+A channel must lag the median: several channels delayed together by one device (a whole
+insole) shift the median with them. Measured (README, "The sensor-fault campaign"): at the
+default 30 ms, in the closed loop, a toe sensor 100 ms late costs 7.50 deg RMSE instead of
+10.54 (fault-free 6.15), and 6.4 s of 1440 s of fault-free walking were flagged offline (ankle
+RMSE 5.161 -> 5.163 deg); 100 ms late from the start, 7.22 instead of 12.09 with the bound.
 """
 
 from __future__ import annotations

@@ -745,32 +745,31 @@ class OnlineEstimator:
             # the lookup is usable.
             self.phase_pct = event_now % 100.0
             self._initialised = True
-        if self._initialised:
-            innovation = (event_now - self.phase_pct + 50.0) % 100.0 - 50.0
-            acquired = self._anchored and self._cadence_known
-            far = abs(innovation) > HEEL_STRIKE_MAX_INNOVATION_PCT
-            if far and acquired and not self._phase_rejects:
-                # Far from where the (trusted) phase sensors put the cycle: an implausible
-                # strike, e.g. a pressure spike. Accepted only while the phase sensors are out,
-                # or while the cadence is still unknown (then the running phase is no reference).
-                return
-            if self._phase_rejects and abs(innovation) < HEEL_STRIKE_CONFIRM_PCT:
-                # An independent sensor agrees with the running phase: the phase sensors that
-                # disagree with it stay rejected for another stride.
-                self._phase_rejects = 1
-            gain = self.tracker.heel_strike_gain if acquired else 1.0
-            self.phase_pct = (self.phase_pct + gain * innovation) % 100.0
-            self._anchored = True
-            if self._last_strike_k >= 0:
-                stride_s = (self._k - self._last_strike_k) * self.sample_period_s
-                rate = 100.0 / stride_s
-                plausible = not self._cadence_known or abs(rate - self.rate_pct_per_s) <= (
-                    STRIDE_PLAUSIBLE_FRACTION * self.rate_pct_per_s
-                )
-                if plausible and self._rate_lo <= rate <= self._rate_hi:
-                    gain = self.tracker.cadence_gain if self._cadence_known else 1.0
-                    self.rate_pct_per_s += gain * (rate - self.rate_pct_per_s)
-                    self._cadence_known = True
+        innovation = (event_now - self.phase_pct + 50.0) % 100.0 - 50.0
+        acquired = self._anchored and self._cadence_known
+        far = abs(innovation) > HEEL_STRIKE_MAX_INNOVATION_PCT
+        if far and acquired and not self._phase_rejects:
+            # Far from where the (trusted) phase sensors put the cycle: an implausible
+            # strike, e.g. a pressure spike. Accepted only while the phase sensors are out,
+            # or while the cadence is still unknown (then the running phase is no reference).
+            return
+        if self._phase_rejects and abs(innovation) < HEEL_STRIKE_CONFIRM_PCT:
+            # An independent sensor agrees with the running phase: the phase sensors that
+            # disagree with it stay rejected for another stride.
+            self._phase_rejects = 1
+        gain = self.tracker.heel_strike_gain if acquired else 1.0
+        self.phase_pct = (self.phase_pct + gain * innovation) % 100.0
+        self._anchored = True
+        if self._last_strike_k >= 0:
+            stride_s = (self._k - self._last_strike_k) * self.sample_period_s
+            rate = 100.0 / stride_s
+            plausible = not self._cadence_known or abs(rate - self.rate_pct_per_s) <= (
+                STRIDE_PLAUSIBLE_FRACTION * self.rate_pct_per_s
+            )
+            if plausible and self._rate_lo <= rate <= self._rate_hi:
+                gain = self.tracker.cadence_gain if self._cadence_known else 1.0
+                self.rate_pct_per_s += gain * (rate - self.rate_pct_per_s)
+                self._cadence_known = True
         self._last_strike_k = self._k
         self._toe_min, self._toe_peak = math.inf, -math.inf
 
