@@ -34,6 +34,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
+from pip_model.config import PIPConfig  # noqa: E402
 from pip_model.online import Status  # noqa: E402
 from pip_model.primitive import PeriodicInteractionPrimitive  # noqa: E402
 from plant_models.gait import SpeedProfile, simulate_walk  # noqa: E402
@@ -68,8 +69,6 @@ def rmse(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.sqrt(np.mean((a - b) ** 2)))
 
 
-BOUND_CHANNELS = ("shank_angle_deg", "shank_velocity_dps", "heel_pressure_mbar",
-                  "meta1_pressure_mbar", "meta4_pressure_mbar", "toe_pressure_mbar")
 START_DELAYS_SAMPLES = (5, 10)
 
 
@@ -90,9 +89,16 @@ def main(argv=None) -> int:
                     help="delayed_input_s values to compare (0 = off)")
     ap.add_argument("--bounds", type=float, nargs="+", default=[0.0, 0.06],
                     help="delayed_input_bound_s values on --bound-channels (0 = none)")
-    ap.add_argument("--bound-channels", nargs="+", default=list(BOUND_CHANNELS))
+    ap.add_argument("--bound-channels", nargs="+", default=None,
+                    help="channels the bounds apply to (default: those of [filter] "
+                         "delayed_input_bound_s in --config)")
+    ap.add_argument("--config", type=Path, default=Path("configs/pip.toml"),
+                    help="config whose bounded channels are the default --bound-channels")
     ap.add_argument("--out", type=Path, default=Path("out/bench/delay_check.json"))
     args = ap.parse_args(argv)
+    if args.bound_channels is None:
+        args.bound_channels = [c for c, _ in
+                               PIPConfig.from_toml(args.config).filter.delayed_input_bound_s]
     base = PeriodicInteractionPrimitive.load(args.model)
     obs = list(base.observed_names)
     unknown = sorted(set(args.bound_channels) - set(obs))
