@@ -892,6 +892,11 @@ class OnlineEstimator:
                     self._initialised = False
                     self._anchored = False
                     self._gate_grace = self._max_phase_rejects
+                    if self._delay is not None:
+                        # The lags were measured against the wrong phase; and a phase sensor
+                        # flagged on them would keep the lookup from ever restarting it.
+                        self._delay.reset()
+                        self._delayed_any = False
             if self._phase_rejects:
                 angle = velocity = math.nan
                 status |= Status.GATED

@@ -372,3 +372,25 @@ def test_heel_strikes_start_the_phase_when_the_phase_sensors_are_dead_from_the_s
     rmse = float(np.sqrt(np.mean((ankle - truth) ** 2)))
     rmse_live = float(np.sqrt(np.mean((ankle_live - truth) ** 2)))
     assert rmse < rmse_live + 2.0, (rmse, rmse_live)
+
+
+def test_a_phase_restart_clears_delay_flags_that_would_keep_it_from_restarting(walker_model):
+    """No insole, and the shank IMU 100 ms late for 6 s: the delayed-input check flags the
+    phase sensors, the gate finds them missing and restarts the phase, and the restart waits
+    for a usable lookup. The check used to run only on a started phase, so its flags stood and
+    the phase never restarted (no update for the rest of the walk, phase RMSE 29 %). A restart
+    now forgets the lags measured against the phase it discards."""
+    rec = simulate_walk(draw_subject(79), SpeedProfile.constant(1.0), 30.0, 100.0, seed=6)
+    x = rec.select(walker_model.observed_names).copy()
+    for name in ("heel_pressure_mbar", "toe_pressure_mbar"):
+        x[:, walker_model.observed_names.index(name)] = np.nan
+    for name in CHANNELS["phase"]:
+        j = walker_model.observed_names.index(name)
+        x[800:1400, j] = x[790:1390, j]  # 10 samples late from 8 to 14 s
+    est = walker_model.start_estimator(sample_period_s=0.01, delayed_input_s=0.03)
+    steps = [est.step(row) for row in x]
+    assert any(s.status & online.Status.DELAYED_INPUT for s in steps[800:1400])
+    later = slice(2000, None)
+    assert not any(s.status & online.Status.NO_UPDATE for s in steps[later])
+    err = phase_difference(np.array([s.phase_pct for s in steps[later]]), rec.phase_pct[later])
+    assert np.sqrt(np.mean(err**2)) < 5.0, np.sqrt(np.mean(err**2))
