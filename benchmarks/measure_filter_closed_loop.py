@@ -6,7 +6,9 @@ For each setting of the PipController parameters ``forgetting_tau_s``, ``noise_s
 such as ``out/demo/fmus``, and writes the tracking RMSE (prosthesis vs natural ankle, from
 t = 3 s) per subject and its RMS over subjects (JSON, default
 ``out/bench/filter_closed_loop.json``). With ``--baseline`` the BaselineController runs the
-same walks once (it has none of these parameters), for the ratio baseline / PIP.
+same walks once (it has none of these parameters), for the ratio baseline / PIP. With
+``--sensors`` only those sensors reach the PipController (e.g. the four IMU channels: the
+controller without an insole); the others stay unconnected, i.e. missing.
 
     python benchmarks/measure_filter_closed_loop.py --fmus out/demo/fmus
 """
@@ -27,6 +29,7 @@ import numpy as np  # noqa: E402
 
 from cosim.demo import demo_gait_start, demo_plant_start, system_toml  # noqa: E402
 from cosim.master import run_system  # noqa: E402
+from plant_models.channels import OBSERVED_CHANNELS  # noqa: E402
 
 RECORD = ["gait.ankle_angle_deg", "plant.ankle_angle_deg"]
 
@@ -52,7 +55,7 @@ def run_baseline(fmu_dir: Path, subjects, duration_s: float, tmp: Path) -> dict[
 
 
 def run(fmu_dir: Path, subjects, taus_s, noise_scales, duration_s: float,
-        smoothings_s=(0.0,), baseline: bool = False) -> dict:
+        smoothings_s=(0.0,), baseline: bool = False, sensors=None) -> dict:
     """Tracking RMSE for every (forgetting_tau_s, noise_scale, cmd_smoothing_s) and subject."""
     fmu_dir = fmu_dir.resolve()
     rows = []
@@ -73,7 +76,7 @@ def run(fmu_dir: Path, subjects, taus_s, noise_scales, duration_s: float,
                 ctrl = {"lookahead_s": 0.02, "forgetting_tau_s": float(tau),
                         "noise_scale": float(noise), "cmd_smoothing_s": float(smooth)}
                 text = system_toml("pip", str(fmu_dir), gait, ctrl, demo_plant_start(0.001),
-                                   duration_s, RECORD, connect_sensors=True)
+                                   duration_s, RECORD, connect_sensors=True, sensors=sensors)
                 path = Path(tmp) / f"sys_{tau}_{noise}_{smooth}_{seed}.toml"
                 path.write_text(text)
                 res = run_system(path, progress=False)
@@ -98,7 +101,8 @@ def run(fmu_dir: Path, subjects, taus_s, noise_scales, duration_s: float,
             print(json.dumps({k: v for k, v in rows[-1].items() if k != "rmse_deg_per_subject"}),
                   flush=True)
     doc = {"scenario": {"speed": "0.6 -> 1.3 m/s ramp", "duration_s": duration_s,
-                        "can_latency_s": 0.001, "subjects": list(map(int, subjects))},
+                        "can_latency_s": 0.001, "subjects": list(map(int, subjects)),
+                        "sensors": list(sensors) if sensors is not None else "all"},
            "rows": rows}
     if base is not None:
         doc["baseline"] = base
@@ -119,12 +123,21 @@ def main(argv=None) -> int:
     parser.add_argument("--duration", type=float, default=60.0, help="walk length (s)")
     parser.add_argument("--baseline", action="store_true",
                         help="also run the BaselineController on the same walks")
+    parser.add_argument("--sensors", nargs="+", default=None, metavar="NAME",
+                        help="connect only these PipController sensor inputs (default: all "
+                             "8), e.g. the IMUs: shank_angle_deg shank_velocity_dps "
+                             "thigh_angle_deg thigh_velocity_dps")
     parser.add_argument("--out", type=Path, default=Path("out/bench/filter_closed_loop.json"))
     args = parser.parse_args(argv)
     if not (args.fmus / "PipController.fmu").is_file():
         parser.error(f"no PipController.fmu in {args.fmus}: run `make demo` first")
+    if args.sensors is not None:
+        unknown = sorted(set(args.sensors) - set(OBSERVED_CHANNELS))
+        if unknown:
+            parser.error(f"--sensors: unknown {unknown}; the sensors are {list(OBSERVED_CHANNELS)}")
     doc = run(args.fmus, args.subjects, args.taus, args.noise_scales, args.duration,
-              [ms / 1000.0 for ms in args.smoothing_ms], baseline=args.baseline)
+              [ms / 1000.0 for ms in args.smoothing_ms], baseline=args.baseline,
+              sensors=args.sensors)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(doc, indent=2) + "\n")
     print(f"wrote {args.out}")

@@ -30,14 +30,12 @@ from typing import Any
 import numpy as np
 
 from cosim.errors import CosimRuntimeError, CosimValueError
+from plant_models.channels import OBSERVED_CHANNELS
 
 CONFIG_PATH = Path(__file__).resolve().parents[1] / "configs" / "pip.toml"
 SPEEDS_MPS = (0.5, 0.7, 0.9, 1.1, 1.3)
 CONTROLLERS = ("pip", "baseline")
 _FMU_NAMES = {"pip": "PipController", "baseline": "BaselineController"}
-_SENSORS = ("shank_angle_deg", "shank_velocity_dps", "thigh_angle_deg", "thigh_velocity_dps",
-            "heel_pressure_mbar", "meta1_pressure_mbar", "meta4_pressure_mbar",
-            "toe_pressure_mbar")
 _RECORD = ("gait.ankle_angle_deg", "plant.ankle_angle_deg", "controller.ankle_angle_cmd_deg",
            "controller.phase_pct", "gait.phase_pct", "controller.ankle_angle_deg_est",
            "controller.ankle_angle_deg_sd", "controller.status")
@@ -77,8 +75,13 @@ def demo_plant_start(can_latency_s: float) -> dict[str, Any]:
 
 def system_toml(controller: str, fmu_dir_rel: str, gait_start: dict[str, Any],
                 controller_start: dict[str, Any], plant_start: dict[str, Any],
-                stop_time_s: float, record: Sequence[str], connect_sensors: bool) -> str:
-    """Text of one demo system file (FMU paths relative to the file)."""
+                stop_time_s: float, record: Sequence[str], connect_sensors: bool,
+                sensors: Sequence[str] | None = None) -> str:
+    """Text of one demo system file (FMU paths relative to the file).
+
+    ``connect_sensors`` connects the 8 sensors (``sensors`` instead, if given: an input left
+    unconnected stays missing); otherwise only the heel pressure (the baseline's trigger).
+    """
     fmu = _FMU_NAMES[controller]
     lines = [
         f"# pipcosim demo: prosthesis with the {controller} controller (generated)",
@@ -90,7 +93,10 @@ def system_toml(controller: str, fmu_dir_rel: str, gait_start: dict[str, Any],
         "[components.plant]", f'fmu = "{fmu_dir_rel}/AnkleActuator.fmu"',
         f"start = {_inline(plant_start)}", "",
     ]
-    sensors = _SENSORS if connect_sensors else ("heel_pressure_mbar",)
+    if not connect_sensors:
+        sensors = ("heel_pressure_mbar",)
+    elif sensors is None:
+        sensors = OBSERVED_CHANNELS
     conns = [(f"gait.{s}", f"controller.{s}") for s in sensors]
     conns += [("controller.ankle_angle_cmd_deg", "plant.ankle_angle_cmd_deg"),
               ("gait.load_torque_Nm", "plant.load_torque_Nm")]

@@ -351,6 +351,13 @@ class OnlineEstimator:
             (a, self.tracker.rate_gain * a * a / (2.0 - a) if a < 1 else 0.0)
             for a in (alpha, alpha_anchored)
         )
+        # A higher rate gain at the start, decaying to rate_gain, until a stride is measured.
+        alpha_free, trk = self._gains[0][0], self.tracker
+        self._acq_beta = 0.0
+        if trk.acquisition_rate_gain > 0 and alpha_free < 1:
+            self._acq_beta = ((trk.acquisition_rate_gain - trk.rate_gain)
+                              * alpha_free * alpha_free / (2.0 - alpha_free))
+        self._acq_rate_decay_per_k = self.sample_period_s / trk.acquisition_rate_tau_s
         self._anchor_window_k = round(
             PHASE_REJECT_STRIDES * model.mean_cycle_duration_s_ / self.sample_period_s
         )
@@ -661,6 +668,10 @@ class OnlineEstimator:
                 # Acquisition: within 1.5 strides of a (re)start and before any heel strike.
                 alpha = max(alpha, self.tracker.acquisition_phase_gain)
             self.phase_pct = (predicted + trust * alpha * innovation) % 100.0
+            if self._acq_beta and not self._cadence_known:
+                decay = self._k * self._acq_rate_decay_per_k  # time constants since the start
+                if decay < 20.0:
+                    beta += self._acq_beta * math.exp(-decay)
             if beta:
                 rate = self.rate_pct_per_s + trust * beta * innovation / self._update_dt
                 self.rate_pct_per_s = min(max(rate, self._rate_lo), self._rate_hi)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -192,6 +193,14 @@ class PhaseTrackerConfig:
     toe_off_channel : str
         Observed channel whose fall at the end of stance marks toe-off (the toe insole
         bladder); unused when it is not observed.
+    acquisition_rate_gain : float
+        ``rate_gain`` at the start, decaying to ``rate_gain`` with the time constant
+        ``acquisition_rate_tau_s``, while no stride between two heel strikes has measured the
+        cadence (>= 0; 0 = off). Without heel strikes (no insole) the rate starts at the
+        prior's mean cadence, up to 25 % off a slow or fast walker, and the steady gain takes
+        seconds to find it; a gain that stays high would keep the rate noisy afterwards.
+    acquisition_rate_tau_s : float
+        Time constant of that decay, s (> 0).
     toe_off_cadence : bool
         Between the first two heel strikes, set the cadence and phase again at the toe-off
         after the first strike (the ``toe_off_channel``'s fall through half its rise since the
@@ -212,6 +221,8 @@ class PhaseTrackerConfig:
     start_match: bool = True
     toe_off_channel: str = "toe_pressure_mbar"
     toe_off_cadence: bool = True
+    acquisition_rate_gain: float = 0.0
+    acquisition_rate_tau_s: float = 3.0
 
     def __post_init__(self) -> None:
         if not 0 < self.phase_gain <= 1:
@@ -221,8 +232,12 @@ class PhaseTrackerConfig:
             raise PIPValueError(
                 f"anchored_phase_gain: expected a value in (0, 1], got {anchored!r}"
             )
-        if self.rate_gain < 0:
-            raise PIPValueError(f"rate_gain: expected >= 0, got {self.rate_gain!r}")
+        for name in ("rate_gain", "acquisition_rate_gain"):
+            if not getattr(self, name) >= 0:  # also NaN
+                raise PIPValueError(f"{name}: expected >= 0, got {getattr(self, name)!r}")
+        if not 0 < self.acquisition_rate_tau_s < math.inf:
+            raise PIPValueError("acquisition_rate_tau_s: expected a finite value > 0, got "
+                                f"{self.acquisition_rate_tau_s!r}")
         for name in ("heel_strike_gain", "cadence_gain", "acquisition_phase_gain"):
             if not 0 <= getattr(self, name) <= 1:
                 raise PIPValueError(

@@ -394,3 +394,37 @@ def test_a_phase_restart_clears_delay_flags_that_would_keep_it_from_restarting(w
     assert not any(s.status & online.Status.NO_UPDATE for s in steps[later])
     err = phase_difference(np.array([s.phase_pct for s in steps[later]]), rec.phase_pct[later])
     assert np.sqrt(np.mean(err**2)) < 5.0, np.sqrt(np.mean(err**2))
+
+
+def test_acquisition_rate_gain_finds_the_cadence_without_heel_strikes(walker_model):
+    """No insole, a slow walker: the rate starts at the prior's mean cadence. A higher rate
+    gain at the start, decaying to the steady one, finds the walker's cadence sooner; once it
+    has decayed, the tracker runs at the steady gain."""
+    rec = simulate_walk(draw_subject(79), SpeedProfile.constant(0.6), 20.0, 100.0, seed=6)
+    x = rec.select(walker_model.observed_names).copy()
+    for name in ("heel_pressure_mbar", "toe_pressure_mbar"):
+        x[:, walker_model.observed_names.index(name)] = np.nan
+    strides_s = np.diff(np.flatnonzero(rec.gait_event)) / 100.0
+    true_rate = 100.0 / strides_s.mean()
+    rates = {}
+    for boost in (0.0, 1.0):
+        tracker = replace(walker_model.config.tracker, rate_gain=0.2,
+                          acquisition_rate_gain=boost, acquisition_rate_tau_s=2.0)
+        est = walker_model.start_estimator(sample_period_s=0.01, tracker=tracker)
+        rates[boost] = np.array([est.step(row).phase_rate_pct_per_s for row in x])
+    start_error = abs(rates[0.0][0] - true_rate) / true_rate
+    assert start_error > 0.1, start_error  # the prior's mean cadence is far off
+    err = {b: np.abs(r[200:600] - true_rate).mean() for b, r in rates.items()}  # 2-6 s
+    assert err[1.0] < 0.5 * err[0.0], err
+    # after 20 time constants the boost is gone: each innovation moves the rate as much
+    late = slice(1800, None)
+    assert np.std(np.diff(rates[1.0][late])) < 1.2 * np.std(np.diff(rates[0.0][late]))
+
+
+@pytest.mark.parametrize("field,value", [("acquisition_rate_gain", -0.1),
+                                         ("acquisition_rate_gain", float("nan")),
+                                         ("acquisition_rate_tau_s", 0.0),
+                                         ("acquisition_rate_tau_s", float("inf"))])
+def test_acquisition_rate_gain_settings_are_validated(field, value):
+    with pytest.raises(PIPValueError, match=field):
+        PIPConfig.from_dict({"channels": CHANNELS, "tracker": {field: value}})
