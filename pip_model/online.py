@@ -859,6 +859,9 @@ class OnlineEstimator:
             x = self._frozen_out  # a copy: the caller's sample is never modified
             status = Status.FROZEN_INPUT
         update = self._k % self._update_every == 0
+        # The phase sensors' values are there (not missing, not frozen); the delayed-input
+        # check may still hide them below.
+        phase_present = math.isfinite(x[self._ia] + x[self._iv])
         if self._delay is not None:
             if self._initialised and self._k % self._delay_every == self._delay_offset:
                 # Against the phase this sample will have (the lookup, which may use a
@@ -866,7 +869,7 @@ class OnlineEstimator:
                 # without them the phase runs on heel strikes, and every channel's lag is then
                 # the heel's; NaN leaves the statistics alone (the flags stand).
                 phase = math.nan
-                if math.isfinite(x[self._ia] + x[self._iv]):
+                if phase_present:
                     phase = self.phase_pct + self.rate_pct_per_s * self.sample_period_s
                 self._delayed_any = self._delay.mark(x, phase, self.rate_pct_per_s)
                 if self._delayed_any:
@@ -896,9 +899,12 @@ class OnlineEstimator:
                 self._phase_ok = self._phase_ok + 1 if plausible else 0
                 if self._phase_ok >= self._phase_ok_needed:
                     self._phase_rejects, self._phase_ok = 0, 0
-                elif self._phase_rejects > self._max_phase_rejects:
+                elif self._phase_rejects > self._max_phase_rejects and phase_present:
                     # The running phase is wrong: restart it from the lookup, no gate for a
-                    # stride while it settles.
+                    # stride while it settles. Not while the phase sensors are missing (or
+                    # frozen): that is no evidence against the phase, and without a lookup
+                    # (and no heel strikes) the restarted phase would stand still until they
+                    # return. Sensors hidden as late do restart it (the check then forgets).
                     self._phase_rejects, self._phase_ok = 0, 0
                     self._initialised = False
                     self._anchored = False

@@ -81,7 +81,7 @@ def _toml_value(v: Any) -> str:
 def system_text(fmus: dict[str, Path], faults: Sequence[dict[str, Any]] = (),
                 stop_time_s: float = WALK_S, controller: dict[str, Any] | None = None) -> str:
     """A prosthesis system file (gait -> PIP controller -> actuator) with ``[[faults]]``."""
-    from cosim.demo import _SENSORS, system_toml
+    from cosim.demo import system_toml
 
     gait = {"subject_seed": UNSEEN_SEED, "speed_mps": SPEED_MPS, "speed_start_mps": SPEED_MPS,
             "speed_end_mps": SPEED_MPS, "noise_seed": 1}
@@ -91,7 +91,6 @@ def system_text(fmus: dict[str, Path], faults: Sequence[dict[str, Any]] = (),
              "spring_stiffness_Nm_per_rad": 600.0}
     text = system_toml("pip", str(fmus["PipController"].parent), gait, ctrl, plant,
                        stop_time_s, _RECORD, connect_sensors=True)
-    assert len(_SENSORS) == 8
     for f in faults:
         text += "\n[[faults]]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in f.items())
     return text

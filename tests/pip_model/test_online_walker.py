@@ -428,3 +428,23 @@ def test_acquisition_rate_gain_finds_the_cadence_without_heel_strikes(walker_mod
 def test_acquisition_rate_gain_settings_are_validated(field, value):
     with pytest.raises(PIPValueError, match=field):
         PIPConfig.from_dict({"channels": CHANNELS, "tracker": {field: value}})
+
+
+def test_missing_phase_sensors_do_not_restart_the_phase(walker_model):
+    """No insole, the shank IMU missing for 5 s: the phase runs on at its cadence. Missing
+    sensors are no evidence against the running phase; the gate used to count them as
+    implausible and restart the phase after 1.5 strides, which then stood still, waiting for
+    a lookup, until the sensors came back (phase RMSE over the dropout's second half 25 %)."""
+    rec = simulate_walk(draw_subject(79), SpeedProfile.constant(1.0), 25.0, 100.0, seed=6)
+    x = rec.select(walker_model.observed_names).copy()
+    for name in ("heel_pressure_mbar", "toe_pressure_mbar"):
+        x[:, walker_model.observed_names.index(name)] = np.nan
+    for name in CHANNELS["phase"]:
+        x[1000:1500, walker_model.observed_names.index(name)] = np.nan
+    est = walker_model.start_estimator(sample_period_s=0.01)
+    steps = [est.step(row) for row in x]
+    late = slice(1250, 1500)  # the dropout's second half
+    phase = np.array([s.phase_pct for s in steps[late]])
+    err = phase_difference(phase, rec.phase_pct[late])
+    assert np.sqrt(np.mean(err**2)) < 8.0, np.sqrt(np.mean(err**2))
+    assert all(s.status & online.Status.PHASE_EXTRAPOLATED for s in steps[late])
