@@ -232,12 +232,12 @@ class PhaseTrackerConfig:
             raise PIPValueError(
                 f"anchored_phase_gain: expected a value in (0, 1], got {anchored!r}"
             )
-        for name in ("rate_gain", "acquisition_rate_gain"):
-            if not getattr(self, name) >= 0:  # also NaN
-                raise PIPValueError(f"{name}: expected >= 0, got {getattr(self, name)!r}")
-        if not 0 < self.acquisition_rate_tau_s < math.inf:
-            raise PIPValueError("acquisition_rate_tau_s: expected a finite value > 0, got "
-                                f"{self.acquisition_rate_tau_s!r}")
+        for name, low in (("rate_gain", ">= 0"), ("acquisition_rate_gain", ">= 0"),
+                          ("acquisition_rate_tau_s", "> 0")):
+            v = getattr(self, name)
+            number = isinstance(v, (int, float)) and not isinstance(v, bool)
+            if not (number and (0 <= v if low == ">= 0" else 0 < v) and v < math.inf):
+                raise PIPValueError(f"{name}: expected a finite number {low}, got {v!r}")
         for name in ("heel_strike_gain", "cadence_gain", "acquisition_phase_gain"):
             if not 0 <= getattr(self, name) <= 1:
                 raise PIPValueError(

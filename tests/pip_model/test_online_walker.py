@@ -423,8 +423,12 @@ def test_acquisition_rate_gain_finds_the_cadence_without_heel_strikes(walker_mod
 
 @pytest.mark.parametrize("field,value", [("acquisition_rate_gain", -0.1),
                                          ("acquisition_rate_gain", float("nan")),
+                                         ("acquisition_rate_gain", float("inf")),
+                                         ("acquisition_rate_gain", "1.0"),
+                                         ("rate_gain", float("inf")),
                                          ("acquisition_rate_tau_s", 0.0),
-                                         ("acquisition_rate_tau_s", float("inf"))])
+                                         ("acquisition_rate_tau_s", float("inf")),
+                                         ("acquisition_rate_tau_s", True)])
 def test_acquisition_rate_gain_settings_are_validated(field, value):
     with pytest.raises(PIPValueError, match=field):
         PIPConfig.from_dict({"channels": CHANNELS, "tracker": {field: value}})
