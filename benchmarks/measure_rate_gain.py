@@ -44,6 +44,7 @@ import numpy as np  # noqa: E402
 from pip_model.errors import PIPValueError  # noqa: E402
 from pip_model.phase import PhaseTrackerConfig, phase_difference  # noqa: E402
 from pip_model.primitive import PeriodicInteractionPrimitive  # noqa: E402
+from plant_models.channels import OBSERVED_CHANNELS  # noqa: E402
 from plant_models.gait import SpeedProfile, simulate_walk  # noqa: E402
 from plant_models.population import draw_subject  # noqa: E402
 
@@ -58,8 +59,7 @@ WALKS = {
 CASES = {
     "live": (),
     "heel_out": ("heel_pressure_mbar",),
-    "insole_out": ("heel_pressure_mbar", "meta1_pressure_mbar", "meta4_pressure_mbar",
-                   "toe_pressure_mbar"),
+    "insole_out": tuple(c for c in OBSERVED_CHANNELS if c.endswith("_pressure_mbar")),
 }
 
 

@@ -859,11 +859,13 @@ class OnlineEstimator:
             x = self._frozen_out  # a copy: the caller's sample is never modified
             status = Status.FROZEN_INPUT
         update = self._k % self._update_every == 0
-        # The phase sensors' values are there (not missing, not frozen); the delayed-input
-        # check may still hide them below.
-        phase_present = math.isfinite(x[self._ia] + x[self._iv])
+        check = (self._delay is not None and self._initialised
+                 and self._k % self._delay_every == self._delay_offset)
+        # The phase sensors' values are there (not missing, not frozen), before the
+        # delayed-input check may hide them; needed on its samples and on update samples only.
+        phase_present = (update or check) and math.isfinite(x[self._ia] + x[self._iv])
         if self._delay is not None:
-            if self._initialised and self._k % self._delay_every == self._delay_offset:
+            if check:
                 # Against the phase this sample will have (the lookup, which may use a
                 # delayed channel, comes after). Only while the phase sensors are present:
                 # without them the phase runs on heel strikes, and every channel's lag is then

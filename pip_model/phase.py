@@ -146,6 +146,11 @@ class PhaseLookupTable:
         return self.table_pct_[ia, iv]
 
 
+def _finite_number(value) -> bool:
+    """An int or float (not a bool), finite."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
 @dataclass(frozen=True)
 class PhaseTrackerConfig:
     """Alpha-beta tracking of phase and phase rate on top of the lookup.
@@ -232,12 +237,12 @@ class PhaseTrackerConfig:
             raise PIPValueError(
                 f"anchored_phase_gain: expected a value in (0, 1], got {anchored!r}"
             )
-        for name, low in (("rate_gain", ">= 0"), ("acquisition_rate_gain", ">= 0"),
-                          ("acquisition_rate_tau_s", "> 0")):
+        for name in ("rate_gain", "acquisition_rate_gain", "acquisition_rate_tau_s"):
             v = getattr(self, name)
-            number = isinstance(v, (int, float)) and not isinstance(v, bool)
-            if not (number and (0 <= v if low == ">= 0" else 0 < v) and v < math.inf):
-                raise PIPValueError(f"{name}: expected a finite number {low}, got {v!r}")
+            zero_ok = name != "acquisition_rate_tau_s"
+            if not (_finite_number(v) and (v >= 0 if zero_ok else v > 0)):
+                raise PIPValueError(f"{name}: expected a finite number "
+                                    f"{'>= 0' if zero_ok else '> 0'}, got {v!r}")
         for name in ("heel_strike_gain", "cadence_gain", "acquisition_phase_gain"):
             if not 0 <= getattr(self, name) <= 1:
                 raise PIPValueError(
