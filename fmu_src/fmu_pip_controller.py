@@ -31,6 +31,7 @@ MODEL_RESOURCE = "pip_controller_model.npz"
 _FMU = "PipController"
 _PHASE_EXTRAPOLATED = 1  # pip_model.online.Status.PHASE_EXTRAPOLATED
 _FROZEN_INPUT = 64  # pip_model.online.Status.FROZEN_INPUT
+_PHASE_FALLBACK = 256  # pip_model.online.Status.PHASE_FALLBACK
 # The estimator reports phase extrapolation only on its update samples (every training sample
 # period); PHASE_SENSORS_LOST is held this long after the last report so it does not flicker.
 _PHASE_LOST_HOLD_S = 0.025
@@ -314,9 +315,10 @@ class PipController(CommandLimitedSlave):
             status |= STATUS_ESTIMATOR_ERROR
         if not math.isfinite(phase):
             phase = self._out[1]
-        # Phase sensors lost: missing inputs now, or the estimator extrapolated the phase on
-        # one of its recent update samples (missing or implausible phase-sensor values).
-        if status & _PHASE_EXTRAPOLATED or (
+        # Phase sensors lost: missing inputs now, or the estimator extrapolated the phase (or
+        # took it from the fallback pair) on one of its recent update samples (missing or
+        # implausible phase-sensor values).
+        if status & (_PHASE_EXTRAPOLATED | _PHASE_FALLBACK) or (
             not all_finite and self._phase_idx.size
             and not np.isfinite(x[self._phase_idx]).all()
         ):

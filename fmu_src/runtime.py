@@ -30,7 +30,7 @@ STATUS_FALLBACK = 1 << 23
 was blended toward the safe default (prior mean of the control channel at the current phase)."""
 STATUS_PHASE_SENSORS_LOST = 1 << 24
 """PIP controller: the phase sensors are missing or implausible (the estimator extrapolates the
-phase at the last cadence)."""
+phase at the last cadence, or tracks it on the model's fallback pair, the thigh IMU)."""
 
 CONTROLLER_STATUS_BITS: dict[str, int] = {
     "CMD_CLIPPED": STATUS_CMD_CLIPPED,

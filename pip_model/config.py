@@ -153,6 +153,12 @@ class PIPConfig:
         Channels (among ``latent``) that become the prosthesis command.
     phase : tuple of str
         Two observed channels, an angle and its angular velocity, that drive the phase lookup.
+    phase_fallback : tuple of str
+        Two other observed channels (an angle and its angular velocity; empty = none) with a
+        phase lookup of their own, which the tracker uses while the ``phase`` pair is missing,
+        frozen or late (not while the gate holds it out as implausible): without heel strikes
+        the phase would otherwise run on at its last rate (or, with the pair dead at power-up,
+        never start).
     n_basis : int
         Von Mises functions per channel (paper: 10-15; 20 fits the walker's ankle push-off
         better but costs 2x per step).
@@ -184,6 +190,7 @@ class PIPConfig:
     latent: tuple[str, ...]
     control: tuple[str, ...]
     phase: tuple[str, str]
+    phase_fallback: tuple[str, ...] = ()
     n_basis: int = 15
     kappa: float | None = None
     ridge: float = 1e-6
@@ -195,9 +202,9 @@ class PIPConfig:
     filter: FilterConfig = field(default_factory=FilterConfig)
 
     def __post_init__(self) -> None:
-        for name in ("observed", "latent", "control", "phase"):
+        for name in ("observed", "latent", "control", "phase", "phase_fallback"):
             value = getattr(self, name)
-            if isinstance(value, str) or not all(isinstance(v, str) for v in value):
+            if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
                 raise PIPValueError(f"channels.{name}: expected a list of names, got {value!r}")
             object.__setattr__(self, name, tuple(value))
         if not self.observed:
@@ -218,6 +225,13 @@ class PIPConfig:
             raise PIPValueError(
                 f"channels.phase: expected two observed channels (angle, angular velocity), "
                 f"got {self.phase}"
+            )
+        fallback = self.phase_fallback
+        if fallback and (len(fallback) != 2 or any(p not in self.observed for p in fallback)
+                         or set(fallback) & set(self.phase)):
+            raise PIPValueError(
+                f"channels.phase_fallback: expected two observed channels (angle, angular "
+                f"velocity) other than channels.phase, or none, got {list(fallback)}"
             )
         if len(self.lookup_shape) != 2 or min(self.lookup_shape) < 2:
             raise PIPValueError(f"lookup_shape: expected two sizes >= 2, got {self.lookup_shape}")
@@ -282,6 +296,12 @@ class PIPConfig:
         for key in ("observed", "phase"):
             if key not in ch:
                 raise PIPValueError(f"[channels]: missing {key!r}")
+        channel_keys = {"observed", "latent", "control", "phase", "phase_fallback"}
+        bad = set(ch) - channel_keys
+        if bad:
+            raise PIPValueError(
+                f"[channels]: unknown keys {sorted(bad)}; known: {sorted(channel_keys)}"
+            )
         model = dict(doc.get("model", {}))
         model_keys = {"n_basis", "kappa", "ridge", "lookup_shape", "control_cross_shrinkage"}
         bad = set(model) - model_keys
@@ -307,10 +327,12 @@ class PIPConfig:
         if "lookup_shape" in model:
             model["lookup_shape"] = tuple(model["lookup_shape"])
         return cls(
-            observed=tuple(ch["observed"]),
-            latent=tuple(ch.get("latent", ())),
-            control=tuple(ch.get("control", ())),
-            phase=tuple(ch["phase"]),
+            # As given: a bare string must fail validation, not become a tuple of letters.
+            observed=ch["observed"],
+            latent=ch.get("latent", ()),
+            control=ch.get("control", ()),
+            phase=ch["phase"],
+            phase_fallback=ch.get("phase_fallback", ()),
             **model,
             **sub,
         )
@@ -321,7 +343,8 @@ class PIPConfig:
 
         d = asdict(self)
         out = {
-            "channels": {k: list(d.pop(k)) for k in ("observed", "latent", "control", "phase")},
+            "channels": {k: list(d.pop(k))
+                         for k in ("observed", "latent", "control", "phase", "phase_fallback")},
             "model": {k: d.pop(k) for k in ("n_basis", "kappa", "ridge", "lookup_shape",
                                              "control_cross_shrinkage")},
         }

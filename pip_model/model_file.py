@@ -20,21 +20,30 @@ from pip_model.phase import PhaseLookupTable
 
 FORMAT_NAME = "pipcosim-pip-model"
 FORMAT_VERSION = 1
+LOOKUP_FIELDS = ("table_pct", "distance", "spread_pct", "lower", "upper", "scale")
+"""A phase lookup table's arrays (its attributes ``<field>_``), stored as ``<prefix>_<field>``."""
 ARRAYS = (
     "weight_mean",
     "weight_cov",
     "noise_var",
-    "lookup_table_pct",
-    "lookup_distance",
-    "lookup_spread_pct",
-    "lookup_lower",
-    "lookup_upper",
-    "lookup_scale",
+    *(f"lookup_{f}" for f in LOOKUP_FIELDS),
     "phase_rate_range_pct_per_s",
 )
-OPTIONAL_ARRAYS = ("observed_limits",)
+FALLBACK_PREFIX = "fallback_lookup"
+OPTIONAL_ARRAYS = ("observed_limits", *(f"{FALLBACK_PREFIX}_{f}" for f in LOOKUP_FIELDS))
 """Arrays newer builds write; a file without them loads with the feature they serve off
-(``observed_limits``: the online frozen-input check)."""
+(``observed_limits``: the online frozen-input check; ``fallback_lookup_*``: the
+``[channels] phase_fallback`` table, which the file's config must then not name)."""
+
+
+def _lookup_arrays(prefix: str, lookup: PhaseLookupTable) -> dict[str, np.ndarray]:
+    """A lookup table's arrays under ``prefix``."""
+    return {f"{prefix}_{f}": getattr(lookup, f + "_") for f in LOOKUP_FIELDS}
+
+
+def _lookup_shapes(prefix: str, grid: tuple[int, int]) -> dict[str, tuple[int, ...]]:
+    """The expected shape of each of a lookup table's arrays."""
+    return {f"{prefix}_{f}": grid if f in LOOKUP_FIELDS[:3] else (2,) for f in LOOKUP_FIELDS}
 
 
 def save_model(model, path: str | Path) -> Path:
@@ -51,21 +60,17 @@ def save_model(model, path: str | Path) -> Path:
         "channels": list(model.channel_names),
         "report": model.report_.to_dict() if hasattr(model, "report_") else {},
     }
-    lk = model.lookup_
     arrays = {
         "weight_mean": model.weight_mean_,
         "weight_cov": model.weight_cov_,
         "noise_var": model.noise_var_,
-        "lookup_table_pct": lk.table_pct_,
-        "lookup_distance": lk.distance_,
-        "lookup_spread_pct": lk.spread_pct_,
-        "lookup_lower": lk.lower_,
-        "lookup_upper": lk.upper_,
-        "lookup_scale": lk.scale_,
+        **_lookup_arrays("lookup", model.lookup_),
         "phase_rate_range_pct_per_s": model.phase_rate_range_pct_per_s_,
     }
     if getattr(model, "observed_limits_", None) is not None:
         arrays["observed_limits"] = model.observed_limits_
+    if getattr(model, "fallback_lookup_", None) is not None:
+        arrays.update(_lookup_arrays(FALLBACK_PREFIX, model.fallback_lookup_))
     tmp = path.with_name(path.name + ".tmp.npz")
     header_bytes = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
     np.savez(
@@ -135,15 +140,19 @@ def load_model(path: str | Path):
         "weight_mean": (n_w,),
         "weight_cov": (n_w, n_w),
         "noise_var": (n_c,),
-        "lookup_table_pct": (e, f),
-        "lookup_distance": (e, f),
-        "lookup_spread_pct": (e, f),
-        "lookup_lower": (2,),
-        "lookup_upper": (2,),
-        "lookup_scale": (2,),
+        **_lookup_shapes("lookup", (e, f)),
         "phase_rate_range_pct_per_s": (2,),
         "observed_limits": (2, len(config.observed)),
+        **_lookup_shapes(FALLBACK_PREFIX, (e, f)),
     }
+    fallback_found = [a for a in _lookup_shapes(FALLBACK_PREFIX, (e, f)) if a in arrays]
+    if config.phase_fallback and len(fallback_found) < len(LOOKUP_FIELDS):
+        raise _fail(path, f"the config names a fallback phase pair {list(config.phase_fallback)} "
+                          f"but the file has {len(fallback_found)} of its "
+                          f"{len(LOOKUP_FIELDS)} lookup arrays")
+    if fallback_found and not config.phase_fallback:
+        raise _fail(path, "it has fallback lookup arrays but its config names no "
+                          "[channels] phase_fallback")
     for name, shape in expected.items():
         if name not in arrays:  # an optional array (checked present above otherwise)
             continue
@@ -166,28 +175,31 @@ def load_model(path: str | Path):
     limits = arrays.get("observed_limits")
     if limits is not None and np.any(limits[0] > limits[1]):
         raise _fail(path, "observed_limits: a channel's lowest value exceeds its highest")
-    if np.any(arrays["lookup_upper"] <= arrays["lookup_lower"]) or np.any(
-        arrays["lookup_scale"] <= 0
-    ):
-        raise _fail(path, "lookup grid bounds or scale are invalid")
+    for prefix in ("lookup", FALLBACK_PREFIX) if config.phase_fallback else ("lookup",):
+        if np.any(arrays[f"{prefix}_upper"] <= arrays[f"{prefix}_lower"]) or np.any(
+            arrays[f"{prefix}_scale"] <= 0
+        ):
+            raise _fail(path, f"{prefix} grid bounds or scale are invalid")
     model = PeriodicInteractionPrimitive(config)
     model.basis_ = basis
     model.weight_mean_ = arrays["weight_mean"]
     model.weight_cov_ = cov
     model.noise_var_ = arrays["noise_var"]
-    lookup = PhaseLookupTable(e, f)
-    lookup.set_table(
-        arrays["lookup_lower"],
-        arrays["lookup_upper"],
-        arrays["lookup_scale"],
-        arrays["lookup_table_pct"],
-        arrays["lookup_distance"],
-        arrays["lookup_spread_pct"],
+    model.lookup_ = _load_lookup(arrays, "lookup", (e, f))
+    model.fallback_lookup_ = (
+        _load_lookup(arrays, FALLBACK_PREFIX, (e, f)) if config.phase_fallback else None
     )
-    model.lookup_ = lookup
     model.mean_cycle_duration_s_ = mean_duration
     model.sample_period_s_ = sample_period
     model.phase_rate_range_pct_per_s_ = arrays["phase_rate_range_pct_per_s"]
     model.observed_limits_ = limits
     model.header_ = header
     return model
+
+
+def _load_lookup(arrays: dict, prefix: str, grid: tuple[int, int]) -> PhaseLookupTable:
+    """A lookup table from its validated arrays."""
+    lookup = PhaseLookupTable(*grid)
+    lookup.set_table(*(arrays[f"{prefix}_{f}"]
+                       for f in ("lower", "upper", "scale", "table_pct", "distance", "spread_pct")))
+    return lookup

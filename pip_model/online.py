@@ -31,7 +31,7 @@ from scipy.linalg.lapack import dpotrf
 from pip_model import delayed_inputs, frozen_inputs, kalman_kernel
 from pip_model.basis import ALPHA_RAD_PER_PCT, PHASE_PERIOD_PCT, VonMisesBasis
 from pip_model.errors import PIPValueError
-from pip_model.phase import PhaseTrackerConfig
+from pip_model.phase import PhaseLookupTable, PhaseTrackerConfig
 from pip_model.threads import limit_blas_threads
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -107,6 +107,9 @@ class Status(enum.IntFlag):
     """At least one observed channel has started to lag the others by ``delayed_input_s`` or
     more and was treated as missing (a late sensor or link; see
     :mod:`pip_model.delayed_inputs`)."""
+    PHASE_FALLBACK = 256
+    """The phase sensors were missing, frozen or late, and the ``[channels] phase_fallback``
+    pair's lookup (the thigh IMU in ``configs/pip.toml``) tracked the phase instead."""
 
 
 class StepResult(NamedTuple):
@@ -209,6 +212,10 @@ class OnlineEstimator:
         Channel names to predict at the current and at the lookahead phase (default: all).
         The others are NaN in :class:`StepResult`; a host that reads a few channels (the
         controller FMU: the latent ones now, the command channel ahead) saves the rest.
+    use_phase_fallback : bool
+        Use the model's ``[channels] phase_fallback`` lookup while the phase sensors are out
+        (default; models without one have nothing to use). False runs the tracker as if the
+        model had none.
     """
 
     _MIN_DEBOUNCE = 3
@@ -232,6 +239,7 @@ class OnlineEstimator:
         delayed_input_s: float | None = None,
         predict_channels: Sequence[str] | None = None,
         lookahead_channels: Sequence[str] | None = None,
+        use_phase_fallback: bool = True,
     ):
         for name, value, ok in (
             ("sample_period_s", sample_period_s, sample_period_s > 0),
@@ -267,6 +275,11 @@ class OnlineEstimator:
         self._ia = cfg.observed.index(cfg.phase[0])
         self._iv = cfg.observed.index(cfg.phase[1])
         self._lookup = model.lookup_
+        # The fallback pair's lookup, for update samples without the phase sensors.
+        self._fallback = getattr(model, "fallback_lookup_", None) if use_phase_fallback else None
+        if self._fallback is not None:
+            self._ja = cfg.observed.index(cfg.phase_fallback[0])
+            self._jv = cfg.observed.index(cfg.phase_fallback[1])
         self._prior_mean = model.weight_mean_.copy()
         self._prior_cov = model.weight_cov_.copy()
         self._noise_var = (model.noise_var_ * (fcfg.noise_scale * self.noise_scale)
@@ -626,12 +639,14 @@ class OnlineEstimator:
 
     # -- phase ----------------------------------------------------------------------------
     def _advance_phase(
-        self, angle: float, velocity: float, correct: bool, sample: np.ndarray
+        self, angle: float, velocity: float, correct: bool, sample: np.ndarray,
+        lookup: PhaseLookupTable | None = None,
     ) -> tuple[int, float]:
         """Advance phase by its rate; on ``correct`` steps, track the lookup.
 
-        ``sample`` (all observed channels) places a cold start. Returns (status bits, lookup
-        distance).
+        ``sample`` (all observed channels) places a cold start; ``lookup`` is the table
+        ``angle`` and ``velocity`` are looked up in (default: the phase sensors'). Returns
+        (status bits, lookup distance).
         """
         status = 0
         dt = self.sample_period_s
@@ -639,7 +654,7 @@ class OnlineEstimator:
             self.phase_pct = (self.phase_pct + self.rate_pct_per_s * dt) % 100.0
             return status, self._last_dist
         if math.isfinite(angle) and math.isfinite(velocity):
-            lookup_phase, dist, spread = self._lookup.lookup(angle, velocity)
+            lookup_phase, dist, spread = (lookup or self._lookup).lookup(angle, velocity)
             usable = dist <= self.tracker.max_distance
         else:
             lookup_phase, dist, spread, usable = 0.0, math.inf, 0.0, False
@@ -882,6 +897,11 @@ class OnlineEstimator:
             if self._delayed_any:
                 status |= Status.DELAYED_INPUT
         angle, velocity = float(x[self._ia]), float(x[self._iv])
+        # The phase sensors are out (missing, frozen or late): the fallback pair's lookup may
+        # stand in. Not when the gate holds them out: the gate judges them against the running
+        # phase, and a fallback (with its own bias) pulling that phase away would keep them out.
+        use_fallback = (update and self._fallback is not None
+                        and not math.isfinite(angle + velocity))
         if update and self._gate_grace > 0:
             self._gate_grace -= 1
         elif update and self.gate_sigma > 0 and self._initialised:
@@ -925,7 +945,15 @@ class OnlineEstimator:
             self.phase_pct = (self.phase_pct + self.rate_pct_per_s * self.sample_period_s) % 100.0
             dist = self._last_dist
         else:
-            phase_status, dist = self._advance_phase(angle, velocity, update, x)
+            lookup = None
+            if use_fallback:
+                # With the same gains: its cells are noisier, but between heel strikes the phase
+                # would otherwise run on at its last rate.
+                fa, fv = float(x[self._ja]), float(x[self._jv])
+                if math.isfinite(fa) and math.isfinite(fv):
+                    angle, velocity, lookup = fa, fv, self._fallback
+                    status |= Status.PHASE_FALLBACK
+            phase_status, dist = self._advance_phase(angle, velocity, update, x, lookup)
             status |= phase_status
         if self._event_idx is not None:
             ev = float(x[self._event_idx])

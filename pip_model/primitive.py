@@ -166,6 +166,8 @@ class PeriodicInteractionPrimitive:
     noise_var_ : ndarray, shape (n_channels,)
         Per-channel observation noise variance (from the fit residual).
     lookup_ : PhaseLookupTable
+    fallback_lookup_ : PhaseLookupTable or None
+        The ``phase_fallback`` pair's table over the same aligned phases (None without one).
     mean_cycle_duration_s_ : float
     phase_rate_range_pct_per_s_ : ndarray, shape (2,)
     sample_period_s_ : float
@@ -344,12 +346,19 @@ class PeriodicInteractionPrimitive:
         lookup = PhaseLookupTable(*cfg.lookup_shape).fit(
             all_values[:, ia], all_values[:, iv], all_phase
         )
+        fallback = None
+        if cfg.phase_fallback:
+            ja, jv = (self.channel_names.index(c) for c in cfg.phase_fallback)
+            fallback = PhaseLookupTable(*cfg.lookup_shape).fit(
+                all_values[:, ja], all_values[:, jv], all_phase
+            )
         durations = np.array([c.duration_s for c in cycles])
         self.basis_ = basis
         self.weight_mean_ = mean
         self.weight_cov_ = cov
         self.noise_var_ = noise_var
         self.lookup_ = lookup
+        self.fallback_lookup_ = fallback
         self.mean_cycle_duration_s_ = float(durations.mean())
         self.phase_rate_range_pct_per_s_ = PHASE_PERIOD_PCT / np.array(
             [durations.max(), durations.min()]

@@ -63,7 +63,13 @@ def test_config_needs_only_channels_and_validates(tmp_path):
     )
     cfg = PIPConfig.from_toml(path)
     assert cfg.channel_names == ("a", "v", "p", "k") and cfg.n_basis == 15
+    assert cfg.phase_fallback == ()
     assert PIPConfig.from_dict(cfg.to_dict()) == cfg
+    with_fallback = PIPConfig.from_dict(
+        {"channels": {"observed": ["a", "v", "p", "q"], "phase": ["a", "v"],
+                      "phase_fallback": ["p", "q"]}})
+    assert with_fallback.phase_fallback == ("p", "q")
+    assert PIPConfig.from_dict(with_fallback.to_dict()) == with_fallback
     for text, match in [
         ('[channels]\nobserved = ["a"]\nphase = ["a", "b"]\n', "channels.phase"),
         ('[channels]\nobserved = ["a", "b"]\nphase = ["a", "b"]\ncontrol = ["z"]\n', "control"),
@@ -72,6 +78,18 @@ def test_config_needs_only_channels_and_validates(tmp_path):
             "unknown keys",
         ),
         ('[channels]\nobserved = ["a", "b"]\nphase = ["a", "b"]\n[extra]\n', "unknown sections"),
+        ('[channels]\nobserved = ["a", "b"]\nphase = ["a", "b"]\nphases = ["a", "b"]\n',
+         r"\[channels\]: unknown keys \['phases'\]"),
+        ('[channels]\nobserved = ["a", "b", "c"]\nphase = ["a", "b"]\nphase_fallback = ["c"]\n',
+         "channels.phase_fallback: expected two observed channels"),
+        ('[channels]\nobserved = ["a", "b", "c"]\nphase = ["a", "b"]\n'
+         'phase_fallback = ["b", "c"]\n', "other than channels.phase"),
+        ('[channels]\nobserved = ["a", "b", "c"]\nphase = ["a", "b"]\n'
+         'phase_fallback = ["c", "d"]\n', "channels.phase_fallback"),
+        ('[channels]\nobserved = ["a", "b", "c"]\nphase = ["a", "b"]\nphase_fallback = "c"\n',
+         "channels.phase_fallback: expected a list of names"),
+        ('[channels]\nobserved = "ab"\nphase = ["a", "b"]\n',
+         "channels.observed: expected a list of names"),
         ("not toml [", "not valid TOML"),
         (
             '[channels]\nobserved = ["a", "b"]\nphase = ["a", "b"]\n[filter]\nnoise_scale = 0\n',

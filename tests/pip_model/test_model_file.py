@@ -98,3 +98,53 @@ def test_pickled_object_arrays_are_refused(small_model, tmp_path):
     assert zipfile.is_zipfile(bad)
     with pytest.raises(PIPFileError, match="pickled .object. arrays, which are never loaded"):
         PeriodicInteractionPrimitive.load(bad)
+
+
+@pytest.fixture(scope="module")
+def fallback_model(small_config):
+    from dataclasses import replace
+
+    from pip_model.synthetic import synthetic_recording
+
+    cfg = replace(small_config, phase_fallback=("obs0", "obs1"))
+    recs = [synthetic_recording(s, n_observed_extra=2, n_latent=2) for s in range(3)]
+    return PeriodicInteractionPrimitive(cfg).fit(recs)
+
+
+def test_the_fallback_phase_lookup_round_trips(fallback_model, small_model, tmp_path):
+    assert small_model.fallback_lookup_ is None
+    table = fallback_model.fallback_lookup_
+    assert table.table_pct_.shape == fallback_model.config.lookup_shape
+    assert not np.array_equal(table.table_pct_, fallback_model.lookup_.table_pct_)
+    loaded = PeriodicInteractionPrimitive.load(fallback_model.save(tmp_path / "fb.npz"))
+    assert loaded.config.phase_fallback == ("obs0", "obs1")
+    for attr in ("table_pct_", "distance_", "spread_pct_", "lower_", "upper_", "scale_"):
+        assert np.array_equal(getattr(loaded.fallback_lookup_, attr), getattr(table, attr))
+    assert PeriodicInteractionPrimitive.load(small_model.save(tmp_path / "no.npz")) \
+        .fallback_lookup_ is None
+
+
+def _set_fallback_in_header(names):
+    def mutate(a):
+        header = json.loads(a["header_json"].tobytes())
+        header["config"]["channels"]["phase_fallback"] = names
+        a["header_json"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
+    return mutate
+
+
+@pytest.mark.parametrize("which,mutate,match", [
+    ("fallback", lambda a: a.pop("fallback_lookup_scale"), "has 5 of its 6 lookup arrays"),
+    ("fallback", lambda a: a.__setitem__("fallback_lookup_table_pct",
+                                         a["fallback_lookup_table_pct"][:-1]),
+     "fallback_lookup_table_pct has shape"),
+    ("fallback", lambda a: a["fallback_lookup_scale"].__setitem__(0, -1.0),
+     "fallback_lookup grid bounds or scale are invalid"),
+    ("fallback", _set_fallback_in_header([]), "has fallback lookup arrays but its config names"),
+    ("plain", _set_fallback_in_header(["obs0", "obs1"]), "has 0 of its 6 lookup arrays"),
+])
+def test_a_fallback_lookup_that_does_not_match_its_config_fails_cleanly(
+        fallback_model, small_model, tmp_path, which, mutate, match):
+    good = (fallback_model if which == "fallback" else small_model).save(tmp_path / "good.npz")
+    bad = _rewrite(good, tmp_path / "bad.npz", mutate)
+    with pytest.raises(PIPFileError, match=match):
+        PeriodicInteractionPrimitive.load(bad)

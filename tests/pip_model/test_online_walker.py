@@ -31,13 +31,26 @@ CHANNELS = {
 
 
 @pytest.fixture(scope="module")
-def walker_model():
-    recs = [
+def walker_recordings():
+    return [
         simulate_walk(s, SpeedProfile.constant(v), 30.0, 100.0, seed=10 * i + j)
         for i, s in enumerate(draw_subjects(3, 5))
         for j, v in enumerate((0.8, 1.2))
     ]
-    return PeriodicInteractionPrimitive(PIPConfig.from_dict({"channels": CHANNELS})).fit(recs)
+
+
+@pytest.fixture(scope="module")
+def walker_model(walker_recordings):
+    cfg = PIPConfig.from_dict({"channels": CHANNELS})
+    return PeriodicInteractionPrimitive(cfg).fit(walker_recordings)
+
+
+@pytest.fixture(scope="module")
+def thigh_fallback_model(walker_recordings):
+    """The walker model with the thigh IMU as its fallback phase pair."""
+    channels = {**CHANNELS, "phase_fallback": ["thigh_angle_deg", "thigh_velocity_dps"]}
+    cfg = PIPConfig.from_dict({"channels": channels})
+    return PeriodicInteractionPrimitive(cfg).fit(walker_recordings)
 
 
 @pytest.fixture(scope="module")
@@ -452,3 +465,51 @@ def test_missing_phase_sensors_do_not_restart_the_phase(walker_model):
     err = phase_difference(phase, rec.phase_pct[late])
     assert np.sqrt(np.mean(err**2)) < 8.0, np.sqrt(np.mean(err**2))
     assert all(s.status & online.Status.PHASE_EXTRAPOLATED for s in steps[late])
+
+
+def _imu_only_phase_rmse(model, rec, shank_missing, window):
+    """Phase RMSE (%) over ``window`` (a slice) without the insole, the shank pair missing on
+    ``shank_missing`` (a slice), and the steps."""
+    x = rec.select(model.observed_names).copy()
+    for name in ("heel_pressure_mbar", "toe_pressure_mbar"):
+        x[:, model.observed_names.index(name)] = np.nan
+    for name in CHANNELS["phase"]:
+        x[shank_missing, model.observed_names.index(name)] = np.nan
+    est = model.start_estimator(sample_period_s=0.01)
+    steps = [est.step(row) for row in x]
+    err = phase_difference(np.array([s.phase_pct for s in steps[window]]),
+                           rec.phase_pct[window])
+    return float(np.sqrt(np.mean(err**2))), steps
+
+
+def test_the_thigh_fallback_starts_and_tracks_the_phase_with_the_shank_dead_from_power_up(
+        walker_model, thigh_fallback_model):
+    """No insole and no shank IMU: without a fallback nothing can start the phase (every
+    sample extrapolated, no update); the thigh's lookup starts it and tracks it."""
+    rec = simulate_walk(draw_subject(83), SpeedProfile.ramp(0.7, 1.2, 0.0, 25.0), 25.0, 100.0,
+                        seed=8)
+    window = slice(500, None)
+    rmse, steps = _imu_only_phase_rmse(thigh_fallback_model, rec, slice(None), window)
+    assert rmse < 10.0, rmse
+    # At 100 Hz every sample is an update sample (the training sample period).
+    assert all(s.status & online.Status.PHASE_FALLBACK for s in steps[window])
+    assert not any(s.status & online.Status.PHASE_EXTRAPOLATED for s in steps[window])
+    _, plain = _imu_only_phase_rmse(walker_model, rec, slice(None), window)
+    assert all(s.status & online.Status.PHASE_EXTRAPOLATED for s in plain[window])
+    assert not any(s.status & online.Status.PHASE_FALLBACK for s in plain)
+
+
+def test_the_thigh_fallback_tracks_the_phase_through_a_shank_dropout(
+        walker_model, thigh_fallback_model):
+    """No insole, the shank IMU missing for 10 s: the phase runs on at its last cadence
+    without a fallback, and drifts; the thigh's lookup keeps it. With the shank present, the
+    fallback is not used (also not where the gate holds the shank out: the thigh's own bias
+    pulling the phase would keep the shank out)."""
+    rec = simulate_walk(draw_subject(84), SpeedProfile.constant(1.0), 30.0, 100.0, seed=9)
+    dropout, window = slice(1000, 2000), slice(1500, 2000)
+    with_fallback, steps = _imu_only_phase_rmse(thigh_fallback_model, rec, dropout, window)
+    without, _ = _imu_only_phase_rmse(walker_model, rec, dropout, window)
+    assert with_fallback < 0.5 * without, (with_fallback, without)
+    assert all(s.status & online.Status.PHASE_FALLBACK for s in steps[dropout])
+    # Not while the shank is there, also not where the gate holds it out.
+    assert not any(s.status & online.Status.PHASE_FALLBACK for s in steps[:1000] + steps[2000:])
