@@ -31,7 +31,8 @@ from scipy.linalg.lapack import dpotrf
 from pip_model import delayed_inputs, frozen_inputs, kalman_kernel
 from pip_model.basis import ALPHA_RAD_PER_PCT, PHASE_PERIOD_PCT, VonMisesBasis
 from pip_model.errors import PIPValueError
-from pip_model.phase import PhaseLookupTable, PhaseTrackerConfig
+from pip_model.phase import PhaseTrackerConfig
+from pip_model.phase_fallback import PhaseFallback
 from pip_model.threads import limit_blas_threads
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -276,8 +277,11 @@ class OnlineEstimator:
         self._iv = cfg.observed.index(cfg.phase[1])
         self._lookup = model.lookup_
         # The fallback pair's lookup, for update samples without the phase sensors.
-        self._fallback = getattr(model, "fallback_lookup_", None) if use_phase_fallback else None
-        if self._fallback is not None:
+        table = getattr(model, "fallback_lookup_", None) if use_phase_fallback else None
+        self._fallback = None
+        if table is not None:
+            self._fallback = PhaseFallback(table, self.tracker.max_distance,
+                                           self.tracker.spread_scale_pct)
             self._ja = cfg.observed.index(cfg.phase_fallback[0])
             self._jv = cfg.observed.index(cfg.phase_fallback[1])
         self._prior_mean = model.weight_mean_.copy()
@@ -495,6 +499,8 @@ class OnlineEstimator:
             self._delay.reset()
         self._delayed_any = False
         self._delayed_mask = None  # the flagged channels while any is, shape (n_observed,)
+        if self._fallback is not None:
+            self._fallback.reset()
 
     def get_state(self) -> dict[str, np.ndarray]:
         """Everything that determines future outputs, as arrays (for FMU state)."""
@@ -526,6 +532,7 @@ class OnlineEstimator:
             ),
             "frozen": self._frozen[:2].copy(),
             **({"delayed": self._delay.get_state()} if self._delay is not None else {}),
+            **({"fallback": self._fallback.get_state()} if self._fallback is not None else {}),
         }
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
@@ -589,6 +596,12 @@ class OnlineEstimator:
                 self._delay.set_state(delayed)
             self._delayed_mask = self._delay.flagged
             self._delayed_any = bool(self._delayed_mask.any())
+        if self._fallback is not None:
+            calibration = state.get("fallback")
+            if calibration is None:  # a state from before the fallback: calibrated anew
+                self._fallback.reset()
+            else:
+                self._fallback.set_state(calibration)
 
     @property
     def cov(self) -> np.ndarray:
@@ -640,13 +653,13 @@ class OnlineEstimator:
     # -- phase ----------------------------------------------------------------------------
     def _advance_phase(
         self, angle: float, velocity: float, correct: bool, sample: np.ndarray,
-        lookup: PhaseLookupTable | None = None,
+        fallback: bool = False,
     ) -> tuple[int, float]:
         """Advance phase by its rate; on ``correct`` steps, track the lookup.
 
-        ``sample`` (all observed channels) places a cold start; ``lookup`` is the table
-        ``angle`` and ``velocity`` are looked up in (default: the phase sensors'). Returns
-        (status bits, lookup distance).
+        ``sample`` (all observed channels) places a cold start; with ``fallback``, ``angle``
+        and ``velocity`` are the fallback pair's, looked up in its table. Returns (status
+        bits, lookup distance).
         """
         status = 0
         dt = self.sample_period_s
@@ -654,7 +667,13 @@ class OnlineEstimator:
             self.phase_pct = (self.phase_pct + self.rate_pct_per_s * dt) % 100.0
             return status, self._last_dist
         if math.isfinite(angle) and math.isfinite(velocity):
-            lookup_phase, dist, spread = (lookup or self._lookup).lookup(angle, velocity)
+            if fallback:  # its person's bias is taken out at the phase it will have
+                lookup_phase, dist, spread = self._fallback.lookup(
+                    angle, velocity,
+                    self.phase_pct + self.rate_pct_per_s * dt if self._initialised else math.nan,
+                )
+            else:
+                lookup_phase, dist, spread = self._lookup.lookup(angle, velocity)
             usable = dist <= self.tracker.max_distance
         else:
             lookup_phase, dist, spread, usable = 0.0, math.inf, 0.0, False
@@ -945,16 +964,21 @@ class OnlineEstimator:
             self.phase_pct = (self.phase_pct + self.rate_pct_per_s * self.sample_period_s) % 100.0
             dist = self._last_dist
         else:
-            lookup = None
+            fallback = False
             if use_fallback:
                 # With the same gains: its cells are noisier, but between heel strikes the phase
                 # would otherwise run on at its last rate.
                 fa, fv = float(x[self._ja]), float(x[self._jv])
                 if math.isfinite(fa) and math.isfinite(fv):
-                    angle, velocity, lookup = fa, fv, self._fallback
+                    angle, velocity, fallback = fa, fv, True
                     status |= Status.PHASE_FALLBACK
-            phase_status, dist = self._advance_phase(angle, velocity, update, x, lookup)
+            phase_status, dist = self._advance_phase(angle, velocity, update, x, fallback)
             status |= phase_status
+            if (not fallback and update and self._fallback is not None and self._initialised
+                    and not self._gate_grace and math.isfinite(angle + velocity)):
+                # The phase sensors were used (present, plausible, past the start): the
+                # fallback pair's bias for this person is measured against the phase they set.
+                self._fallback.calibrate(float(x[self._ja]), float(x[self._jv]), self.phase_pct)
         if self._event_idx is not None:
             ev = float(x[self._event_idx])
             # Only a change of the detector's state needs the full check (on most samples, none;

@@ -11,6 +11,7 @@ from pip_model.errors import PIPValueError
 from pip_model.evaluation import stream_recording
 from pip_model.io import Recording
 from pip_model.phase import phase_difference
+from pip_model.phase_fallback import PhaseFallback
 from pip_model.primitive import PeriodicInteractionPrimitive
 from plant_models.gait import SpeedProfile, simulate_walk
 from plant_models.population import draw_subject, draw_subjects
@@ -513,3 +514,44 @@ def test_the_thigh_fallback_tracks_the_phase_through_a_shank_dropout(
     assert all(s.status & online.Status.PHASE_FALLBACK for s in steps[dropout])
     # Not while the shank is there, also not where the gate holds it out.
     assert not any(s.status & online.Status.PHASE_FALLBACK for s in steps[:1000] + steps[2000:])
+
+
+def test_the_thigh_fallback_is_calibrated_to_the_person_while_the_shank_is_there(
+        thigh_fallback_model, monkeypatch):
+    """The thigh's lookup is biased by each person's own thigh timing; measured against the
+    phase the shank sets before the dropout, the bias is taken out during it. Over 5 people
+    (on this small model the gain is uneven: 2 of the 5 lose up to 0.5 %, one gains 4 %)."""
+    walks = [simulate_walk(draw_subject(s), SpeedProfile.constant(1.0), 20.0, 100.0, seed=9)
+             for s in range(84, 89)]
+    dropout = slice(1000, 2000)
+
+    def rms_over_people():
+        return np.sqrt(np.mean([
+            _imu_only_phase_rmse(thigh_fallback_model, rec, dropout, dropout)[0] ** 2
+            for rec in walks]))
+
+    calibrated = rms_over_people()
+    monkeypatch.setattr(PhaseFallback, "calibrate", lambda self, *args: None)
+    raw = rms_over_people()
+    assert calibrated < 0.9 * raw, (calibrated, raw)
+
+
+def test_estimator_state_carries_the_fallback_calibration(thigh_fallback_model):
+    rec = simulate_walk(draw_subject(85), SpeedProfile.constant(1.1), 20.0, 100.0, seed=4)
+    x = rec.select(thigh_fallback_model.observed_names).copy()
+    for name in CHANNELS["phase"]:
+        x[1200:, thigh_fallback_model.observed_names.index(name)] = np.nan
+    a = thigh_fallback_model.start_estimator(sample_period_s=0.01)
+    for row in x[:1000]:
+        a.step(row)
+    state = a.get_state()
+    assert state["fallback"].shape == (2, 20) and state["fallback"][0].any()
+    b = thigh_fallback_model.start_estimator(sample_period_s=0.01)
+    b.set_state(state)
+    for row in x[1000:1600]:
+        ra, rb = a.step(row), b.step(row)
+        assert ra.phase_pct == rb.phase_pct and np.array_equal(ra.mean, rb.mean)
+    # A state from before the fallback: the calibration starts anew, nothing fails.
+    c = thigh_fallback_model.start_estimator(sample_period_s=0.01)
+    c.set_state({k: v for k, v in state.items() if k != "fallback"})
+    assert not c.get_state()["fallback"].any()
