@@ -271,3 +271,25 @@ def test_phase_sensor_outage_keeps_walking_and_recovers(suite):
     assert not lost[t >= 10.0 + stride_s(clean)].any()
     assert out <= OUTAGE_BOUND * rmse(clean), (out, rmse(clean))
     assert after <= 1.10 * ref, (after, ref)
+
+
+@pytest.mark.faults
+def test_a_stuck_shank_imu_hands_the_phase_to_the_thigh(suite):
+    """The shank IMU stuck for 2 s: its values stay finite, the frozen-input check holds them
+    out, and the model's fallback pair (the thigh IMU, configs/pip.toml) tracks the phase.
+    The status word says so (PHASE_FALLBACK from the estimator, and PHASE_SENSORS_LOST,
+    which missing inputs alone would not set here)."""
+    faults = [{"signal": f"gait.{s}", "kind": "stuck", "start_s": 8.0, "end_s": 10.0}
+              for s in ("shank_angle_deg", "shank_velocity_dps")]
+    res = run(suite, faults)
+    assert_safe_command(res)
+    t = res.time_s
+    status = res["controller.status"].astype(np.int64)
+    held = (t >= 8.2) & (t < 10.0)  # past the frozen-input check's 0.1 s
+    fallback = (status & 256) != 0  # pip_model.online.Status.PHASE_FALLBACK
+    assert fallback[held].mean() > 0.05  # on the update samples, every 10 ms
+    assert not fallback[(t >= TRACK_START_S) & (t < 8.0)].any()
+    assert ((status & STATUS_PHASE_SENSORS_LOST) != 0)[held].all()
+    err = (res["controller.phase_pct"] - res["gait.phase_pct"] + 50.0) % 100.0 - 50.0
+    print(f"\nstuck shank: fallback on {fallback[held].mean():.3f} of the samples, phase RMSE "
+          f"8.2-10 s {np.sqrt(np.mean(err[held] ** 2)):.2f} %")
