@@ -43,7 +43,8 @@ def _lookup_arrays(prefix: str, lookup: PhaseLookupTable) -> dict[str, np.ndarra
 
 def _lookup_shapes(prefix: str, grid: tuple[int, int]) -> dict[str, tuple[int, ...]]:
     """The expected shape of each of a lookup table's arrays."""
-    return {f"{prefix}_{f}": grid if f in LOOKUP_FIELDS[:3] else (2,) for f in LOOKUP_FIELDS}
+    per_cell = ("table_pct", "distance", "spread_pct")  # the others: (angle, velocity) pairs
+    return {f"{prefix}_{f}": grid if f in per_cell else (2,) for f in LOOKUP_FIELDS}
 
 
 def save_model(model, path: str | Path) -> Path:

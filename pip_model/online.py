@@ -31,7 +31,7 @@ from scipy.linalg.lapack import dpotrf
 from pip_model import delayed_inputs, frozen_inputs, kalman_kernel
 from pip_model.basis import ALPHA_RAD_PER_PCT, PHASE_PERIOD_PCT, VonMisesBasis
 from pip_model.errors import PIPValueError
-from pip_model.phase import PhaseTrackerConfig
+from pip_model.phase import PhaseTrackerConfig, cell_trust
 from pip_model.phase_fallback import PhaseFallback
 from pip_model.threads import limit_blas_threads
 
@@ -662,16 +662,14 @@ class OnlineEstimator:
         bits, lookup distance).
         """
         status = 0
-        dt = self.sample_period_s
+        predicted = self.phase_pct + self.rate_pct_per_s * self.sample_period_s
         if self._initialised and not correct:
-            self.phase_pct = (self.phase_pct + self.rate_pct_per_s * dt) % 100.0
+            self.phase_pct = predicted % 100.0
             return status, self._last_dist
         if math.isfinite(angle) and math.isfinite(velocity):
             if fallback:  # its person's bias is taken out at the phase it will have
                 lookup_phase, dist, spread = self._fallback.lookup(
-                    angle, velocity,
-                    self.phase_pct + self.rate_pct_per_s * dt if self._initialised else math.nan,
-                )
+                    angle, velocity, predicted if self._initialised else math.nan)
             else:
                 lookup_phase, dist, spread = self._lookup.lookup(angle, velocity)
             usable = dist <= self.tracker.max_distance
@@ -686,12 +684,9 @@ class OnlineEstimator:
                 return status, dist
             status |= Status.PHASE_EXTRAPOLATED
             return status, dist
-        predicted = self.phase_pct + self.rate_pct_per_s * dt
         if usable:
             innovation = (lookup_phase - predicted + 50.0) % 100.0 - 50.0
-            trust = 1.0
-            if self._spread_scale:
-                trust = 1.0 / (1.0 + (spread / self._spread_scale) ** 2)
+            trust = cell_trust(spread, self._spread_scale)
             # The anchored (smaller) gain once acquisition is over and a strike is recent.
             anchored = (
                 self._cadence_known

@@ -146,6 +146,14 @@ class PhaseLookupTable:
         return self.table_pct_[ia, iv]
 
 
+def cell_trust(spread_pct: float, spread_scale_pct: float) -> float:
+    """How much a lookup in a cell of phase spread ``spread_pct`` counts, in (0, 1]:
+    ``1 / (1 + (spread / scale)**2)`` (``spread_scale_pct`` 0: always 1)."""
+    if not spread_scale_pct:
+        return 1.0
+    return 1.0 / (1.0 + (spread_pct / spread_scale_pct) ** 2)
+
+
 def _finite_number(value) -> bool:
     """An int or float (not a bool), finite."""
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)

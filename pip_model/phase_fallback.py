@@ -23,7 +23,7 @@ import math
 import numpy as np
 
 from pip_model.errors import PIPValueError
-from pip_model.phase import PhaseLookupTable
+from pip_model.phase import PhaseLookupTable, cell_trust
 
 CALIBRATION_BINS = 20
 """Bins (of 5 % each) of the fallback lookup's phase, each with a bias of its own."""
@@ -83,9 +83,7 @@ class PhaseFallback:
         phase, dist, spread = self.table.lookup(angle, velocity)
         if not dist <= self.max_distance:
             return
-        trust = 1.0
-        if self.spread_scale_pct:
-            trust = 1.0 / (1.0 + (spread / self.spread_scale_pct) ** 2)
+        trust = cell_trust(spread, self.spread_scale_pct)
         b = int(phase_pct * self._bin_per_pct) % CALIBRATION_BINS
         # A running mean (then an exponential one) of the errors, each moving it by its trust:
         # in ambiguous cells, where one lookup phase stands for two parts of the cycle, the
