@@ -125,6 +125,9 @@ class GaitSource(GuardedSlave):
         except ValueError as exc:
             raise ValueError(f"{_FMU}: invalid gait parameters: {exc}") from exc
         self._take(self._stream.step())
+        names = self._stream.row_names
+        self._row_index = tuple(names.index(name) for name in _REAL_OUT)
+        self._step_size_s = math.nan
 
     def _take(self, sample) -> None:
         out = self._out
@@ -133,14 +136,13 @@ class GaitSource(GuardedSlave):
         self._event = 1 if sample.get("gait_event", 0) else 0
 
     def _step(self, current_time, step_size):
-        n = substeps(step_size, self.sample_period_s, _FMU)
-        step = self._stream.step
-        event = 0
-        for _ in range(n):
-            sample = step()
-            if sample.get("gait_event", 0):
-                event = 1
-        self._take(sample)
+        if step_size != self._step_size_s:  # validated once per distinct step size
+            self._n_samples = substeps(step_size, self.sample_period_s, _FMU)
+            self._step_size_s = step_size
+        row, event = self._stream.advance(self._n_samples)
+        out = self._out
+        for i, j in enumerate(self._row_index):
+            out[i] = row[j]
         self._event = event
         return True
 

@@ -41,6 +41,7 @@ import math
 
 import numpy as np
 
+from plant_models.actuator_kernel import advance, due_frames, pack_params
 from plant_models.actuator_linear import drive_gains, plant_discrete
 from plant_models.actuator_params import ActuatorParameters
 from plant_models.can_link import CanLink
@@ -66,6 +67,11 @@ _TEL_KEYS: tuple[str, ...] = (
     "telemetry_motor_current_A",
     "telemetry_motor_temperature_C",
 )
+_STATE_SHAPES: dict[str, tuple[int, ...]] = {
+    "plant": (5,), "ctrl": (8,), "aux": (5,), "energy": (len(_ENERGY_KEYS),), "tick": (1,),
+    "telemetry": (len(_TEL_KEYS) + 1,),
+}
+"""Shapes of the actuator's own state arrays (:meth:`AnkleActuator.get_state`)."""
 
 
 class AnkleActuator:
@@ -171,19 +177,30 @@ class AnkleActuator:
             gff=p.torque_feedforward_gain,
             kff=p.velocity_feedforward_gain,
         )
+        self._params = pack_params(self._ad, self._bd, self._c)
+        # Command frames delivered within one step (at most the link's queue length).
+        self._frame_ticks = np.empty(self.link.max_queue, dtype=np.int64)
+        self._frame_values = np.empty(self.link.max_queue)
+        self._stored_coef = (p.winding_inductance_H, p.reflected_inertia_kg_m2,
+                             p.foot_inertia_kg_m2)
+        # Load the compiled loop now (from numba's cache; compiled once per machine), not in
+        # the first step of a real-time run. No ticks: the state is not touched.
+        advance(np.zeros(5), np.zeros(8), np.zeros(4), np.zeros(len(_ENERGY_KEYS)),
+                self._params, 0.0, 0, 0, self._frame_ticks, self._frame_values, 0)
 
     def reset(self) -> None:
         """Back to rest at the initial angle: empty link, zero energies, rng re-seeded."""
         th = self._initial_angle_rad
         self.link.rng = np.random.default_rng(self._seed)
         self.link.reset()
-        self._x = [0.0, th, 0.0, th, 0.0]  # i, theta_g, omega_g, theta_j, omega_j
+        # State arrays, advanced in place by the compiled loop (layout in actuator_kernel).
+        self._x = np.array([0.0, th, 0.0, th, 0.0])  # i, theta_g, omega_g, theta_j, omega_j
         qm = self._c["qm"]
-        self._ctrl = [th, 0.0, math.floor(th / qm + 0.5) * qm, 0.0, 0.0, 0.0, 0.0, -1.0]
+        self._ctrl = np.array([th, 0.0, math.floor(th / qm + 0.5) * qm, 0.0, 0.0, 0.0, 0.0, -1.0])
         # ctrl: cmd_rad, w_filt, theta_g_prev_meas, defl_filt, x_pos, x_cur, w_ff, frame tick
         # last V, last i_ref, winding and housing temperature
-        self._aux = [0.0, 0.0, self.params.ambient_C, self.params.ambient_C]
-        self._energy = [0.0] * len(_ENERGY_KEYS)
+        self._aux = np.array([0.0, 0.0, self.params.ambient_C, self.params.ambient_C])
+        self._energy = np.zeros(len(_ENERGY_KEYS))
         self._tick = 0
         self._tel = [math.nan] * len(_TEL_KEYS) + [-1.0]  # + sample tick
         self._last_load = 0.0
@@ -235,206 +252,20 @@ class AnkleActuator:
         load = min(MAX_LOAD_NM, max(-MAX_LOAD_NM, load))
         self._last_load = load
 
-        (
-            a00,
-            a01,
-            a02,
-            a03,
-            a04,
-            a10,
-            a11,
-            a12,
-            a13,
-            a14,
-            a20,
-            a21,
-            a22,
-            a23,
-            a24,
-            a30,
-            a31,
-            a32,
-            a33,
-            a34,
-            a40,
-            a41,
-            a42,
-            a43,
-            a44,
-        ) = self._ad
-        b00, b01, b02, b10, b11, b12, b20, b21, b22, b30, b31, b32, b40, b41, b42 = self._bd
-        R, br, bj, tc, gb, weps = c["R"], c["br"], c["bj"], c["tc"], c["gb"], c["weps"]
-        k, ktn, qm, qj, rng = c["k"], c["ktn"], c["qm"], c["qj"], c["rng"]
-        kst, bst, vbus, tpk, wmax = c["kst"], c["bst"], c["vbus"], c["tpk"], c["wmax"]
-        kpi, kii, kpp, kip, kv, av, ad, gff = (
-            c["kpi"],
-            c["kii"],
-            c["kpp"],
-            c["kip"],
-            c["kv"],
-            c["av"],
-            c["ad"],
-            c["gff"],
-        )
-        tamb, rwh, rha, cth, chs, td, tmax, ipk, icont = (
-            c["tamb"],
-            c["rwh"],
-            c["rha"],
-            c["cth"],
-            c["chs"],
-            c["td"],
-            c["tmax"],
-            c["ipk"],
-            c["icont"],
-        )
-        inv_h = 1.0 / h
-        i, tg, wg, tj, wj = self._x
-        cmd, wf, tgp, df, xp, xi, wff, nfr = self._ctrl
-        nfr = int(nfr)
-        kff = c["kff"]
-        V, iref, temp, temp_h = self._aux
-        e_el, e_cu, e_vi, e_co, e_gb, w_ld, w_st = self._energy
         queue = link.queues["cmd"]
-        for j in range(m):
-            n = n0 + j
-            # --- CAN frames due now ---------------------------------------------------------
-            if queue and queue[0][0] <= n:
-                frame = link.receive("cmd", n)
-                if frame is not None:
-                    v = frame[0]
-                    if v == v:  # NaN: hold the last valid command (and stop the feedforward)
-                        v = rng if v > rng else (-rng if v < -rng else v)
-                        wff = kff * (v - cmd) / ((n - nfr) * h) if nfr >= 0 else 0.0
-                        cmd, nfr = v, n
-                    else:
-                        wff = 0.0
-            # --- measurements -----------------------------------------------------------------
-            tgm = math.floor(tg / qm + 0.5) * qm
-            tjm = math.floor(tj / qj + 0.5) * qj
-            wf += av * ((tgm - tgp) * inv_h - wf)
-            tgp = tgm
-            dm = tgm - tjm
-            df += ad * (dm - df)
-            # --- position PI -> speed request (limited) ---------------------------------------
-            err = cmd + df - tgm
-            wref = kpp * (err + xp) + wff
-            sat = False
-            if wref > wmax:
-                wref, sat = wmax, True
-            elif wref < -wmax:
-                wref, sat = -wmax, True
-            # --- velocity P + spring-torque feedforward -> current request --------------------
-            tau = kv * (wref - wf) + gff * k * dm
-            if tau > tpk:
-                tau, sat = tpk, True
-            elif tau < -tpk:
-                tau, sat = -tpk, True
-            ilim = ipk
-            if temp > td:
-                ilim = ipk - (ipk - icont) * min(1.0, (temp - td) / (tmax - td))
-            iref = tau / ktn
-            if iref > ilim:
-                iref, sat = ilim, True
-            elif iref < -ilim:
-                iref, sat = -ilim, True
-            if not sat:
-                xp += kip * err
-            # --- current PI with back-EMF feedforward -----------------------------------------
-            ei = iref - i
-            vu = kpi * ei + xi + ktn * wf
-            V = vbus if vu > vbus else (-vbus if vu < -vbus else vu)
-            if V == vu or (vu > vbus) != (ei > 0.0):
-                xi += kii * ei
-                xi = vbus if xi > vbus else (-vbus if xi < -vbus else xi)
-            # --- held nonlinear torques -------------------------------------------------------
-            s = wg / weps
-            s = 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
-            ts = k * (tg - tj)
-            tco = s * tc
-            tgb = s * gb * (ts if ts > 0.0 else -ts)
-            tfr = tco + tgb
-            tst = 0.0
-            if tj > rng:
-                tst = -kst * (tj - rng) - bst * wj
-                tst = tst if tst < 0.0 else 0.0
-            elif tj < -rng:
-                tst = -kst * (tj + rng) - bst * wj
-                tst = tst if tst > 0.0 else 0.0
-            tjt = load + tst
-            # --- Tustin update of the linear plant --------------------------------------------
-            i1 = (
-                a00 * i
-                + a01 * tg
-                + a02 * wg
-                + a03 * tj
-                + a04 * wj
-                + b00 * V
-                + b01 * tjt
-                + b02 * tfr
-            )
-            tg1 = (
-                a10 * i
-                + a11 * tg
-                + a12 * wg
-                + a13 * tj
-                + a14 * wj
-                + b10 * V
-                + b11 * tjt
-                + b12 * tfr
-            )
-            wg1 = (
-                a20 * i
-                + a21 * tg
-                + a22 * wg
-                + a23 * tj
-                + a24 * wj
-                + b20 * V
-                + b21 * tjt
-                + b22 * tfr
-            )
-            tj1 = (
-                a30 * i
-                + a31 * tg
-                + a32 * wg
-                + a33 * tj
-                + a34 * wj
-                + b30 * V
-                + b31 * tjt
-                + b32 * tfr
-            )
-            wj1 = (
-                a40 * i
-                + a41 * tg
-                + a42 * wg
-                + a43 * tj
-                + a44 * wj
-                + b40 * V
-                + b41 * tjt
-                + b42 * tfr
-            )
-            # --- energy at the mid-step state (exact for the trapezoidal update) --------------
-            im = 0.5 * (i + i1)
-            wgm = 0.5 * (wg + wg1)
-            wjm = 0.5 * (wj + wj1)
-            pcu = R * im * im
-            e_el += h * V * im
-            e_cu += h * pcu
-            e_vi += h * (br * wgm * wgm + bj * wjm * wjm)
-            e_co += h * tco * wgm
-            e_gb += h * tgb * wgm
-            w_ld += h * load * wjm
-            w_st += h * tst * wjm
-            # Two thermal nodes: winding -> housing -> ambient.
-            q_wh = (temp - temp_h) / rwh
-            temp += h / cth * (pcu - q_wh)
-            temp_h += h / chs * (q_wh - (temp_h - tamb) / rha)
-            i, tg, wg, tj, wj = i1, tg1, wg1, tj1, wj1
+        if len(queue) > self._frame_ticks.shape[0]:  # only after set_state with a long queue
+            self._frame_ticks = np.empty(len(queue), dtype=np.int64)
+            self._frame_values = np.empty(len(queue))
+        nf = due_frames(queue, n0, m, self._frame_ticks, self._frame_values)
+        advance(self._x, self._ctrl, self._aux, self._energy, self._params, load, n0, m,
+                self._frame_ticks, self._frame_values, nf)
+        i, tg, wg, tj, wj = self._x.tolist()
+        cmd = float(self._ctrl[0])
+        V, iref, temp = self._aux[:3].tolist()
+        e_el, e_cu, e_vi, e_co, e_gb, w_ld, w_st = self._energy.tolist()
+        k, qm, qj = c["k"], c["qm"], c["qj"]
         n_end = n0 + m
         self._tick = n_end
-        self._x = [i, tg, wg, tj, wj]
-        self._ctrl = [cmd, wf, tgp, df, xp, xi, wff, float(nfr)]
-        self._aux = [V, iref, temp, temp_h]
-        self._energy = [e_el, e_cu, e_vi, e_co, e_gb, w_ld, w_st]
         # --- telemetry: drive measurements at the end of the step, through the link -------------
         tjm = math.floor(tj / qj + 0.5) * qj
         tgm = math.floor(tg / qm + 0.5) * qm
@@ -444,10 +275,11 @@ class AnkleActuator:
             self._tel = list(frame)
         tel = self._tel
         defl = tg - tj
+        ind, inertia, foot = self._stored_coef
         stored = 0.5 * (
-            self.params.winding_inductance_H * i * i
-            + self.params.reflected_inertia_kg_m2 * wg * wg
-            + self.params.foot_inertia_kg_m2 * wj * wj
+            ind * i * i
+            + inertia * wg * wg
+            + foot * wj * wj
             + k * defl * defl
         )
         return {
@@ -498,10 +330,10 @@ class AnkleActuator:
             ``telemetry`` (6,), and ``can_*`` arrays from :meth:`CanLink.get_state`.
         """
         out = {
-            "plant": np.array(self._x, dtype=float),
-            "ctrl": np.array(self._ctrl, dtype=float),
-            "aux": np.array(self._aux + [self._last_load], dtype=float),
-            "energy": np.array(self._energy, dtype=float),
+            "plant": self._x.copy(),
+            "ctrl": self._ctrl.copy(),
+            "aux": np.append(self._aux, self._last_load),
+            "energy": self._energy.copy(),
             "tick": np.array([self._tick], dtype=np.int64),
             "telemetry": np.array(self._tel, dtype=float),
         }
@@ -510,12 +342,25 @@ class AnkleActuator:
         return out
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
-        """Restore a state from :meth:`get_state` exactly (the input is not modified)."""
-        self._x = [float(v) for v in state["plant"]]
-        self._ctrl = [float(v) for v in state["ctrl"]]
-        aux = [float(v) for v in state["aux"]]
-        self._aux, self._last_load = aux[:4], aux[4]
-        self._energy = [float(v) for v in state["energy"]]
-        self._tick = int(state["tick"][0])
-        self._tel = [float(v) for v in state["telemetry"]]
+        """Restore a state from :meth:`get_state` exactly (the input is not modified).
+
+        Raises
+        ------
+        PlantValueError
+            If a key is missing or an array has the wrong shape (the compiled loop would
+            otherwise read past its end).
+        """
+        arrays = {}
+        for key, shape in _STATE_SHAPES.items():
+            if key not in state:
+                raise PlantValueError(f"state: missing key {key!r}")
+            arr = np.array(state[key], dtype=np.int64 if key == "tick" else float)  # a copy
+            if arr.shape != shape:
+                raise PlantValueError(f"state[{key!r}]: expected shape {shape}, got {arr.shape}")
+            arrays[key] = arr
+        self._x, self._ctrl = arrays["plant"], arrays["ctrl"]
+        self._aux, self._last_load = arrays["aux"][:4].copy(), float(arrays["aux"][4])
+        self._energy = arrays["energy"]
+        self._tick = int(arrays["tick"][0])
+        self._tel = [float(v) for v in arrays["telemetry"]]
         self.link.set_state({k[4:]: v for k, v in state.items() if k.startswith("can_")})

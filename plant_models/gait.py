@@ -480,9 +480,13 @@ class _Walker:
         v = self.profile.speed_mps(t)
         u = t / CHUNK_S
         j = np.floor(u).astype(np.int64)
-        knots = {int(a): self._time_knot(int(a)) for a in np.unique(np.concatenate([j, j + 1]))}
-        e0 = np.array([knots[int(a)] for a in j])
-        e1 = np.array([knots[int(a) + 1] for a in j])
+        # One knot per chunk index in the range, picked by indexing (not a Python loop per
+        # sample: at 1 kHz that loop was a third of the walker's time).
+        j0 = int(j.min()) if j.size else 0
+        knots = np.array([self._time_knot(a) for a in range(j0, int(j.max()) + 2)]
+                         if j.size else [0.0])
+        e0 = knots[j - j0]
+        e1 = knots[j - j0 + 1]
         eps = e0 + (e1 - e0) * _smoothstep(u - j)
         return cadence_steps_per_min(v) / 120.0 * self.cad_scale * (1.0 + eps)
 
@@ -490,12 +494,13 @@ class _Walker:
     def _params(self, Phi):
         i = np.floor(Phi).astype(np.int64)
         blend = _smoothstep(Phi - i)[:, None]
-        uniq = np.unique(np.concatenate([i, i + 1]))
-        dfs = {int(a): self._stride_knot(int(a)) for a in uniq}
-        df0 = np.array([dfs[int(a)][0] for a in i])
-        df1 = np.array([dfs[int(a) + 1][0] for a in i])
-        dr0 = np.array([dfs[int(a)][1] for a in i])
-        dr1 = np.array([dfs[int(a) + 1][1] for a in i])
+        # The knots of the strides in the range, stacked once and picked by indexing.
+        i0 = int(i.min())
+        knots = [self._stride_knot(a) for a in range(i0, int(i.max()) + 2)]
+        dfk = np.array([kn[0] for kn in knots])
+        drk = np.array([kn[1] for kn in knots])
+        df0, df1 = dfk[i - i0], dfk[i - i0 + 1]
+        dr0, dr1 = drk[i - i0], drk[i - i0 + 1]
         f = self.f[None, :] + df0 + (df1 - df0) * blend
         r = self.resid[None] + dr0 + (dr1 - dr0) * blend[:, :, None]
         return f, r
@@ -721,13 +726,34 @@ class GaitStream:
 
     def step(self) -> dict[str, float]:
         """Return the next sample (and advance)."""
-        if self._pos >= self._walker.chunk_n:
-            self._restore(self._chunk + 1, 0, self._carry_next)
-        row = self._rows[self._pos]
+        row, event = self.advance(1)
         out = dict(zip(self._names, row, strict=True))
-        out["gait_event"] = int(self._events[self._pos])
-        self._pos += 1
+        out["gait_event"] = event
         return out
+
+    @property
+    def row_names(self) -> tuple[str, ...]:
+        """Names of the values of a row of :meth:`advance`: CHANNEL_NAMES, time_s, phase_pct."""
+        return self._names
+
+    def advance(self, n_samples: int) -> tuple[list[float], int]:
+        """Advance by ``n_samples`` (>= 1) and return the last one as a row, without a dict.
+
+        Returns
+        -------
+        row : list of float, length ``len(row_names)``
+            The last sample's values, in :attr:`row_names` order.
+        gait_event : int
+            1 if a heel strike fell on any of the samples, else 0.
+        """
+        event = 0
+        for _ in range(n_samples):
+            if self._pos >= self._walker.chunk_n:
+                self._restore(self._chunk + 1, 0, self._carry_next)
+            if self._events[self._pos]:
+                event = 1
+            self._pos += 1
+        return self._rows[self._pos - 1], event
 
     def get_state(self) -> dict:
         """Snapshot: dict of numpy arrays / floats; :meth:`set_state` restores it exactly."""
