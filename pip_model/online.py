@@ -30,6 +30,7 @@ from scipy.linalg.lapack import dpotrf
 
 from pip_model import delayed_inputs, frozen_inputs, kalman_kernel
 from pip_model.basis import ALPHA_RAD_PER_PCT, PHASE_PERIOD_PCT, VonMisesBasis
+from pip_model.cadence_guard import CadenceGuard
 from pip_model.errors import PIPValueError
 from pip_model.phase import PhaseTrackerConfig, cell_trust
 from pip_model.phase_fallback import PhaseFallback
@@ -111,6 +112,10 @@ class Status(enum.IntFlag):
     PHASE_FALLBACK = 256
     """The phase sensors were missing, frozen or late, and the ``[channels] phase_fallback``
     pair's lookup (the thigh IMU in ``configs/pip.toml``) tracked the phase instead."""
+    CADENCE_RESET = 512
+    """Two strides between the phase velocity's mid-swing peaks put the cadence far from the
+    tracker's, which was set to theirs (a rate locked far off; see
+    :mod:`pip_model.cadence_guard`)."""
 
 
 class StepResult(NamedTuple):
@@ -217,6 +222,10 @@ class OnlineEstimator:
         Use the model's ``[channels] phase_fallback`` lookup while the phase sensors are out
         (default; models without one have nothing to use). False runs the tracker as if the
         model had none.
+    use_cadence_guard : bool
+        Check the tracker's cadence against the stride time between the mid-swing peaks of
+        the phase pair's angular velocity, and reset it when it is far off (default; see
+        :mod:`pip_model.cadence_guard`). False runs the tracker without it.
     """
 
     _MIN_DEBOUNCE = 3
@@ -241,6 +250,7 @@ class OnlineEstimator:
         predict_channels: Sequence[str] | None = None,
         lookahead_channels: Sequence[str] | None = None,
         use_phase_fallback: bool = True,
+        use_cadence_guard: bool = True,
     ):
         for name, value, ok in (
             ("sample_period_s", sample_period_s, sample_period_s > 0),
@@ -301,6 +311,12 @@ class OnlineEstimator:
             0.5 * model.phase_rate_range_pct_per_s_[0],
             2.0 * model.phase_rate_range_pct_per_s_[1],
         )
+        self._cadence_guard = None
+        if use_cadence_guard:
+            peak = float(np.max(model.predict_mean_trajectory(cfg.phase[1], PRIOR_GRID_POINTS)))
+            if peak > 0.0:  # a velocity channel with a positive (mid-swing) peak
+                self._cadence_guard = CadenceGuard(peak, self.sample_period_s,
+                                                   (self._rate_lo, self._rate_hi))
         # Heel-strike events from the cycles' event channel, when it is an observed channel: a
         # rising crossing of the threshold the cycle segmentation uses, located on the prior.
         ev = cfg.cycles.event_channel
@@ -501,6 +517,8 @@ class OnlineEstimator:
         self._delayed_mask = None  # the flagged channels while any is, shape (n_observed,)
         if self._fallback is not None:
             self._fallback.reset()
+        if self._cadence_guard is not None:
+            self._cadence_guard.reset()
 
     def get_state(self) -> dict[str, np.ndarray]:
         """Everything that determines future outputs, as arrays (for FMU state)."""
@@ -533,6 +551,8 @@ class OnlineEstimator:
             "frozen": self._frozen[:2].copy(),
             **({"delayed": self._delay.get_state()} if self._delay is not None else {}),
             **({"fallback": self._fallback.get_state()} if self._fallback is not None else {}),
+            **({"cadence_guard": self._cadence_guard.get_state()}
+               if self._cadence_guard is not None else {}),
         }
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
@@ -602,6 +622,12 @@ class OnlineEstimator:
                 self._fallback.reset()
             else:
                 self._fallback.set_state(calibration)
+        if self._cadence_guard is not None:
+            guard = state.get("cadence_guard")
+            if guard is None:  # a state from before the guard: it starts over
+                self._cadence_guard.reset()
+            else:
+                self._cadence_guard.set_state(guard)
 
     @property
     def cov(self) -> np.ndarray:
@@ -911,6 +937,19 @@ class OnlineEstimator:
             if self._delayed_any:
                 status |= Status.DELAYED_INPUT
         angle, velocity = float(x[self._ia]), float(x[self._iv])
+        if self._cadence_guard is not None:
+            # Before the gate: a rate locked far off is what makes the gate hold these out.
+            rate = self._cadence_guard.observe(velocity, self._k, self.rate_pct_per_s)
+            if rate is not None:
+                self.rate_pct_per_s = min(max(rate, self._rate_lo), self._rate_hi)
+                status |= Status.CADENCE_RESET
+                # What was measured against the running phase is suspect: the channels' lags
+                # (a live channel would be flagged late) and the fallback pair's bias.
+                if self._delay is not None:
+                    self._delay.reset()
+                    self._delayed_any = False
+                if self._fallback is not None:
+                    self._fallback.reset()
         # The phase sensors are out (missing, frozen or late): the fallback pair's lookup may
         # stand in. Not when the gate holds them out: the gate judges them against the running
         # phase, and a fallback (with its own bias) pulling that phase away would keep them out.
