@@ -18,7 +18,9 @@ once with every sensor and once on the IMUs alone (the four pressures missing). 
 - ``cadence_resets``: samples on which the cadence guard reset the phase rate (status
   CADENCE_RESET, :mod:`pip_model.cadence_guard`), over the whole walk, summed over subjects.
 
-``--no-cadence-guard`` runs the estimator without the guard.
+``--no-cadence-guard`` runs the estimator without the guard. ``--train-speeds V ...`` first
+trains a model the demo's way (its 20 training people of seed 0, 60 s at each speed,
+``configs/pip.toml``) at those speeds instead, into ``--train-out``, and measures that one.
 
 Usage::
 
@@ -105,6 +107,25 @@ def measure_subject(model_path: Path, subject: int, speeds: tuple[float, ...],
     return out
 
 
+def train_like_the_demo(out: Path, speeds: tuple[float, ...]) -> Path:
+    """Train the demo's PIP (its people, recording length and config) at ``speeds``.
+
+    Returns the model file's path (``out/model.npz``); the recordings go to ``out/data``.
+    """
+    from cosim.demo import CONFIG_PATH, generate_training_data
+    from pip_model.config import PIPConfig
+
+    t0 = time.perf_counter()
+    subjects, recs, _ = generate_training_data(out / "data", 22, speeds, 60.0, 0, False)
+    people = {s.subject_id for s in subjects[:20]}
+    pip = PeriodicInteractionPrimitive(PIPConfig.from_toml(CONFIG_PATH)).fit(
+        [rec for sid, _, rec in recs if sid in people])
+    path = pip.save(out / "model.npz")
+    print(f"trained {path} at {', '.join(f'{v:g}' for v in speeds)} m/s "
+          f"({time.perf_counter() - t0:.0f} s)", flush=True)
+    return path
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--model", type=Path, default=Path("out/demo/model.npz"))
@@ -112,6 +133,10 @@ def main(argv=None) -> int:
                     help="walker subject seeds (default 3000-3011)")
     ap.add_argument("--speeds", type=float, nargs="+", default=list(SPEEDS_MPS),
                     help="constant walking speeds, m/s (default 0.3 ... 1.9)")
+    ap.add_argument("--train-speeds", type=float, nargs="+", default=None, metavar="V",
+                    help="train a model the demo's way at these speeds (m/s) and measure it")
+    ap.add_argument("--train-out", type=Path, default=Path("out/speed_range_model"),
+                    help="folder for that model and its recordings")
     ap.add_argument("--no-cadence-guard", action="store_true",
                     help="run the estimator without the cadence guard")
     ap.add_argument("--workers", type=int, default=2, help="processes (default 2)")
@@ -119,12 +144,15 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.workers < 1:
         ap.error(f"--workers: expected >= 1, got {args.workers}")
+    speeds = tuple(float(v) for v in args.speeds)
+    for name, values in (("--speeds", speeds), ("--train-speeds", args.train_speeds or ())):
+        bad = [v for v in values if not 0.2 <= v <= 2.5]
+        if bad:
+            ap.error(f"{name}: the walker walks 0.2-2.5 m/s, got {bad}")
+    if args.train_speeds:
+        args.model = train_like_the_demo(args.train_out, tuple(args.train_speeds))
     if not args.model.is_file():
         ap.error(f"--model: {args.model} not found (make demo writes out/demo/model.npz)")
-    speeds = tuple(float(v) for v in args.speeds)
-    bad = [v for v in speeds if not 0.2 <= v <= 2.5]
-    if bad:
-        ap.error(f"--speeds: the walker walks 0.2-2.5 m/s, got {bad}")
     t0 = time.perf_counter()
     per_subject = {}
     with ProcessPoolExecutor(args.workers) as pool:
@@ -154,6 +182,7 @@ def main(argv=None) -> int:
     result = {
         "benchmark": "speed_range",
         "model": str(args.model),
+        "train_speeds_mps": args.train_speeds,
         "trained_phase_rate_pct_per_s": [float(v) for v in model.phase_rate_range_pct_per_s_],
         "subjects": args.subjects,
         "speeds_mps": list(speeds),

@@ -145,8 +145,17 @@ def _err(res, actual: str, reference: str) -> dict[str, float]:
     return {k: e[k] for k in ("rmse", "mae", "max")}
 
 
-def _generate_data(out: Path, n_subjects: int, speeds: Sequence[float], duration_s: float,
-                   seed: int, progress: bool):
+def generate_training_data(out: Path, n_subjects: int, speeds: Sequence[float],
+                           duration_s: float, seed: int, progress: bool):
+    """The demo's training recordings: ``n_subjects`` people x ``speeds``, CSVs in ``out``.
+
+    Returns
+    -------
+    subjects : list of Subject
+    recs : list of (subject_id, speed_mps, Recording)
+    files : list of dict
+        The manifest's file entries (also written to ``out/manifest.json``).
+    """
     from tqdm import tqdm
 
     from pip_model.io import write_recording
@@ -224,8 +233,8 @@ def run_demo(out_dir: Path | str, duration_s: float = 60.0, seed: int = 0,
     # 1. data
     _stage(f"1/5 data: {n_subjects} subjects x {len(speeds)} speeds x {duration_s:g} s", progress)
     t0 = time.perf_counter()
-    subjects, recs, files = _generate_data(out / "data", n_subjects, speeds, duration_s, seed,
-                                           progress)
+    subjects, recs, files = generate_training_data(out / "data", n_subjects, speeds,
+                                                   duration_s, seed, progress)
     stage_s["data"] = time.perf_counter() - t0
     train_ids = [s.subject_id for s in subjects[:n_train_subjects]]
     train = [r for sid, _, r in recs if sid in train_ids]

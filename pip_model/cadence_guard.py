@@ -12,9 +12,10 @@ and, when two consecutive strides agree with each other and put the cadence more
 :data:`GUARD_FRACTION` away from the tracker's, sets the tracker's rate to theirs.
 
 A tracker within that margin is never touched. On the demo's model it never fired on the 24
-fault-free closed-loop ramps of 12 unseen subjects (every sensor, and the IMUs alone; outputs
-identical to the last digit) nor offline at 0.5-1.9 m/s; at 0.3 m/s on the IMUs alone it fired
-for 4 of 12 subjects, phase RMSE 12.3 -> 6.1 %, ankle 9.62 -> 9.12 deg
+fault-free closed-loop ramps of 12 unseen subjects (every sensor, and the IMUs alone), in any of
+the 74 scenarios of the IMU-only fault campaign (outputs identical to the last digit), nor
+offline at 0.5-1.9 m/s; on the IMUs alone it fired for 4 of 12 subjects at 0.3 m/s (phase RMSE
+12.3 -> 6.1 %, ankle 9.62 -> 9.12 deg) and for 1 at 0.4 m/s (8.68 -> 8.83 deg for that one)
 (``benchmarks/measure_speed_range.py``; README "Walking speeds inside and outside the trained
 range").
 """
