@@ -156,8 +156,9 @@ def _truncate(stream, n: int):
     from pip_model.evaluation import StreamResult
 
     tp = None if stream.true_phase_pct is None else stream.true_phase_pct[:n]
+    status = None if stream.status is None else stream.status[:n]
     return StreamResult(stream.phase_pct[:n], stream.mean[:n], stream.sd[:n],
-                        stream.step_ns[:n], stream.truth[:n], tp)
+                        stream.step_ns[:n], stream.truth[:n], tp, status)
 
 
 # -- the experiment --------------------------------------------------------------------------

@@ -10,6 +10,7 @@ import numpy as np
 from pip_model.baselines import ProMPDTWBaseline
 from pip_model.errors import PIPValueError
 from pip_model.io import Recording
+from pip_model.online import Status
 from pip_model.phase import phase_difference
 from pip_model.primitive import PeriodicInteractionPrimitive
 
@@ -29,6 +30,9 @@ class StreamResult:
     truth : ndarray, shape (n_samples, n_channels)
         Recorded values of the model's channels (NaN where missing).
     true_phase_pct : ndarray, shape (n_samples,) or None
+    status : ndarray of int, shape (n_samples,) or None
+        The PIP estimator's :class:`pip_model.online.Status` bits of each step (None for
+        the baseline, which has none).
     """
 
     phase_pct: np.ndarray
@@ -37,6 +41,7 @@ class StreamResult:
     step_ns: np.ndarray
     truth: np.ndarray
     true_phase_pct: np.ndarray | None
+    status: np.ndarray | None = None
 
 
 def stream_recording(
@@ -78,13 +83,15 @@ def stream_recording(
     step_ns = np.empty(n, dtype=np.int64)
     dt = 1.0 / recording.sample_rate_hz
     clock = time.perf_counter_ns
+    status = None
     if method == "pip":
+        status = np.empty(n, dtype=np.int64)
         est = model.start_estimator(sample_period_s=dt, **(estimator_options or {}))
         for i in range(n):
             t0 = clock()
             r = est.step(x[i])
             step_ns[i] = clock() - t0
-            phase[i], mean[i], sd[i] = r.phase_pct, r.mean, r.sd
+            phase[i], mean[i], sd[i], status[i] = r.phase_pct, r.mean, r.sd, r.status
     else:
         base = ProMPDTWBaseline(model)
         events = recording.gait_event
@@ -94,7 +101,7 @@ def stream_recording(
             r = base.step(x[i], heel_strike=strike)
             step_ns[i] = clock() - t0
             phase[i], mean[i], sd[i] = r.phase_pct, r.mean, r.sd
-    return StreamResult(phase, mean, sd, step_ns, truth, recording.phase_pct)
+    return StreamResult(phase, mean, sd, step_ns, truth, recording.phase_pct, status)
 
 
 def score(
@@ -103,7 +110,10 @@ def score(
     warmup_s: float = 0.0,
     sample_rate_hz: float | None = None,
 ) -> dict:
-    """MAE per channel, phase RMSE and step timing over several streamed recordings.
+    """MAE per channel, phase RMSE, status shares and step timing over streamed recordings.
+
+    ``status_share`` (when every result has status bits, i.e. the PIP's): the share of the
+    scored samples on which each :class:`pip_model.online.Status` bit was set, by name.
 
     Parameters
     ----------
@@ -130,6 +140,11 @@ def score(
             [phase_difference(r.phase_pct, r.true_phase_pct)[skip:] for r in with_phase]
         )
         out["phase_rmse_pct"] = float(np.sqrt(np.mean(d**2)))
+    if results and all(r.status is not None for r in results):
+        bits = np.concatenate([r.status[skip:] for r in results])
+        out["status_share"] = {
+            flag.name: float(np.mean((bits & int(flag)) != 0)) for flag in Status if int(flag)
+        }
     us = np.concatenate([r.step_ns for r in results]) / 1e3
     out["step_us"] = {
         "mean": float(us.mean()),

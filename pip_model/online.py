@@ -93,7 +93,8 @@ class Status(enum.IntFlag):
     PHASE_FAR = 2
     """The lookup point is far from every training sample (observation noise inflated)."""
     MISSING_INPUT = 4
-    """At least one observed channel was missing (NaN/Inf) this sample."""
+    """At least one observed value was missing (NaN/Inf) this sample, or held out as missing by
+    the estimator itself (frozen, late, or the phase sensors held out by the gate)."""
     NO_UPDATE = 8
     """No observation was usable: the posterior was not updated."""
     GATED = 16

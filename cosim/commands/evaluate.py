@@ -77,5 +77,9 @@ def run(args: argparse.Namespace) -> int:
         )
         for ch, v in s["mae"].items():
             print(f"  {ch:28s} MAE {v:10.4g}")
+        shares = {k: v for k, v in s.get("status_share", {}).items() if v > 0.0}
+        if shares:
+            print("  status bits (share of samples): "
+                  + ", ".join(f"{k} {100.0 * v:.1f} %" for k, v in shares.items()))
     print(f"results written to {args.json}")
     return 0

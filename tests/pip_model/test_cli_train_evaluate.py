@@ -3,7 +3,7 @@ import json
 import numpy as np
 
 from cosim.cli import main
-from pip_model.io import write_recording
+from pip_model.io import read_recording, write_recording
 from pip_model.synthetic import synthetic_recording
 
 
@@ -65,6 +65,14 @@ def test_train_then_evaluate_with_the_baseline(tmp_path, capsys):
         assert set(doc[method]["mae"]) == {"angle", "velocity", "obs0", "obs1", "lat0", "lat1"}
         assert doc[method]["phase_rmse_pct"] < 10
         assert {"mean", "p50", "p99"} <= set(doc[method]["step_us"])
+    shares = doc["pip"]["status_share"]
+    assert {"PHASE_EXTRAPOLATED", "MISSING_INPUT", "GATED", "CADENCE_RESET"} <= set(shares)
+    assert all(0.0 <= v <= 1.0 for v in shares.values())
+    # The recording has no gaps: its MISSING_INPUT samples are those on which the gate held
+    # the phase sensors out (each of them also GATED).
+    assert np.isfinite(read_recording(recs[3]).data).all()
+    assert 0.0 < shares["MISSING_INPUT"] <= shares["GATED"]
+    assert "status_share" not in doc["promp"]  # the baseline has no status bits
     assert doc["pip"]["mae"]["lat0"] < 1.5  # amplitude ~15: conditioned, not the prior
     assert np.isfinite(doc["promp"]["mae"]["lat0"])
 
