@@ -920,6 +920,10 @@ class OnlineEstimator:
         # The phase sensors' values are there (not missing, not frozen), before the
         # delayed-input check may hide them; needed on its samples and on update samples only.
         phase_present = (update or check) and math.isfinite(x[self._ia] + x[self._iv])
+        # The cadence guard's sample, also before that check: a delay leaves stride times as
+        # they are, and a rate locked far off makes the check flag the live phase sensors
+        # (measured against the wrong phase), which would hide the peaks the guard needs.
+        guard_velocity = float(x[self._iv])
         if self._delay is not None:
             if check:
                 # Against the phase this sample will have (the lookup, which may use a
@@ -939,8 +943,8 @@ class OnlineEstimator:
                 status |= Status.DELAYED_INPUT
         angle, velocity = float(x[self._ia]), float(x[self._iv])
         if self._cadence_guard is not None:
-            # Before the gate: a rate locked far off is what makes the gate hold these out.
-            rate = self._cadence_guard.observe(velocity, self._k, self.rate_pct_per_s)
+            # Before the gate too: a rate locked far off is what makes the gate hold these out.
+            rate = self._cadence_guard.observe(guard_velocity, self._k, self.rate_pct_per_s)
             if rate is not None:
                 self.rate_pct_per_s = min(max(rate, self._rate_lo), self._rate_hi)
                 status |= Status.CADENCE_RESET
