@@ -16,8 +16,9 @@ fault-free closed-loop ramps of 12 unseen subjects (every sensor, and the IMUs a
 the 74 scenarios of the IMU-only fault campaign (outputs identical to the last digit), nor
 offline at 0.5-1.9 m/s; on the IMUs alone it fired for 4 of 12 subjects at 0.3 m/s (phase RMSE
 12.3 -> 6.1 %, ankle 9.62 -> 9.12 deg) and for 1 at 0.4 m/s (8.68 -> 8.83 deg for that one)
-(``benchmarks/measure_speed_range.py``; README "Walking speeds inside and outside the trained
-range").
+(``benchmarks/measure_speed_range.py``); in the closed loop at 0.3 m/s it took one locked walk
+from 11.51 to 10.13 deg and cost another 0.28 deg (README "Walking speeds inside and outside the
+trained range").
 """
 
 from __future__ import annotations
