@@ -124,26 +124,23 @@ class GaitSource(GuardedSlave):
                                       sensor_config=sensors, seed=int(self.noise_seed))
         except ValueError as exc:
             raise ValueError(f"{_FMU}: invalid gait parameters: {exc}") from exc
-        self._take(self._stream.step())
         names = self._stream.row_names
         self._row_index = tuple(names.index(name) for name in _REAL_OUT)
         self._step_size_s = math.nan
+        self._take(*self._stream.advance(1))
 
-    def _take(self, sample) -> None:
+    def _take(self, row, event: int) -> None:
+        """Outputs from a row of :meth:`GaitStream.advance` and its heel-strike flag."""
         out = self._out
-        for i, name in enumerate(_REAL_OUT):
-            out[i] = sample[name]
-        self._event = 1 if sample.get("gait_event", 0) else 0
+        for i, j in enumerate(self._row_index):
+            out[i] = row[j]
+        self._event = event
 
     def _step(self, current_time, step_size):
         if step_size != self._step_size_s:  # validated once per distinct step size
             self._n_samples = substeps(step_size, self.sample_period_s, _FMU)
             self._step_size_s = step_size
-        row, event = self._stream.advance(self._n_samples)
-        out = self._out
-        for i, j in enumerate(self._row_index):
-            out[i] = row[j]
-        self._event = event
+        self._take(*self._stream.advance(self._n_samples))
         return True
 
     def _get_fmu_state(self):

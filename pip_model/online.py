@@ -840,6 +840,12 @@ class OnlineEstimator:
         self._last_strike_k = self._k
         self._toe_min, self._toe_peak = math.inf, -math.inf
 
+    def _forget_lags(self) -> None:
+        """Restart the delayed-input check (its lags were measured against a wrong phase)."""
+        if self._delay is not None:
+            self._delay.reset()
+            self._delayed_any = False
+
     # -- filter ---------------------------------------------------------------------------
     def _forget(self) -> None:
         """Relax toward the prior: exact OU step over ``_forget_every`` samples."""
@@ -950,9 +956,7 @@ class OnlineEstimator:
                 status |= Status.CADENCE_RESET
                 # What was measured against the running phase is suspect: the channels' lags
                 # (a live channel would be flagged late) and the fallback pair's bias.
-                if self._delay is not None:
-                    self._delay.reset()
-                    self._delayed_any = False
+                self._forget_lags()
                 if self._fallback is not None:
                     self._fallback.reset()
         # The phase sensors are out (missing, frozen or late): the fallback pair's lookup may
@@ -989,11 +993,9 @@ class OnlineEstimator:
                     self._initialised = False
                     self._anchored = False
                     self._gate_grace = self._max_phase_rejects
-                    if self._delay is not None:
-                        # The lags were measured against the wrong phase; and a phase sensor
-                        # flagged on them would keep the lookup from ever restarting it.
-                        self._delay.reset()
-                        self._delayed_any = False
+                    # The lags were measured against the wrong phase; and a phase sensor
+                    # flagged on them would keep the lookup from ever restarting it.
+                    self._forget_lags()
             if self._phase_rejects:
                 angle = velocity = math.nan
                 status |= Status.GATED

@@ -26,7 +26,7 @@ from pip_model.errors import PIPValueError
 from pip_model.phase import PhaseLookupTable, cell_trust
 
 CALIBRATION_BINS = 20
-"""Bins (of 5 % each) of the fallback lookup's phase, each with a bias of its own."""
+"""Bins (of 5 % each) of the running phase, each with a bias of its own."""
 
 CALIBRATION_MIN_WEIGHT = 0.01
 """A bin's running mean becomes an exponential average over about 1 / this many lookups:
@@ -63,7 +63,7 @@ class PhaseFallback:
 
     @property
     def bias_pct(self) -> np.ndarray:
-        """The bias per bin of the lookup's phase, %, shape (CALIBRATION_BINS,)."""
+        """The bias per bin of the running phase, %, shape (CALIBRATION_BINS,)."""
         return np.array(self._bias)
 
     def lookup(self, angle: float, velocity: float,

@@ -135,8 +135,6 @@ class AnkleActuator:
         sysd = plant_discrete(p, h)
         self.Ad = np.array(sysd.A)
         self.Bd = np.array(sysd.B)
-        self._ad = tuple(float(v) for v in self.Ad.ravel())
-        self._bd = tuple(float(v) for v in self.Bd.ravel())
         g = drive_gains(p, h)
         self.gains = g
         n = p.gear_ratio
@@ -177,7 +175,7 @@ class AnkleActuator:
             gff=p.torque_feedforward_gain,
             kff=p.velocity_feedforward_gain,
         )
-        self._params = pack_params(self._ad, self._bd, self._c)
+        self._params = pack_params(self.Ad.ravel(), self.Bd.ravel(), self._c)
         # Command frames delivered within one step (at most the link's queue length).
         self._frame_ticks = np.empty(self.link.max_queue, dtype=np.int64)
         self._frame_values = np.empty(self.link.max_queue)

@@ -414,6 +414,29 @@ def centre_of_pressure(stance_fraction, heel_off):
 # the walker
 
 
+def _knots_at(index: np.ndarray, knot) -> tuple[np.ndarray, np.ndarray]:
+    """The random knots at ``index`` and ``index + 1``, each knot drawn once.
+
+    Parameters
+    ----------
+    index : ndarray of int64, shape (n,)
+        Knot numbers (stride or chunk counts).
+    knot : callable
+        ``knot(a)`` for an int ``a``: a float or an array, the same shape for every ``a``.
+
+    Returns
+    -------
+    at, after : ndarray, shape (n, ...)
+        Picked by indexing from the knots of ``index.min() .. index.max() + 1`` (a Python
+        loop per sample was a third of the walker's time at 1 kHz).
+    """
+    if not index.size:
+        return np.empty(0), np.empty(0)
+    first = int(index.min())
+    values = np.array([knot(a) for a in range(first, int(index.max()) + 2)])
+    return values[index - first], values[index - first + 1]
+
+
 class _Walker:
     """Deterministic generator of samples ``k`` (time ``k * dt``) in chunks."""
 
@@ -480,13 +503,7 @@ class _Walker:
         v = self.profile.speed_mps(t)
         u = t / CHUNK_S
         j = np.floor(u).astype(np.int64)
-        # One knot per chunk index in the range, picked by indexing (not a Python loop per
-        # sample: at 1 kHz that loop was a third of the walker's time).
-        j0 = int(j.min()) if j.size else 0
-        knots = np.array([self._time_knot(a) for a in range(j0, int(j.max()) + 2)]
-                         if j.size else [0.0])
-        e0 = knots[j - j0]
-        e1 = knots[j - j0 + 1]
+        e0, e1 = _knots_at(j, self._time_knot)
         eps = e0 + (e1 - e0) * _smoothstep(u - j)
         return cadence_steps_per_min(v) / 120.0 * self.cad_scale * (1.0 + eps)
 
@@ -494,13 +511,8 @@ class _Walker:
     def _params(self, Phi):
         i = np.floor(Phi).astype(np.int64)
         blend = _smoothstep(Phi - i)[:, None]
-        # The knots of the strides in the range, stacked once and picked by indexing.
-        i0 = int(i.min())
-        knots = [self._stride_knot(a) for a in range(i0, int(i.max()) + 2)]
-        dfk = np.array([kn[0] for kn in knots])
-        drk = np.array([kn[1] for kn in knots])
-        df0, df1 = dfk[i - i0], dfk[i - i0 + 1]
-        dr0, dr1 = drk[i - i0], drk[i - i0 + 1]
+        df0, df1 = _knots_at(i, lambda a: self._stride_knot(a)[0])
+        dr0, dr1 = _knots_at(i, lambda a: self._stride_knot(a)[1])
         f = self.f[None, :] + df0 + (df1 - df0) * blend
         r = self.resid[None] + dr0 + (dr1 - dr0) * blend[:, :, None]
         return f, r
