@@ -39,6 +39,7 @@ from __future__ import annotations
 import array
 import ctypes
 import difflib
+import gc
 import shutil
 import sys
 import tempfile
@@ -51,6 +52,7 @@ from typing import Any
 
 import numpy as np
 
+from cosim import pacing
 from cosim.errors import CosimRuntimeError, CosimValueError
 from cosim.metrics import configured_metrics, timing_stats_us
 from cosim.results import write_json_atomic, write_results_csv
@@ -479,6 +481,9 @@ class RunResult:
         The content of ``metrics.json``.
     plan : Plan
     out_dir : Path or None
+    step_lateness_s : ndarray, shape (n_steps,), or None
+        Paced runs: each base step's finish minus its wall-clock deadline (s; negative = on
+        time with that much to spare, :mod:`cosim.pacing`). None when not paced.
     """
 
     step_index: np.ndarray
@@ -489,6 +494,7 @@ class RunResult:
     plan: Plan
     out_dir: Path | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+    step_lateness_s: np.ndarray | None = None
 
     def __getitem__(self, signal: str) -> np.ndarray:
         """Column of one recorded signal, shape (n_rows,)."""
@@ -519,7 +525,8 @@ def _progress(total: int, enabled: bool):
 def run_system(system: SystemConfig | Path | str, out_dir: Path | str | None = None,
                stop_time_s: float | None = None, progress: bool = True,
                transforms: Mapping[str, Sequence[Transform]] | None = None,
-               algorithm: str | None = None) -> RunResult:
+               algorithm: str | None = None,
+               real_time_factor: float | None = None) -> RunResult:
     """Run a system and (optionally) write ``results.csv`` and ``metrics.json``.
 
     Parameters
@@ -537,6 +544,10 @@ def run_system(system: SystemConfig | Path | str, out_dir: Path | str | None = N
         module's transforms.
     algorithm : str or None
         Overrides ``[simulation] algorithm`` (``"gauss-seidel"`` or ``"jacobi"``).
+    real_time_factor : float or None
+        Overrides ``[simulation] real_time_factor``: pace the steps to the wall clock at this
+        factor (1 = real time; :mod:`cosim.pacing`); ``metrics["real_time"]`` then holds the
+        step-deadline statistics. The results are those of the unpaced run.
 
     Returns
     -------
@@ -555,6 +566,8 @@ def run_system(system: SystemConfig | Path | str, out_dir: Path | str | None = N
         system = system.with_stop_time(stop_time_s)
     if algorithm is not None:
         system = system.with_algorithm(algorithm)
+    if real_time_factor is not None:
+        system = system.with_real_time_factor(real_time_factor)
     infos = {c.name: read_fmu_info(c.fmu_path) for c in system.components}
     fault_transforms, overrides = _fault_plan(system)
     plan = check_system(system, infos, overrides)
@@ -672,18 +685,32 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
     loop = _loop_jacobi if sim.algorithm == "jacobi" else _loop_gauss_seidel
     bar = _progress(n_steps, progress)
     loop_ns = 0
+    factor = sim.real_time_factor
+    wait_ns = 0  # paced runs: wall time spent waiting for a step's start
+    lateness_ns = np.zeros(n_steps if factor else 0, dtype=np.int64)
+    loop_args = (slots, n_steps, step_ns, rec_m, rec_pairs)
+    # The objects that exist now (FMUs, modules, buffers) live through the run: moved out of
+    # the collector's generations, a full collection no longer scans them. Without it one
+    # stalled a step by 100-120 ms in a 20 s paced run of the 3-FMU system.
+    gc.collect()
+    gc.freeze()
     try:
         chunk = max(1, min(n_steps, 1000 * rec_m))
         k = 0
         t_loop0 = time.perf_counter_ns()
         while k < n_steps:
             k_end = min(n_steps, k + chunk)
-            loop(slots, k, k_end, n_steps, step_ns, rec_m, rec_pairs)
+            if factor:
+                wait_ns += pacing.run_paced(loop, loop_args, k, k_end, t_loop0,
+                                            step_ns / factor, lateness_ns)
+            else:
+                loop(slots, k, k_end, n_steps, step_ns, rec_m, rec_pairs)
             if bar is not None:
                 bar.update(k_end - k)
             k = k_end
         loop_ns = time.perf_counter_ns() - t_loop0
     finally:
+        gc.unfreeze()
         if bar is not None:
             bar.close()
     for slot in slots:
@@ -698,10 +725,14 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
         values[:, cols] = buf[:, idx]
     step_index = np.arange(n_rows, dtype=np.int64) * rec_m
     time_s = step_index * step_ns / 1e9
-    metrics = _metrics(system, plan, instances, loop_ns, setup_ns, stop_s, time_s, values)
+    metrics = _metrics(system, plan, instances, loop_ns, setup_ns, stop_s, time_s, values,
+                       wait_ns)
+    metrics["real_time"] = (pacing.deadline_stats(lateness_ns, step_ns / 1e9, factor)
+                            if factor else None)
     result = RunResult(step_index=step_index, time_s=time_s, signals=plan.signals, values=values,
                        metrics=metrics, plan=plan,
-                       out_dir=Path(out_dir) if out_dir is not None else None)
+                       out_dir=Path(out_dir) if out_dir is not None else None,
+                       step_lateness_s=lateness_ns / 1e9 if factor else None)
     if out_dir is not None:
         out = Path(out_dir)
         integer = [instances[sig.split(".", 1)[0]].info.variables[sig.split(".", 1)[1]].type
@@ -841,7 +872,7 @@ def _loop_jacobi(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs):
 
 def _metrics(system: SystemConfig, plan: Plan, instances: Mapping[str, _Instance],
              loop_ns: int, setup_ns: int, stop_s: float, time_s: np.ndarray,
-             values: np.ndarray) -> dict[str, Any]:
+             values: np.ndarray, wait_ns: int = 0) -> dict[str, Any]:
     components = {}
     fmu_ns = 0
     for name in plan.order:
@@ -872,7 +903,8 @@ def _metrics(system: SystemConfig, plan: Plan, instances: Mapping[str, _Instance
         "setup_time_s": setup_ns / 1e9,
         "real_time_factor": stop_s / (loop_ns / 1e9) if loop_ns else None,
         "fmu_call_time_s": fmu_ns / 1e9,
-        "master_overhead": loop_ns / fmu_ns if fmu_ns else None,
+        # a paced run's waits for the wall clock are not the master's work
+        "master_overhead": (loop_ns - wait_ns) / fmu_ns if fmu_ns else None,
         "components": components,
         "metrics": configured_metrics(system.metrics, time_s, columns),
     }

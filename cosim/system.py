@@ -29,6 +29,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
+MAX_REAL_TIME_FACTOR = 1000.0
 METRIC_KINDS = ("tracking", "latency")
 StartValue = float | int | bool | str
 
@@ -85,11 +86,16 @@ class SimulationConfig:
         End of the run (the run starts at 0).
     algorithm : str
         ``"gauss-seidel"`` (default; order from the connections) or ``"jacobi"``.
+    real_time_factor : float or None
+        None (default): step as fast as possible. A number > 0: pace the steps to the wall
+        clock, that many simulated seconds per wall-clock second (1 = real time), and report
+        the missed step deadlines (:mod:`cosim.pacing`).
     """
 
     step_size_s: float
     stop_time_s: float
     algorithm: str = "gauss-seidel"
+    real_time_factor: float | None = None
 
     def __post_init__(self) -> None:
         step_ns = seconds_to_ns(self.step_size_s, "simulation.step_size_s")
@@ -111,6 +117,15 @@ class SimulationConfig:
             raise CosimValueError(
                 f"simulation.algorithm: expected one of {ALGORITHMS}, got {self.algorithm!r}"
             )
+        f = self.real_time_factor
+        if f is not None and (isinstance(f, bool) or not isinstance(f, (int, float))
+                              or not math.isfinite(f) or not 0.0 < f <= MAX_REAL_TIME_FACTOR):
+            raise CosimValueError(
+                f"simulation.real_time_factor: expected a number in (0, {MAX_REAL_TIME_FACTOR:g}]"
+                f" (1 = real time) or none, got {f!r}"
+            )
+        if f is not None:
+            object.__setattr__(self, "real_time_factor", float(f))
 
     @property
     def step_ns(self) -> int:
@@ -380,27 +395,22 @@ class SystemConfig:
 
     def with_stop_time(self, stop_time_s: float) -> SystemConfig:
         """A copy with another stop time (validated like the file's)."""
-        sim = SimulationConfig(
-            step_size_s=self.simulation.step_size_s,
-            stop_time_s=stop_time_s,
-            algorithm=self.simulation.algorithm,
-        )
-        return _replace(self, simulation=sim)
+        return _replace(self, simulation=_replace(self.simulation, stop_time_s=stop_time_s))
 
     def with_algorithm(self, algorithm: str) -> SystemConfig:
         """A copy run with another master algorithm (``gauss-seidel`` or ``jacobi``)."""
-        sim = SimulationConfig(
-            step_size_s=self.simulation.step_size_s,
-            stop_time_s=self.simulation.stop_time_s,
-            algorithm=algorithm,
-        )
-        return _replace(self, simulation=sim)
+        return _replace(self, simulation=_replace(self.simulation, algorithm=algorithm))
+
+    def with_real_time_factor(self, factor: float | None) -> SystemConfig:
+        """A copy paced at ``factor`` x real time (None: as fast as possible)."""
+        return _replace(self, simulation=_replace(self.simulation, real_time_factor=factor))
 
 
-def _replace(system: SystemConfig, **changes: Any) -> SystemConfig:
+def _replace(config: Any, **changes: Any) -> Any:
+    """A copy of a frozen config with some fields changed (validated again)."""
     from dataclasses import replace
 
-    return replace(system, **changes)
+    return replace(config, **changes)
 
 
 # --------------------------------------------------------------------------- parsing
@@ -459,11 +469,13 @@ def parse_system(data: Mapping[str, Any], base_dir: Path | str = ".",
     sim_t = _table(data.get("simulation", None) or {}, "simulation")
     if not sim_t:
         raise CosimValueError("simulation: missing table [simulation]")
-    _reject_unknown(sim_t, {"step_size_s", "stop_time_s", "algorithm"}, "simulation")
+    _reject_unknown(sim_t, {"step_size_s", "stop_time_s", "algorithm", "real_time_factor"},
+                    "simulation")
     sim = SimulationConfig(
         step_size_s=_number(sim_t, "step_size_s", "simulation"),
         stop_time_s=_number(sim_t, "stop_time_s", "simulation"),
         algorithm=str(sim_t.get("algorithm", "gauss-seidel")).lower().replace("_", "-"),
+        real_time_factor=sim_t.get("real_time_factor"),
     )
     step_ns = sim.step_ns
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Variability, Integer, Real
 
 from fmu_src.runtime import GuardedSlave, require, substeps
 from plant_models.channels import LATENT_CHANNELS, OBSERVED_CHANNELS
@@ -45,6 +45,7 @@ class GaitSource(GuardedSlave):
         self.sensor_noise_scale = 1.0
         self.noise_seed = 0
         self.sample_period_s = 0.001
+        self.compute_ahead = False
         self._out = np.zeros(len(_REAL_OUT))
         self._event = 0
         self._stream = None
@@ -72,6 +73,11 @@ class GaitSource(GuardedSlave):
         self.register_variable(Real(
             "sample_period_s", description="Internal sample period (s); the communication "
             "step must be an integer multiple of it", **par))
+        self.register_variable(Boolean(
+            "compute_ahead", description="Compute the walk's next 1 s chunk on a background "
+            "thread (for runs paced to the wall clock: no step then waits for a whole chunk, "
+            "40-50 ms at 1 kHz; in runs as fast as possible it slows the other FMUs' steps)",
+            **par))
         for i, name in enumerate(_REAL_OUT):
             if name in OBSERVED_CHANNELS:
                 what = f"Sensor {name}, with sensor noise"
@@ -121,7 +127,8 @@ class GaitSource(GuardedSlave):
         try:
             self._stream = GaitStream(draw_subject(int(self.subject_seed)), profile,
                                       sample_period_s=float(self.sample_period_s),
-                                      sensor_config=sensors, seed=int(self.noise_seed))
+                                      sensor_config=sensors, seed=int(self.noise_seed),
+                                      prefetch=bool(self.compute_ahead))
         except ValueError as exc:
             raise ValueError(f"{_FMU}: invalid gait parameters: {exc}") from exc
         names = self._stream.row_names
@@ -142,6 +149,16 @@ class GaitSource(GuardedSlave):
             self._step_size_s = step_size
         self._take(*self._stream.advance(self._n_samples))
         return True
+
+    def terminate(self):
+        if self._stream is not None:
+            self._stream.close()  # the chunk being computed ahead
+        super().terminate()
+
+    def __del__(self):  # fmi2FreeInstance without fmi2Terminate: no thread outlives the FMU
+        stream = getattr(self, "_stream", None)
+        if stream is not None:
+            stream.close()
 
     def _get_fmu_state(self):
         state = super()._get_fmu_state()

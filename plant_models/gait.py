@@ -48,6 +48,7 @@ knee positive = flexion.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -705,6 +706,46 @@ def simulate_walk(subject: Subject, speed_profile: SpeedProfile, duration_s: flo
     )
 
 
+def _chunk_rows(walker: _Walker, chunk: int, carry: dict,
+                n_columns: int) -> tuple[list[list[float]], np.ndarray, dict]:
+    """Chunk ``chunk`` as rows of its first ``n_columns`` columns, its events, the next carry."""
+    table, events, carry_next = walker.chunk(chunk, carry)
+    return table[:, :n_columns].tolist(), events, carry_next
+
+
+class _ChunkThread:
+    """One walker chunk computed on a background thread (:class:`GaitStream` prefetch).
+
+    The walker is used by this thread alone until :meth:`result` or :meth:`join` returns:
+    the stream reads only finished chunks meanwhile.
+    """
+
+    def __init__(self, walker: _Walker, chunk: int, carry: dict, n_columns: int) -> None:
+        self.chunk = chunk
+        self.carry = carry
+        self._out: tuple | None = None
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, args=(walker, n_columns),
+                                        daemon=True, name=f"gait chunk {chunk}")
+        self._thread.start()
+
+    def _run(self, walker: _Walker, n_columns: int) -> None:
+        try:
+            self._out = _chunk_rows(walker, self.chunk, self.carry, n_columns)
+        except BaseException as exc:  # noqa: BLE001 - raised again by result()
+            self._error = exc
+
+    def join(self) -> None:
+        self._thread.join()
+
+    def result(self) -> tuple[list[list[float]], np.ndarray, dict]:
+        """The chunk (waits for the thread); its error, if it failed."""
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return self._out
+
+
 @dataclass
 class GaitStream:
     """Causal sample-by-sample gait source (for the GaitSource FMU).
@@ -713,6 +754,10 @@ class GaitStream:
     the next sample as a dict with every channel of :data:`CHANNEL_NAMES` plus ``time_s``,
     ``phase_pct`` and ``gait_event``. Identical to :func:`simulate_walk` with
     ``sample_rate_hz = 1 / sample_period_s`` and the same other arguments.
+
+    With ``prefetch=True`` the next chunk is computed on a background thread while the
+    current one is read, so no step waits for a whole chunk (at 1 kHz that wait was 20-40 ms,
+    once a second). The samples are the same; :meth:`close` waits for the thread.
     """
 
     subject: Subject
@@ -720,6 +765,7 @@ class GaitStream:
     sample_period_s: float = 0.001
     sensor_config: SensorConfig | None = None
     seed: int = 0
+    prefetch: bool = False
     _walker: _Walker = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -727,14 +773,38 @@ class GaitStream:
         self._walker = _Walker(self.subject, self.speed_profile, self.sample_period_s, cfg,
                                self.seed)
         self._names = (*CHANNEL_NAMES, "time_s", "phase_pct")
+        self._ahead: _ChunkThread | None = None
         self._restore(0, 0, self._walker.initial_carry())
 
     def _restore(self, chunk: int, pos: int, carry_start: dict) -> None:
-        self._chunk = chunk
+        self.close()
+        self._use(chunk, carry_start,
+                  _chunk_rows(self._walker, chunk, carry_start, len(self._names)))
         self._pos = pos
+
+    def _use(self, chunk: int, carry_start: dict,
+             computed: tuple[list[list[float]], np.ndarray, dict]) -> None:
+        """Make ``computed`` (from :func:`_chunk_rows`) the current chunk."""
+        self._chunk = chunk
         self._carry_start = carry_start
-        self._table, self._events, self._carry_next = self._walker.chunk(chunk, carry_start)
-        self._rows = self._table[:, : len(self._names)].tolist()
+        self._rows, self._events, self._carry_next = computed
+        if self.prefetch:
+            self._ahead = _ChunkThread(self._walker, chunk + 1, self._carry_next,
+                                       len(self._names))
+
+    def _next_chunk(self) -> None:
+        ahead, self._ahead = self._ahead, None
+        if ahead is None:
+            self._restore(self._chunk + 1, 0, self._carry_next)
+            return
+        self._use(ahead.chunk, ahead.carry, ahead.result())
+        self._pos = 0
+
+    def close(self) -> None:
+        """Wait for a chunk being computed ahead, if any (the stream stays usable)."""
+        ahead, self._ahead = self._ahead, None
+        if ahead is not None:
+            ahead.join()
 
     def step(self) -> dict[str, float]:
         """Return the next sample (and advance)."""
@@ -761,7 +831,7 @@ class GaitStream:
         event = 0
         for _ in range(n_samples):
             if self._pos >= self._walker.chunk_n:
-                self._restore(self._chunk + 1, 0, self._carry_next)
+                self._next_chunk()
             if self._events[self._pos]:
                 event = 1
             self._pos += 1

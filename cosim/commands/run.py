@@ -13,7 +13,21 @@ ARCHITECTURE.md): integer step counter, Gauss-Seidel order from the connections 
 [simulation] algorithm = "jacobi"), per-component communication steps. Writes
 OUT/results.csv (time_s + recorded signals) and OUT/metrics.json (doStep timing per
 component, real-time factor, master overhead, configured metrics).
+
+--real-time paces the steps to the wall clock (as a hardware-in-the-loop rig would run them)
+and adds to metrics.json how many steps finished after their deadline, by how much, and the
+longest run of late steps; the results are the same as unpaced.
 """
+
+
+def _factor(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not 0.0 < value <= 1000.0 or value != value:
+        raise argparse.ArgumentTypeError(f"expected a factor in (0, 1000], got {text!r}")
+    return value
 
 
 def add_parser(parser: argparse.ArgumentParser) -> None:
@@ -24,6 +38,11 @@ def add_parser(parser: argparse.ArgumentParser) -> None:
                         help="override [simulation] stop_time_s")
     parser.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default=None,
                         help="override [simulation] algorithm")
+    parser.add_argument("--real-time", nargs="?", const=1.0, default=None, type=_factor,
+                        metavar="FACTOR",
+                        help="pace the steps to the wall clock, FACTOR x real time (default "
+                             "1; overrides [simulation] real_time_factor) and report missed "
+                             "step deadlines")
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no table")
 
 
@@ -40,6 +59,19 @@ def format_summary(metrics: dict) -> str:
                  f"real-time factor {rtf:.1f}" if rtf else "real-time factor n/a")
     if ovh:
         lines.append(f"master overhead (loop wall / FMU call time): {ovh:.2f}")
+    rt = metrics.get("real_time")
+    if rt:
+        lat = rt["lateness_us"]
+        lines.append(
+            f"paced at {rt['target_factor']:g}x real time: {rt['missed']} of {rt['n_steps']} "
+            f"steps late ({100 * rt['missed_share']:.2f} %), {rt['late_runs']} late runs, the "
+            f"longest {rt['longest_late_run_steps']} steps; lateness p50 {lat['p50']:.0f} us, "
+            f"p99 {lat['p99']:.0f} us, max {lat['max']:.0f} us (step at "
+            f"t = {rt['worst_step_time_s']:g} s)")
+        if rt["worst_late_runs"]:
+            lines.append("worst late runs (start s: steps, max lateness ms): " + ", ".join(
+                f"{r['start_s']:g}: {r['steps']}, {r['max_lateness_us'] / 1e3:.1f}"
+                for r in rt["worst_late_runs"]))
     for note in metrics.get("notes", []):
         lines.append(f"note: {note}")
     for name, m in metrics.get("metrics", {}).items():
@@ -58,7 +90,8 @@ def run(args: argparse.Namespace) -> int:
     from cosim.master import run_system
 
     result = run_system(args.system, out_dir=args.out, stop_time_s=args.stop_time,
-                        progress=not args.quiet, algorithm=args.algorithm)
+                        progress=not args.quiet, algorithm=args.algorithm,
+                        real_time_factor=args.real_time)
     if not args.quiet:
         print(format_summary(result.metrics))
         print(f"wrote {args.out / 'results.csv'} and {args.out / 'metrics.json'}")

@@ -29,13 +29,14 @@ def _run(fmu_path, n_steps, step_s=0.001, start=None, state_at=None):
     return names + ["gait_event"], np.array(rows)
 
 
-def test_outputs_equal_simulate_walk(built_fmus):
+@pytest.mark.parametrize("compute_ahead", [False, True])
+def test_outputs_equal_simulate_walk(built_fmus, compute_ahead):
     from plant_models.gait import SpeedProfile, simulate_walk
     from plant_models.population import draw_subject
     from plant_models.sensors import SensorConfig
 
     start = {"subject_seed": 5, "speed_mps": 1.3, "noise_seed": 2, "speed_start_mps": 1.3,
-             "speed_end_mps": 1.3}
+             "speed_end_mps": 1.3, "compute_ahead": compute_ahead}
     names, out = _run(built_fmus.fmus["GaitSource"], 2500, start=start)
     rec = simulate_walk(draw_subject(5), SpeedProfile.constant(1.3), 2.501, 1000.0,
                         SensorConfig(), seed=2)
@@ -70,10 +71,11 @@ def test_noise_scale_zero_is_noiseless_and_ramp_changes_cadence(built_fmus):
     assert strides[-1] < strides[0] - 0.1  # faster walking, shorter strides
 
 
-def test_gait_state_round_trip(built_fmus):
+@pytest.mark.parametrize("compute_ahead", [False, True])
+def test_gait_state_round_trip(built_fmus, compute_ahead):
     inst = FmuInstance(built_fmus.fmus["GaitSource"])
     inst.instantiate()
-    inst.initialize({"subject_seed": 1})
+    inst.initialize({"subject_seed": 1, "compute_ahead": compute_ahead})
     vr = [inst.vr(n) for n in inst.names("output") if inst.vars[n].type == "Real"]
 
     def run(k0, k1):

@@ -189,3 +189,34 @@ def test_bad_inputs_raise_plant_value_error(subject, call, match):
     with pytest.raises(PlantValueError, match=match):
         call(subject)
     assert issubclass(PlantValueError, ValueError)
+
+
+def test_prefetching_stream_gives_the_same_samples_and_reports_a_failed_chunk(subject):
+    prof = SpeedProfile.steps((0.8, 1.2), (0.0, 1.5), transition_s=0.5)
+    ref = GaitStream(subject, prof, 0.001, SensorConfig(), seed=9)
+    ahead = GaitStream(subject, prof, 0.001, SensorConfig(), seed=9, prefetch=True)
+    # across three chunk boundaries, in steps of 1 and several samples at once
+    for n in (1, 7, 1, 333, 1, 998, 1, 1, 1000, 3):
+        assert ahead.advance(n) == ref.advance(n)
+    state = ahead.get_state()
+    after = [ahead.advance(1) for _ in range(1500)]
+    ahead.set_state(state)  # waits for the chunk being computed ahead, then restarts there
+    assert [ahead.advance(1) for _ in range(1500)] == after
+    ahead.close()
+    assert ahead.advance(1)[0] == ref.advance(1 + 1500)[0]  # still usable after close
+
+    # A chunk that fails on the thread fails the step that needs it, with its own error.
+    failing = GaitStream(subject, prof, 0.001, SensorConfig(), seed=9, prefetch=True)
+    failing.close()
+    walker_chunk = failing._walker.chunk
+
+    def chunk(c, carry):
+        if c == 1:
+            raise FloatingPointError("chunk 1 failed")
+        return walker_chunk(c, carry)
+
+    failing._walker.chunk = chunk
+    failing.set_state(failing.get_state())  # restart: chunk 1 is now computed ahead, and fails
+    failing.advance(1000)  # the whole of chunk 0
+    with pytest.raises(FloatingPointError, match="chunk 1 failed"):
+        failing.advance(1)
