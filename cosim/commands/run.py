@@ -21,12 +21,15 @@ longest run of late steps; the results are the same as unpaced.
 
 
 def _factor(text: str) -> float:
+    from cosim.system import MAX_REAL_TIME_FACTOR
+
     try:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not 0.0 < value <= 1000.0 or value != value:
-        raise argparse.ArgumentTypeError(f"expected a factor in (0, 1000], got {text!r}")
+    if not 0.0 < value <= MAX_REAL_TIME_FACTOR:  # also refuses NaN
+        raise argparse.ArgumentTypeError(
+            f"expected a factor in (0, {MAX_REAL_TIME_FACTOR:g}], got {text!r}")
     return value
 
 

@@ -118,3 +118,21 @@ def test_the_system_file_and_the_cli_set_the_factor(write_system, tmp_path, caps
     with pytest.raises(SystemExit):
         main(["run", "--system", str(path), "--out", str(out), "--real-time", "0"])
     assert "expected a factor in (0, 1000]" in capsys.readouterr().err
+
+
+@pytest.mark.fmu
+def test_the_collector_is_unfrozen_after_a_run_also_a_failed_one(write_system):
+    import gc
+
+    path = _system(write_system)
+    run_system(path, progress=False)
+    assert gc.get_freeze_count() == 0
+
+    def broken(k, t_s, value):
+        if k == 50:
+            raise RuntimeError("transform failed")
+        return value
+
+    with pytest.raises(RuntimeError, match="transform failed"):
+        run_system(path, progress=False, transforms={"src.y": [broken]}, real_time_factor=4.0)
+    assert gc.get_freeze_count() == 0
