@@ -1,8 +1,8 @@
 """Benchmark a system paced to the wall clock: how many 1 ms steps miss their deadline.
 
-    python benchmarks/bench_real_time.py [--system systems/prosthesis.toml] [--stop-time 20]
-                                         [--repeats 2] [--factor 1] [--no-gc-freeze]
-                                         [--out out/bench/real_time.json]
+    python benchmarks/bench_real_time.py [--system systems/prosthesis_real_time.toml]
+                                         [--stop-time 20] [--repeats 2] [--factor 1]
+                                         [--no-gc-freeze] [--out out/bench/real_time.json]
 
 Each repeat is one ``run_system(..., real_time_factor=FACTOR)`` (``pipcosim run --real-time``)
 in this process: step ``k`` starts at ``k * h / FACTOR`` of wall time and is due one step later
@@ -87,7 +87,8 @@ def _plot(lateness: list[np.ndarray], step_s: float, title: str, path: Path) -> 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--system", type=Path, default=ROOT / "systems" / "prosthesis.toml")
+    ap.add_argument("--system", type=Path,
+                    default=ROOT / "systems" / "prosthesis_real_time.toml")
     ap.add_argument("--stop-time", type=float, default=20.0, help="simulated s per run")
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--factor", type=float, default=1.0, help="real-time factor to pace at")

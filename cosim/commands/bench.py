@@ -7,7 +7,7 @@ import runpy
 from pathlib import Path
 
 NAME = "bench"
-HELP = "run the benchmarks (inference, FMU step, co-simulation, campaign) -> JSON"
+HELP = "run the benchmarks (inference, FMU step, co-simulation, campaign, real time) -> JSON"
 DESCRIPTION = """\
 Runs the benchmark scripts of benchmarks/ and writes their JSON into --out:
 
@@ -17,6 +17,9 @@ Runs the benchmark scripts of benchmarks/ and writes their JSON into --out:
   cosim       real-time factor and master overhead of the 3-FMU
               system (needs FMUs built into out/fmus, or --system) -> cosim.json
   campaign    scenarios per minute on 1 and 2 dask workers       -> campaign.json
+  realtime    the real-time system paced to the wall clock: steps
+              that miss their 1 ms deadline (needs FMUs in out/fmus,
+              or --system)                                       -> real_time.json, .png
 
 Benchmarks live in the source checkout (benchmarks/), not in the installed package.
 example:
@@ -24,7 +27,7 @@ example:
   pipcosim bench --out out/bench --model out/demo/model.npz --only inference fmu
 """
 
-BENCHES = ("inference", "fmu", "cosim", "campaign")
+BENCHES = ("inference", "fmu", "cosim", "campaign", "realtime")
 
 
 def add_parser(parser: argparse.ArgumentParser) -> None:
@@ -32,7 +35,8 @@ def add_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("out/bench"), help="output folder")
     parser.add_argument("--only", nargs="+", choices=BENCHES, default=["inference"])
     parser.add_argument("--model", type=Path, default=None, help="model file for 'fmu'")
-    parser.add_argument("--system", type=Path, default=None, help="system file for 'cosim'")
+    parser.add_argument("--system", type=Path, default=None,
+                        help="system file for 'cosim' and 'realtime'")
 
 
 def _script(name: str) -> Path:
@@ -68,6 +72,11 @@ def run(args: argparse.Namespace) -> int:
             if args.system is not None:
                 argv += ["--system", str(args.system)]
             _run_script(_script("cosim"), argv)
+        elif name == "realtime":
+            argv = ["--out", str(args.out / "real_time.json")]
+            if args.system is not None:
+                argv += ["--system", str(args.system)]
+            _run_script(_script("real_time"), argv)
         else:
             _run_script(_script("campaign"), ["--out", str(args.out / "campaign.json")])
     return 0

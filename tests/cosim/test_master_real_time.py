@@ -136,3 +136,21 @@ def test_the_collector_is_unfrozen_after_a_run_also_a_failed_one(write_system):
     with pytest.raises(RuntimeError, match="transform failed"):
         run_system(path, progress=False, transforms={"src.y": [broken]}, real_time_factor=4.0)
     assert gc.get_freeze_count() == 0
+
+
+@pytest.mark.fmu
+def test_the_real_time_benchmark_scores_chunk_boundaries_apart_and_plots(write_system,
+                                                                         tmp_path):
+    import runpy
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_real_time.py"
+    bench = runpy.run_path(str(script), run_name="bench")
+    out = tmp_path / "rt.json"
+    assert bench["main"](["--system", str(_system(write_system)), "--stop-time", "0.3",
+                          "--repeats", "1", "--factor", "2", "--out", str(out)]) == 0
+    run = json.loads(out.read_text())["runs"][0]
+    # 0 .. 0.1 s is within -5 .. +100 ms of the whole second 0; 0.1 .. 0.3 s is not
+    assert run["chunk_window"]["n_steps"] == 100 and run["elsewhere"]["n_steps"] == 200
+    assert run["real_time"]["target_factor"] == 2.0 and run["step_size_s"] == 0.001
+    assert out.with_suffix(".png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
