@@ -18,11 +18,18 @@ import numpy as np
 
 N_WORST_RUNS = 10
 SPIN_NS = 200_000
-"""The last part of a wait is spun, not slept: a sleep overshoots by 50-100 us on Linux."""
+"""The last 200 us of a wait are spun, not slept: a sleep overshoots by 50-100 us on Linux.
+
+Spinning the whole wait (never sleeping at 1 ms steps) was tried: on the 3-FMU prosthesis
+system, alternated 10 s runs, it made fewer steps late in all 5 pairs on a moderately loaded
+host (14-21 -> 5.5-8 %; with the gait source computing ahead 3.3 -> 1.2 % and 19.8 -> 5.7 %)
+but in only 1 of 4 pairs on a heavily loaded one (16.7-27.9 -> 18.5-35.8 %), and it keeps a
+core busy: not adopted."""
 
 
 def wait_until(deadline_ns: int) -> None:
-    """Return at ``time.perf_counter_ns() >= deadline_ns`` (sleep, then spin)."""
+    """Return at ``time.perf_counter_ns() >= deadline_ns`` (sleep, then spin the last
+    :data:`SPIN_NS`)."""
     pc = time.perf_counter_ns
     remaining = deadline_ns - pc()
     if remaining > SPIN_NS:
