@@ -77,7 +77,7 @@ class ExperimentConfig:
     def quick(cls) -> ExperimentConfig:
         """30 s recordings at 2 speeds (tests)."""
         return cls(speeds_mps=QUICK_SPEEDS_MPS, duration_s=30.0,
-                   promp_eval_seconds_per_recording=15.0,
+                   promp_eval_seconds_per_recording=10.0,
                    degradation_eval_seconds_per_recording=20.0)
 
 

@@ -65,4 +65,4 @@ def test_experiment_paper_quick(tmp_path, capsys):
         assert png.is_file() and png.stat().st_size > 5000, name
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
     tables = (out / "tables.md").read_text()
-    assert "Table I" in tables and "Table II" in tables and "first 15 s" in tables
+    assert "Table I" in tables and "Table II" in tables and "first 10 s" in tables
