@@ -533,7 +533,8 @@ def run_system(system: SystemConfig | Path | str, out_dir: Path | str | None = N
     ----------
     system : SystemConfig or path of a system file
     out_dir : Path, str or None
-        Where to write ``results.csv`` and ``metrics.json``; nothing is written when None.
+        Where to write ``results.csv`` and ``metrics.json`` (and, paced, ``deadlines.csv``:
+        each base step's start time and lateness); nothing is written when None.
     stop_time_s : float or None
         Overrides ``[simulation] stop_time_s``.
     progress : bool
@@ -739,6 +740,9 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
                    != "Real" for sig in plan.signals]
         write_results_csv(out / "results.csv", step_index, step_ns, plan.signals, values,
                           integer_columns=integer)
+        if factor:  # each base step's start time and lateness
+            write_results_csv(out / "deadlines.csv", np.arange(n_steps, dtype=np.int64),
+                              step_ns, ["step_lateness_s"], (lateness_ns / 1e9)[:, None])
         write_json_atomic(out / "metrics.json", metrics)
     return result
 

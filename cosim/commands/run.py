@@ -16,7 +16,8 @@ component, real-time factor, master overhead, configured metrics).
 
 --real-time paces the steps to the wall clock (as a hardware-in-the-loop rig would run them)
 and adds to metrics.json how many steps finished after their deadline, by how much, and the
-longest run of late steps; the results are the same as unpaced.
+longest run of late steps (every step's lateness: OUT/deadlines.csv); the results are the same
+as unpaced.
 """
 
 

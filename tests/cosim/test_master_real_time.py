@@ -44,10 +44,11 @@ def _system(write_system, extra: str = ""):
 
 @pytest.mark.fmu
 def test_a_paced_run_is_not_faster_than_its_factor_and_gives_the_unpaced_results(
-        write_system):
+        write_system, tmp_path):
     path = _system(write_system)
-    free = run_system(path, progress=False)
+    free = run_system(path, out_dir=tmp_path / "free", progress=False)
     assert free.metrics["real_time"] is None and free.step_lateness_s is None
+    assert not (tmp_path / "free" / "deadlines.csv").exists()
     for factor in (1.0, 4.0):
         paced = run_system(path, progress=False, real_time_factor=factor)
         np.testing.assert_array_equal(paced.values, free.values)
@@ -114,7 +115,14 @@ def test_the_system_file_and_the_cli_set_the_factor(write_system, tmp_path, caps
     assert main(["run", "--system", str(_system(write_system)), "--out", str(out),
                  "--real-time"]) == 0
     assert "paced at 1x real time" in capsys.readouterr().out
-    assert json.loads((out / "metrics.json").read_text())["real_time"]["n_steps"] == 300
+    rt = json.loads((out / "metrics.json").read_text())["real_time"]
+    assert rt["n_steps"] == 300
+    rows = (out / "deadlines.csv").read_text().splitlines()
+    assert rows[0] == "time_s,step_lateness_s" and len(rows) == 301
+    assert rows[1].startswith("0,") and rows[-1].startswith("0.299,")
+    late = [float(r.split(",")[1]) for r in rows[1:]]
+    assert sum(v > 0 for v in late) == rt["missed"]
+    assert max(late) * 1e6 == pytest.approx(rt["lateness_us"]["max"])
     with pytest.raises(SystemExit):
         main(["run", "--system", str(path), "--out", str(out), "--real-time", "0"])
     assert "expected a factor in (0, 1000]" in capsys.readouterr().err
