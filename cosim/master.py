@@ -692,8 +692,9 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
     loop_args = (slots, n_steps, step_ns, rec_m, rec_pairs)
     # The objects that exist now (FMUs, modules, buffers) live through the run: moved out of
     # the collector's generations, a full collection no longer scans them. Without it one
-    # stalled a step by 100-120 ms in a 20 s paced run of the 3-FMU system.
-    gc.collect()
+    # stalled a step by 100-120 ms in a 20 s paced run of the 3-FMU system. No collection
+    # first: it took 30-110 ms here, a tenth of a short campaign scenario, and garbage that
+    # is frozen now is collected after the run.
     gc.freeze()
     try:
         chunk = max(1, min(n_steps, 1000 * rec_m))
