@@ -34,6 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from cosim.master import run_system  # noqa: E402
+from cosim.pacing import describe  # noqa: E402
 
 CHUNK_WINDOW_S = (-0.005, 0.1)
 """Steps this close to a whole second of simulated time: the gait source's chunk boundaries."""
@@ -105,11 +106,8 @@ def main(argv: list[str] | None = None) -> int:
     runs, lateness = [], []
     for r in range(args.repeats):
         run, lat = _one_run(args.system, args.stop_time, args.factor)
-        rt, cw, el = run["real_time"], run["chunk_window"], run["elsewhere"]
-        print(f"run {r + 1}/{args.repeats}: {rt['missed']} of {rt['n_steps']} steps late "
-              f"({100 * rt['missed_share']:.2f} %), {rt['late_runs']} late runs, longest "
-              f"{rt['longest_late_run_steps']}; lateness max {rt['lateness_us']['max'] / 1e3:.1f}"
-              f" ms at t = {rt['worst_step_time_s']:g} s; near whole seconds "
+        cw, el = run["chunk_window"], run["elsewhere"]
+        print(f"run {r + 1}/{args.repeats}: {describe(run['real_time'])}; near whole seconds "
               f"{100 * cw['late_share']:.1f} % late (max {cw['max_lateness_ms']:.1f} ms), "
               f"elsewhere {100 * el['late_share']:.1f} % (max {el['max_lateness_ms']:.1f} ms)",
               flush=True)

@@ -130,3 +130,13 @@ def deadline_stats(lateness_ns: np.ndarray, step_s: float, factor: float) -> dic
         "longest_late_run_steps": longest,
         "worst_late_runs": worst,
     }
+
+
+def describe(stats: dict[str, Any]) -> str:
+    """One line of :func:`deadline_stats`: late steps, late runs, lateness p50 / p99 / max."""
+    lat = stats["lateness_us"]
+    return (f"{stats['missed']} of {stats['n_steps']} steps late "
+            f"({100 * stats['missed_share']:.2f} %), {stats['late_runs']} late runs, the "
+            f"longest {stats['longest_late_run_steps']} steps; lateness p50 {lat['p50']:.0f} us, "
+            f"p99 {lat['p99']:.0f} us, max {lat['max']:.0f} us (step at "
+            f"t = {stats['worst_step_time_s']:g} s)")

@@ -65,13 +65,9 @@ def format_summary(metrics: dict) -> str:
         lines.append(f"master overhead (loop wall / FMU call time): {ovh:.2f}")
     rt = metrics.get("real_time")
     if rt:
-        lat = rt["lateness_us"]
-        lines.append(
-            f"paced at {rt['target_factor']:g}x real time: {rt['missed']} of {rt['n_steps']} "
-            f"steps late ({100 * rt['missed_share']:.2f} %), {rt['late_runs']} late runs, the "
-            f"longest {rt['longest_late_run_steps']} steps; lateness p50 {lat['p50']:.0f} us, "
-            f"p99 {lat['p99']:.0f} us, max {lat['max']:.0f} us (step at "
-            f"t = {rt['worst_step_time_s']:g} s)")
+        from cosim.pacing import describe
+
+        lines.append(f"paced at {rt['target_factor']:g}x real time: {describe(rt)}")
         if rt["worst_late_runs"]:
             lines.append("worst late runs (start s: steps, max lateness ms): " + ", ".join(
                 f"{r['start_s']:g}: {r['steps']}, {r['max_lateness_us'] / 1e3:.1f}"
