@@ -184,6 +184,12 @@ class PIPConfig:
         intensity of that block with the training cycles clustered by person
         (:func:`pip_model.weights.cluster_cross_intensity`). All three need the persons: the
         ``groups`` of :meth:`PeriodicInteractionPrimitive.fit`.
+    cadence_prior : bool
+        Let the prior mean of the weights follow the tracked cadence (the regression of the
+        training cycles' weights on their log stride duration; :mod:`pip_model.cadence_prior`)
+        with the covariance left about that regression, instead of one prior pooled over every
+        speed. ``configs/pip.toml`` turns it on; off by default, as model files written before
+        it have none.
     """
 
     observed: tuple[str, ...]
@@ -196,6 +202,7 @@ class PIPConfig:
     ridge: float = 1e-6
     lookup_shape: tuple[int, int] = (100, 100)
     control_cross_shrinkage: float | str = 0.0
+    cadence_prior: bool = False
     cycles: CycleConfig = field(default_factory=CycleConfig)
     alignment: AlignmentConfig = field(default_factory=AlignmentConfig)
     tracker: PhaseTrackerConfig = field(default_factory=PhaseTrackerConfig)
@@ -236,6 +243,10 @@ class PIPConfig:
         if len(self.lookup_shape) != 2 or min(self.lookup_shape) < 2:
             raise PIPValueError(f"lookup_shape: expected two sizes >= 2, got {self.lookup_shape}")
         object.__setattr__(self, "lookup_shape", tuple(int(s) for s in self.lookup_shape))
+        if not isinstance(self.cadence_prior, bool):
+            raise PIPValueError(
+                f"cadence_prior: expected true or false, got {self.cadence_prior!r}"
+            )
         if self.ridge < 0:
             raise PIPValueError(f"ridge: expected >= 0, got {self.ridge!r}")
         for key in ("channel_noise_scale", "delayed_input_bound_s"):
@@ -303,7 +314,8 @@ class PIPConfig:
                 f"[channels]: unknown keys {sorted(bad)}; known: {sorted(channel_keys)}"
             )
         model = dict(doc.get("model", {}))
-        model_keys = {"n_basis", "kappa", "ridge", "lookup_shape", "control_cross_shrinkage"}
+        model_keys = {"n_basis", "kappa", "ridge", "lookup_shape", "control_cross_shrinkage",
+                      "cadence_prior"}
         bad = set(model) - model_keys
         if bad:
             raise PIPValueError(f"[model]: unknown keys {sorted(bad)}; known: {sorted(model_keys)}")
@@ -346,7 +358,7 @@ class PIPConfig:
             "channels": {k: list(d.pop(k))
                          for k in ("observed", "latent", "control", "phase", "phase_fallback")},
             "model": {k: d.pop(k) for k in ("n_basis", "kappa", "ridge", "lookup_shape",
-                                             "control_cross_shrinkage")},
+                                             "control_cross_shrinkage", "cadence_prior")},
         }
         out["model"]["lookup_shape"] = list(out["model"]["lookup_shape"])
         if out["model"]["kappa"] is None:

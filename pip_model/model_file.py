@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from pip_model.basis import VonMisesBasis
+from pip_model.cadence_prior import CadencePrior
 from pip_model.config import PIPConfig
 from pip_model.errors import PIPError, PIPFileError
 from pip_model.phase import PhaseLookupTable
@@ -30,10 +31,16 @@ ARRAYS = (
     "phase_rate_range_pct_per_s",
 )
 FALLBACK_PREFIX = "fallback_lookup"
-OPTIONAL_ARRAYS = ("observed_limits", *(f"{FALLBACK_PREFIX}_{f}" for f in LOOKUP_FIELDS))
+CADENCE_ARRAYS = ("cadence_weight_slope", "cadence_log_duration", "weight_cov_given_cadence")
+"""The cadence prior (:class:`pip_model.cadence_prior.CadencePrior`): slope, ``[reference,
+lowest, highest]`` log stride duration, covariance about the regression; all or none."""
+OPTIONAL_ARRAYS = ("observed_limits", *(f"{FALLBACK_PREFIX}_{f}" for f in LOOKUP_FIELDS),
+                   *CADENCE_ARRAYS)
 """Arrays newer builds write; a file without them loads with the feature they serve off
 (``observed_limits``: the online frozen-input check; ``fallback_lookup_*``: the
-``[channels] phase_fallback`` table, which the file's config must then not name)."""
+``[channels] phase_fallback`` table, which the file's config must then not name;
+``cadence_*``: the prior that follows the cadence, which a file whose config has
+``cadence_prior`` on may lack when its training cycles had one cadence only)."""
 
 
 def _lookup_arrays(prefix: str, lookup: PhaseLookupTable) -> dict[str, np.ndarray]:
@@ -72,6 +79,11 @@ def save_model(model, path: str | Path) -> Path:
         arrays["observed_limits"] = model.observed_limits_
     if getattr(model, "fallback_lookup_", None) is not None:
         arrays.update(_lookup_arrays(FALLBACK_PREFIX, model.fallback_lookup_))
+    cadence = getattr(model, "cadence_prior_", None)
+    if cadence is not None:
+        arrays.update(cadence_weight_slope=cadence.slope,
+                      cadence_log_duration=cadence.as_array(),
+                      weight_cov_given_cadence=cadence.cov)
     tmp = path.with_name(path.name + ".tmp.npz")
     header_bytes = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
     np.savez(
@@ -145,6 +157,9 @@ def load_model(path: str | Path):
         "phase_rate_range_pct_per_s": (2,),
         "observed_limits": (2, len(config.observed)),
         **_lookup_shapes(FALLBACK_PREFIX, (e, f)),
+        "cadence_weight_slope": (n_w,),
+        "cadence_log_duration": (3,),
+        "weight_cov_given_cadence": (n_w, n_w),
     }
     fallback_found = [a for a in _lookup_shapes(FALLBACK_PREFIX, (e, f)) if a in arrays]
     if config.phase_fallback and len(fallback_found) < len(LOOKUP_FIELDS):
@@ -154,6 +169,13 @@ def load_model(path: str | Path):
     if fallback_found and not config.phase_fallback:
         raise _fail(path, "it has fallback lookup arrays but its config names no "
                           "[channels] phase_fallback")
+    cadence_found = [a for a in CADENCE_ARRAYS if a in arrays]
+    if cadence_found and len(cadence_found) < len(CADENCE_ARRAYS):
+        raise _fail(path, f"it has {cadence_found} of the cadence prior's arrays "
+                          f"{list(CADENCE_ARRAYS)}: all or none")
+    if cadence_found and not config.cadence_prior:
+        raise _fail(path, "it has cadence prior arrays but its config has [model] "
+                          "cadence_prior off")
     for name, shape in expected.items():
         if name not in arrays:  # an optional array (checked present above otherwise)
             continue
@@ -165,12 +187,16 @@ def load_model(path: str | Path):
         if not np.all(np.isfinite(arr)):
             raise _fail(path, f"{name} contains NaN or Inf")
     cov = arrays["weight_cov"]
-    if not np.allclose(cov, cov.T, rtol=1e-10, atol=1e-12 * np.abs(cov).max()):
-        raise _fail(path, "weight_cov is not symmetric")
-    try:
-        np.linalg.cholesky(cov)
-    except np.linalg.LinAlgError:
-        raise _fail(path, "weight_cov is not positive definite") from None
+    for name in ("weight_cov", "weight_cov_given_cadence") if cadence_found else ("weight_cov",):
+        _check_spd(path, name, arrays[name])
+    cadence = None
+    if cadence_found:
+        ref, lo, hi = (float(v) for v in arrays["cadence_log_duration"])
+        if not lo <= ref <= hi:
+            raise _fail(path, f"cadence_log_duration: expected lowest <= reference <= highest, "
+                              f"got {[ref, lo, hi]}")
+        cadence = CadencePrior(arrays["cadence_weight_slope"], ref, (lo, hi),
+                               arrays["weight_cov_given_cadence"])
     if np.any(arrays["noise_var"] <= 0) or mean_duration <= 0 or not sample_period > 0:
         raise _fail(path, "noise variances and cycle duration must be positive")
     limits = arrays.get("observed_limits")
@@ -185,6 +211,7 @@ def load_model(path: str | Path):
     model.basis_ = basis
     model.weight_mean_ = arrays["weight_mean"]
     model.weight_cov_ = cov
+    model.cadence_prior_ = cadence
     model.noise_var_ = arrays["noise_var"]
     model.lookup_ = _load_lookup(arrays, "lookup", (e, f))
     model.fallback_lookup_ = (
@@ -196,6 +223,16 @@ def load_model(path: str | Path):
     model.observed_limits_ = limits
     model.header_ = header
     return model
+
+
+def _check_spd(path: Path, name: str, cov: np.ndarray) -> None:
+    """Raise unless ``cov`` is symmetric positive definite."""
+    if not np.allclose(cov, cov.T, rtol=1e-10, atol=1e-12 * np.abs(cov).max()):
+        raise _fail(path, f"{name} is not symmetric")
+    try:
+        np.linalg.cholesky(cov)
+    except np.linalg.LinAlgError:
+        raise _fail(path, f"{name} is not positive definite") from None
 
 
 def _load_lookup(arrays: dict, prefix: str, grid: tuple[int, int]) -> PhaseLookupTable:

@@ -31,6 +31,7 @@ from scipy.linalg.lapack import dpotrf
 from pip_model import delayed_inputs, frozen_inputs, kalman_kernel
 from pip_model.basis import ALPHA_RAD_PER_PCT, PHASE_PERIOD_PCT, VonMisesBasis
 from pip_model.cadence_guard import CadenceGuard
+from pip_model.cadence_prior import log_stride_duration
 from pip_model.errors import PIPValueError
 from pip_model.phase import PhaseTrackerConfig, cell_trust
 from pip_model.phase_fallback import PhaseFallback
@@ -79,6 +80,10 @@ of the fall, the least moved by noise)."""
 HEEL_STRIKE_CONFIRM_PCT = 8.0
 """A heel strike within this phase distance of the running phase confirms it (see gating)."""
 
+CADENCE_STEP = 0.002
+"""Smallest change of the log stride duration (0.2 % of the stride) that moves the mean along
+the cadence prior; smaller ones add up until they pass it (the phase rate moves a little on
+every lookup)."""
 DEFERRED_COLUMNS = 48
 """Columns of the deferred low-rank downdate buffer (6 updates of 8 observed channels); when
 every sample is an update, the buffer is folded when the next update would not fit."""
@@ -227,6 +232,10 @@ class OnlineEstimator:
         Check the tracker's cadence against the stride time between the mid-swing peaks of
         the phase pair's angular velocity, and reset it when it is far off (default; see
         :mod:`pip_model.cadence_guard`). False runs the tracker without it.
+    use_cadence_prior : bool
+        Let the prior follow the tracked cadence when the model has a cadence prior
+        (default; :mod:`pip_model.cadence_prior`). False conditions the pooled prior, as a
+        model without one does.
     """
 
     _MIN_DEBOUNCE = 3
@@ -252,6 +261,7 @@ class OnlineEstimator:
         lookahead_channels: Sequence[str] | None = None,
         use_phase_fallback: bool = True,
         use_cadence_guard: bool = True,
+        use_cadence_prior: bool = True,
     ):
         for name, value, ok in (
             ("sample_period_s", sample_period_s, sample_period_s > 0),
@@ -297,6 +307,12 @@ class OnlineEstimator:
             self._jv = cfg.observed.index(cfg.phase_fallback[1])
         self._prior_mean = model.weight_mean_.copy()
         self._prior_cov = model.weight_cov_.copy()
+        # The prior that follows the cadence, when the model has one: its covariance is the
+        # one about the cadence regression, and its mean moves with the tracked rate.
+        self._cadence = getattr(model, "cadence_prior_", None) if use_cadence_prior else None
+        self._cadence_x = 0.0  # log stride duration the mean was last moved to
+        if self._cadence is not None:
+            self._prior_cov = self._cadence.cov.copy()
         self._noise_var = (model.noise_var_ * (fcfg.noise_scale * self.noise_scale)
                            * cfg.channel_noise_factors())
         self._obs_noise = self._noise_var[: self._n_obs].copy()
@@ -484,13 +500,17 @@ class OnlineEstimator:
         """Back to the prior; phase unknown until the first usable lookup."""
         self.mean = self._prior_mean.copy()
         self._pb = self._prior_cov.copy()
+        self.rate_pct_per_s = 100.0 / self.model.mean_cycle_duration_s_
+        if self._cadence is not None:
+            self._cadence_x = self._cadence.clip(log_stride_duration(self.rate_pct_per_s))
+            self.mean = self._cadence.mean_at(self._prior_mean, self._cadence_x)
+            self._set_forget_prior()
         # Deferred downdate factors W^T, one per row (see _fold).
         self._wt = np.zeros((DEFERRED_COLUMNS + self._n_obs, self._n_w))
         self._m = 0
         self._fold_at = -1  # next chunk of a fold in progress; -1 = none
         self._folded_blocks = 0  # block columns of pb the deferred factors are folded into
         self.phase_pct = 0.0
-        self.rate_pct_per_s = 100.0 / self.model.mean_cycle_duration_s_
         self._initialised = False
         self._k = 0
         self._n_forget = 0
@@ -547,6 +567,7 @@ class OnlineEstimator:
                     float(self._fold_at),
                     self._toe_min,
                     self._toe_peak,
+                    self._cadence_x,
                 ]
             ),
             "frozen": self._frozen[:2].copy(),
@@ -568,7 +589,7 @@ class OnlineEstimator:
         if (
             mean.shape != (self._n_w,)
             or cov.shape != (self._n_w, self._n_w)
-            or scalars.shape != (21,)
+            or scalars.shape not in ((21,), (22,))
             or deferred.ndim != 2
             or deferred.shape[0] != self._n_w
             or deferred.shape[1] > self._wt.shape[0]
@@ -598,6 +619,15 @@ class OnlineEstimator:
         self._fold_at = fold_at
         self._folded_blocks = self._fold_chunks[fold_at - 1][1] if fold_at > 0 else 0
         self._toe_min, self._toe_peak = float(scalars[19]), float(scalars[20])
+        if self._cadence is not None:
+            # A state from before the cadence prior: its mean stays where it was, booked at
+            # the rate's cadence.
+            x = (float(scalars[21]) if scalars.shape == (22,)
+                 else log_stride_duration(self.rate_pct_per_s))
+            if not math.isfinite(x):
+                raise PIPValueError(f"set_state: cadence {x!r} is not finite")
+            self._cadence_x = self._cadence.clip(x)
+            self._set_forget_prior()
         frozen = state.get("frozen")
         if frozen is None:  # a state from before the frozen-input check: counting restarts
             self._frozen[0], self._frozen[1] = math.nan, 0.0
@@ -847,6 +877,26 @@ class OnlineEstimator:
             self._delayed_any = False
 
     # -- filter ---------------------------------------------------------------------------
+    def _set_forget_prior(self) -> None:
+        """The forgetting's pull toward the prior mean at the current cadence."""
+        if self._forget_mean is not None:
+            self._prior_mean_term = (1.0 - self._forget_mean) * self._cadence.mean_at(
+                self._prior_mean, self._cadence_x)
+
+    def _follow_cadence(self) -> None:
+        """Move the mean (and the prior it relaxes to) along the cadence regression.
+
+        The posterior is over the weights' deviation from the regression line at the tracked
+        cadence; the cadence itself is taken as known, so the covariance does not change.
+        Moves smaller than ``CADENCE_STEP`` wait until they add up.
+        """
+        x = self._cadence.clip(log_stride_duration(self.rate_pct_per_s))
+        dx = x - self._cadence_x
+        if abs(dx) > CADENCE_STEP:
+            self.mean += self._cadence.slope * dx
+            self._cadence_x = x
+            self._set_forget_prior()
+
     def _forget(self) -> None:
         """Relax toward the prior: exact OU step over ``_forget_every`` samples."""
         kalman_kernel.forget(
@@ -921,6 +971,8 @@ class OnlineEstimator:
             x = self._frozen_out  # a copy: the caller's sample is never modified
             status = Status.FROZEN_INPUT
         update = self._k % self._update_every == 0
+        if update and self._cadence is not None:
+            self._follow_cadence()
         check = (self._delay is not None and self._initialised
                  and self._k % self._delay_every == self._delay_offset)
         # The phase sensors' values are there (not missing, not frozen), before the

@@ -10,6 +10,7 @@ import numpy as np
 
 from pip_model.alignment import align_cycles
 from pip_model.basis import PHASE_PERIOD_PCT, VonMisesBasis
+from pip_model.cadence_prior import CadencePrior, fit_cadence_regression
 from pip_model.config import CV_CROSS_RULES, PERSON_CROSS_RULES, PIPConfig
 from pip_model.cycles import Cycle, CycleSet, segment_recordings
 from pip_model.errors import NotFittedError, PIPValueError
@@ -105,6 +106,49 @@ def observed_limits(values: np.ndarray) -> np.ndarray:
     return np.vstack([np.where(seen, lo, 0.0), np.where(seen, hi, 0.0)])
 
 
+def _shrink_control_blocks(cfg: PIPConfig, channel_names, basis: VonMisesBasis,
+                           noise_var: np.ndarray, samples_per_cycle: float,
+                           samples: np.ndarray, clusters, cov: np.ndarray
+                           ) -> tuple[np.ndarray, dict[str, float]]:
+    """Each control channel's cross-covariance in ``cov`` shrunk by ``control_cross_shrinkage``.
+
+    Parameters
+    ----------
+    samples : ndarray, shape (n_cycles, n_weights)
+        The weights ``cov`` was estimated from (the rules "auto", "cv" and "cv1se" judge the
+        intensity on them, with the cycles grouped by ``clusters``).
+    cov : ndarray, shape (n_weights, n_weights)
+
+    Returns
+    -------
+    cov : ndarray, shape (n_weights, n_weights)
+    intensities : dict
+        The intensity used per control channel.
+    """
+    rule = cfg.control_cross_shrinkage
+    blocks = [
+        slice(j * cfg.n_basis, (j + 1) * cfg.n_basis)
+        for j in (channel_names.index(name) for name in cfg.control)
+    ]
+    if rule == "auto":
+        intensities = [cluster_cross_intensity(samples, clusters, b) for b in blocks]
+    elif rule in CV_CROSS_RULES:
+        noise_w, metric = _cv_noise_and_metric(basis, noise_var, len(cfg.observed),
+                                               samples_per_cycle)
+        observed = slice(0, len(cfg.observed) * cfg.n_basis)
+        # One pass over the folds for every control channel.
+        intensities = cv_cross_intensities(samples, clusters, blocks, observed, noise_w,
+                                           metric, one_se=rule == "cv1se")
+    else:
+        intensities = [rule] * len(blocks)
+    used = {}
+    for name, block, intensity in zip(cfg.control, blocks, intensities, strict=True):
+        used[name] = float(intensity)
+        if intensity > 0:
+            cov = shrink_cross_block(cov, block, intensity)
+    return cov, used
+
+
 @dataclass
 class TrainingReport:
     """What ``fit`` did: counts, residuals, timing."""
@@ -116,6 +160,12 @@ class TrainingReport:
     residual_rms: dict[str, float] = field(default_factory=dict)
     shrinkage: float = 0.0
     control_cross_shrinkage: dict[str, float] = field(default_factory=dict)
+    cadence_prior: bool = False
+    """Whether the prior follows the cadence (``[model] cadence_prior`` on and the training
+    cycles' durations spread enough; :mod:`pip_model.cadence_prior`)."""
+    control_cross_shrinkage_given_cadence: dict[str, float] = field(default_factory=dict)
+    """The cross-shrinkage of the covariance about the cadence regression (the one the
+    estimator conditions with when ``cadence_prior``)."""
     persons: int = 0
     """Persons (or inferred groups of recordings) the cross-shrinkage rule held out in turn."""
     persons_source: str = ""
@@ -142,6 +192,12 @@ class TrainingReport:
                or "none")
             + (f" (over {self.persons} persons, {self.persons_source})"
                if self.persons_source else ""),
+            "prior follows the cadence: "
+            + ("yes, command cross-covariance shrinkage about it: "
+               + (", ".join(f"{k} {v:.3f}"
+                            for k, v in self.control_cross_shrinkage_given_cadence.items())
+                  or "none")
+               if self.cadence_prior else "no"),
             "fit residual (RMS) per channel:",
         ]
         lines += [f"  {k:28s} {v:10.4g}" for k, v in self.residual_rms.items()]
@@ -163,6 +219,10 @@ class PeriodicInteractionPrimitive:
     basis_ : VonMisesBasis
     weight_mean_ : ndarray, shape (n_channels * n_basis,)
     weight_cov_ : ndarray, shape (n_channels * n_basis, n_channels * n_basis)
+        Pooled over every training cycle (speeds and persons).
+    cadence_prior_ : CadencePrior or None
+        The prior mean's regression on the log stride duration and the covariance about it,
+        which the online estimator uses instead of ``weight_cov_`` (``[model] cadence_prior``).
     noise_var_ : ndarray, shape (n_channels,)
         Per-channel observation noise variance (from the fit residual).
     lookup_ : PhaseLookupTable
@@ -310,7 +370,6 @@ class PeriodicInteractionPrimitive:
         )
         noise_var = np.maximum(noise_var, 1e-12)
         mean, cov, lam = shrunk_covariance(weights)
-        cross_used = {}
         rule = cfg.control_cross_shrinkage
         if rule in PERSON_CROSS_RULES:
             if persons_source == "inferred":
@@ -321,27 +380,24 @@ class PeriodicInteractionPrimitive:
                 clusters = [c.source if c.group is None else c.group for c in cycles]
             cross_persons = len(set(clusters))
         else:
-            cross_persons, persons_source = 0, ""
-        blocks = [
-            slice(j * cfg.n_basis, (j + 1) * cfg.n_basis)
-            for j in (self.channel_names.index(name) for name in cfg.control)
-        ]
-        if rule == "auto":
-            intensities = [cluster_cross_intensity(weights, clusters, b) for b in blocks]
-        elif rule in CV_CROSS_RULES:
-            samples_per_cycle = res_count.max() / len(cycles)
-            noise_w, metric = _cv_noise_and_metric(basis, noise_var, len(cfg.observed),
-                                                   samples_per_cycle)
-            observed = slice(0, len(cfg.observed) * cfg.n_basis)
-            # One pass over the folds for every control channel.
-            intensities = cv_cross_intensities(weights, clusters, blocks, observed, noise_w,
-                                               metric, one_se=rule == "cv1se")
-        else:
-            intensities = [rule] * len(blocks)
-        for name, block, intensity in zip(cfg.control, blocks, intensities, strict=True):
-            cross_used[name] = float(intensity)
-            if intensity > 0:
-                cov = shrink_cross_block(cov, block, intensity)
+            clusters, cross_persons, persons_source = None, 0, ""
+        samples_per_cycle = res_count.max() / len(cycles)
+
+        def shrink_control(samples: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, dict]:
+            """The control blocks' cross-covariance shrunk by the configured rule."""
+            return _shrink_control_blocks(cfg, self.channel_names, basis, noise_var,
+                                          samples_per_cycle, samples, clusters, cov)
+
+        cov, cross_used = shrink_control(weights, cov)
+        durations = np.array([c.duration_s for c in cycles])
+        cadence, cross_cadence = None, {}
+        if cfg.cadence_prior:
+            fitted = fit_cadence_regression(weights, durations)
+            if fitted is not None:
+                slope, ref, span, residuals = fitted
+                _, cov_c, _ = shrunk_covariance(residuals)
+                cov_c, cross_cadence = shrink_control(residuals, cov_c)
+                cadence = CadencePrior(slope, ref, span, cov_c)
         all_phase = np.concatenate(phases)
         lookup = PhaseLookupTable(*cfg.lookup_shape).fit(
             all_values[:, ia], all_values[:, iv], all_phase
@@ -352,10 +408,10 @@ class PeriodicInteractionPrimitive:
             fallback = PhaseLookupTable(*cfg.lookup_shape).fit(
                 all_values[:, ja], all_values[:, jv], all_phase
             )
-        durations = np.array([c.duration_s for c in cycles])
         self.basis_ = basis
         self.weight_mean_ = mean
         self.weight_cov_ = cov
+        self.cadence_prior_ = cadence
         self.noise_var_ = noise_var
         self.lookup_ = lookup
         self.fallback_lookup_ = fallback
@@ -375,6 +431,8 @@ class PeriodicInteractionPrimitive:
             },
             shrinkage=lam,
             control_cross_shrinkage=cross_used,
+            cadence_prior=cadence is not None,
+            control_cross_shrinkage_given_cadence=cross_cadence,
             persons=cross_persons,
             persons_source=persons_source,
             mean_cycle_duration_s=self.mean_cycle_duration_s_,
