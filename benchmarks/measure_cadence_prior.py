@@ -1,4 +1,4 @@
-"""The prior that follows the cadence against the pooled prior, offline on unseen walkers.
+"""The prior mean that follows the cadence against the pooled prior, offline on unseen walkers.
 
 Trains ``configs/pip.toml`` (``[model] cadence_prior = true``) as the demo does (subjects 0-19
 of ``draw_subjects(22, 0)``, 0.5-1.3 m/s, 60 s each at 100 Hz) and streams unseen subjects
@@ -99,8 +99,7 @@ def main(argv=None) -> dict:
     model = _train(args.train_subjects, args.train_duration_s)
     report = model.report_
     print(f"[{time.perf_counter() - t0:6.1f} s] trained on {args.train_subjects} subjects; "
-          f"cross-shrinkage pooled {report.control_cross_shrinkage}, about the cadence "
-          f"{report.control_cross_shrinkage_given_cadence}", flush=True)
+          f"cross-shrinkage {report.control_cross_shrinkage}", flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     model_path = args.out.with_suffix(".model.npz")
     model.save(model_path)
@@ -152,8 +151,7 @@ def main(argv=None) -> dict:
                      [1000 + i for i in range(args.subjects)], "walk_duration_s":
                      args.duration_s, "score_from_s": SCORE_FROM_S, "sample_rate_hz": 100.0},
         "training": {"control_cross_shrinkage": report.control_cross_shrinkage,
-                     "control_cross_shrinkage_given_cadence":
-                     report.control_cross_shrinkage_given_cadence},
+                     "log_stride_duration": model.cadence_prior_.as_array().tolist()},
         "results": summary,
         "elapsed_s": time.perf_counter() - t0,
         "platform": {"python": platform.python_version(), "machine": platform.machine()},

@@ -1,11 +1,13 @@
-"""A prior over the basis weights that follows the cadence.
+"""A prior over the basis weights whose mean follows the cadence.
 
 Walking faster changes every curve of the cycle, and it changes the cadence with it. The
-tracker measures the cadence (its phase rate, re-anchored by heel strikes), so the prior need
-not pool all speeds: its mean moves along the training cycles' linear regression of the
-weights on the log stride duration, and its covariance is what is left between cycles after
-that regression. Conditioning on the sensors then has only the person (and the stride) to
-explain, not the speed too. Measured in README "Choices made by measurement".
+tracker measures the cadence (its phase rate, re-anchored by heel strikes), so the prior's mean
+need not sit at the middle of all speeds: it moves along the training cycles' linear regression
+of the weights on the log stride duration. The covariance stays the pooled one: the cadence is
+only a proxy for the speed (people of one speed walk at different cadences), and with the
+speed's spread left in the prior the sensors can still correct the mean where the person's
+cadence misleads it. Measured (with the covariance about the regression as the alternative) in
+README "Choices made by measurement".
 """
 
 from __future__ import annotations
@@ -36,14 +38,11 @@ class CadencePrior:
     log_duration_range : tuple of float
         Lowest and highest training log stride duration: the prior does not extrapolate past
         them.
-    cov : ndarray, shape (n_weights, n_weights)
-        Covariance of the weights about the regression line (shrunk as the pooled one).
     """
 
     slope: np.ndarray
     log_duration_ref: float
     log_duration_range: tuple[float, float]
-    cov: np.ndarray
 
     def clip(self, log_duration: float) -> float:
         """``log_duration`` limited to the training range."""
@@ -64,9 +63,7 @@ def log_stride_duration(rate_pct_per_s: float) -> float:
     return math.log(100.0 / rate_pct_per_s)
 
 
-def fit_cadence_regression(
-    weights: np.ndarray, durations_s: np.ndarray
-) -> tuple[np.ndarray, float, tuple[float, float], np.ndarray] | None:
+def fit_cadence_regression(weights: np.ndarray, durations_s: np.ndarray) -> CadencePrior | None:
     """Least-squares regression of each weight on the cycle's log stride duration.
 
     Parameters
@@ -77,13 +74,8 @@ def fit_cadence_regression(
 
     Returns
     -------
-    slope : ndarray, shape (n_weights,)
-    log_duration_ref : float
-    log_duration_range : tuple of float
-    residuals : ndarray, shape (n_cycles, n_weights)
-        The weights minus the regression line; their mean is zero, so
-        ``residuals + pooled_mean`` has the pooled mean.
-    None when the log durations spread less than :data:`MIN_LOG_DURATION_SD`.
+    CadencePrior or None
+        None when the log durations spread less than :data:`MIN_LOG_DURATION_SD`.
     """
     w = np.asarray(weights, dtype=float)
     d = np.asarray(durations_s, dtype=float)
@@ -99,7 +91,5 @@ def fit_cadence_regression(
         return None
     ref = float(x.mean())
     xc = x - ref
-    wc = w - w.mean(axis=0)
-    slope = (xc @ wc) / float(xc @ xc)
-    residuals = wc - np.outer(xc, slope)
-    return slope, ref, (float(x.min()), float(x.max())), residuals
+    slope = (xc @ (w - w.mean(axis=0))) / float(xc @ xc)
+    return CadencePrior(slope, ref, (float(x.min()), float(x.max())))

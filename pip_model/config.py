@@ -187,9 +187,8 @@ class PIPConfig:
     cadence_prior : bool
         Let the prior mean of the weights follow the tracked cadence (the regression of the
         training cycles' weights on their log stride duration; :mod:`pip_model.cadence_prior`)
-        with the covariance left about that regression, instead of one prior pooled over every
-        speed. ``configs/pip.toml`` turns it on; off by default, as model files written before
-        it have none.
+        instead of staying at the mean of every speed. ``configs/pip.toml`` turns it on; off by
+        default, as model files written before it have none.
     """
 
     observed: tuple[str, ...]

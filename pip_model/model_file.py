@@ -31,9 +31,9 @@ ARRAYS = (
     "phase_rate_range_pct_per_s",
 )
 FALLBACK_PREFIX = "fallback_lookup"
-CADENCE_ARRAYS = ("cadence_weight_slope", "cadence_log_duration", "weight_cov_given_cadence")
-"""The cadence prior (:class:`pip_model.cadence_prior.CadencePrior`): slope, ``[reference,
-lowest, highest]`` log stride duration, covariance about the regression; all or none."""
+CADENCE_ARRAYS = ("cadence_weight_slope", "cadence_log_duration")
+"""The cadence prior (:class:`pip_model.cadence_prior.CadencePrior`): slope and ``[reference,
+lowest, highest]`` log stride duration; both or neither."""
 OPTIONAL_ARRAYS = ("observed_limits", *(f"{FALLBACK_PREFIX}_{f}" for f in LOOKUP_FIELDS),
                    *CADENCE_ARRAYS)
 """Arrays newer builds write; a file without them loads with the feature they serve off
@@ -82,8 +82,7 @@ def save_model(model, path: str | Path) -> Path:
     cadence = getattr(model, "cadence_prior_", None)
     if cadence is not None:
         arrays.update(cadence_weight_slope=cadence.slope,
-                      cadence_log_duration=cadence.as_array(),
-                      weight_cov_given_cadence=cadence.cov)
+                      cadence_log_duration=cadence.as_array())
     tmp = path.with_name(path.name + ".tmp.npz")
     header_bytes = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
     np.savez(
@@ -159,7 +158,6 @@ def load_model(path: str | Path):
         **_lookup_shapes(FALLBACK_PREFIX, (e, f)),
         "cadence_weight_slope": (n_w,),
         "cadence_log_duration": (3,),
-        "weight_cov_given_cadence": (n_w, n_w),
     }
     fallback_found = [a for a in _lookup_shapes(FALLBACK_PREFIX, (e, f)) if a in arrays]
     if config.phase_fallback and len(fallback_found) < len(LOOKUP_FIELDS):
@@ -172,7 +170,7 @@ def load_model(path: str | Path):
     cadence_found = [a for a in CADENCE_ARRAYS if a in arrays]
     if cadence_found and len(cadence_found) < len(CADENCE_ARRAYS):
         raise _fail(path, f"it has {cadence_found} of the cadence prior's arrays "
-                          f"{list(CADENCE_ARRAYS)}: all or none")
+                          f"{list(CADENCE_ARRAYS)}: both or neither")
     if cadence_found and not config.cadence_prior:
         raise _fail(path, "it has cadence prior arrays but its config has [model] "
                           "cadence_prior off")
@@ -187,16 +185,19 @@ def load_model(path: str | Path):
         if not np.all(np.isfinite(arr)):
             raise _fail(path, f"{name} contains NaN or Inf")
     cov = arrays["weight_cov"]
-    for name in ("weight_cov", "weight_cov_given_cadence") if cadence_found else ("weight_cov",):
-        _check_spd(path, name, arrays[name])
+    if not np.allclose(cov, cov.T, rtol=1e-10, atol=1e-12 * np.abs(cov).max()):
+        raise _fail(path, "weight_cov is not symmetric")
+    try:
+        np.linalg.cholesky(cov)
+    except np.linalg.LinAlgError:
+        raise _fail(path, "weight_cov is not positive definite") from None
     cadence = None
     if cadence_found:
         ref, lo, hi = (float(v) for v in arrays["cadence_log_duration"])
         if not lo <= ref <= hi:
             raise _fail(path, f"cadence_log_duration: expected lowest <= reference <= highest, "
                               f"got {[ref, lo, hi]}")
-        cadence = CadencePrior(arrays["cadence_weight_slope"], ref, (lo, hi),
-                               arrays["weight_cov_given_cadence"])
+        cadence = CadencePrior(arrays["cadence_weight_slope"], ref, (lo, hi))
     if np.any(arrays["noise_var"] <= 0) or mean_duration <= 0 or not sample_period > 0:
         raise _fail(path, "noise variances and cycle duration must be positive")
     limits = arrays.get("observed_limits")
@@ -223,16 +224,6 @@ def load_model(path: str | Path):
     model.observed_limits_ = limits
     model.header_ = header
     return model
-
-
-def _check_spd(path: Path, name: str, cov: np.ndarray) -> None:
-    """Raise unless ``cov`` is symmetric positive definite."""
-    if not np.allclose(cov, cov.T, rtol=1e-10, atol=1e-12 * np.abs(cov).max()):
-        raise _fail(path, f"{name} is not symmetric")
-    try:
-        np.linalg.cholesky(cov)
-    except np.linalg.LinAlgError:
-        raise _fail(path, f"{name} is not positive definite") from None
 
 
 def _load_lookup(arrays: dict, prefix: str, grid: tuple[int, int]) -> PhaseLookupTable:

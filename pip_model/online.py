@@ -233,7 +233,7 @@ class OnlineEstimator:
         the phase pair's angular velocity, and reset it when it is far off (default; see
         :mod:`pip_model.cadence_guard`). False runs the tracker without it.
     use_cadence_prior : bool
-        Let the prior follow the tracked cadence when the model has a cadence prior
+        Let the prior mean follow the tracked cadence when the model has a cadence prior
         (default; :mod:`pip_model.cadence_prior`). False conditions the pooled prior, as a
         model without one does.
     """
@@ -307,12 +307,10 @@ class OnlineEstimator:
             self._jv = cfg.observed.index(cfg.phase_fallback[1])
         self._prior_mean = model.weight_mean_.copy()
         self._prior_cov = model.weight_cov_.copy()
-        # The prior that follows the cadence, when the model has one: its covariance is the
-        # one about the cadence regression, and its mean moves with the tracked rate.
+        # The prior mean that follows the cadence, when the model has one: it moves with the
+        # tracked rate (the covariance stays the pooled one).
         self._cadence = getattr(model, "cadence_prior_", None) if use_cadence_prior else None
         self._cadence_x = 0.0  # log stride duration the mean was last moved to
-        if self._cadence is not None:
-            self._prior_cov = self._cadence.cov.copy()
         self._noise_var = (model.noise_var_ * (fcfg.noise_scale * self.noise_scale)
                            * cfg.channel_noise_factors())
         self._obs_noise = self._noise_var[: self._n_obs].copy()
@@ -888,7 +886,11 @@ class OnlineEstimator:
 
         The posterior is over the weights' deviation from the regression line at the tracked
         cadence; the cadence itself is taken as known, so the covariance does not change.
-        Moves smaller than ``CADENCE_STEP`` wait until they add up.
+        Called on update samples once heel strikes have measured a stride: before that (and
+        always without an insole) the rate rests on the lookup alone, which moved the mean
+        the wrong way (IMUs alone, 12 unseen subjects in the closed loop: tracking 6.12 ->
+        6.28 deg when it followed that rate, 6.10 when it does not). Moves smaller than
+        ``CADENCE_STEP`` wait until they add up.
         """
         x = self._cadence.clip(log_stride_duration(self.rate_pct_per_s))
         dx = x - self._cadence_x
@@ -971,7 +973,7 @@ class OnlineEstimator:
             x = self._frozen_out  # a copy: the caller's sample is never modified
             status = Status.FROZEN_INPUT
         update = self._k % self._update_every == 0
-        if update and self._cadence is not None:
+        if update and self._cadence is not None and self._cadence_known:
             self._follow_cadence()
         check = (self._delay is not None and self._initialised
                  and self._k % self._delay_every == self._delay_offset)

@@ -10,7 +10,7 @@ import numpy as np
 
 from pip_model.alignment import align_cycles
 from pip_model.basis import PHASE_PERIOD_PCT, VonMisesBasis
-from pip_model.cadence_prior import CadencePrior, fit_cadence_regression
+from pip_model.cadence_prior import fit_cadence_regression
 from pip_model.config import CV_CROSS_RULES, PERSON_CROSS_RULES, PIPConfig
 from pip_model.cycles import Cycle, CycleSet, segment_recordings
 from pip_model.errors import NotFittedError, PIPValueError
@@ -163,9 +163,6 @@ class TrainingReport:
     cadence_prior: bool = False
     """Whether the prior follows the cadence (``[model] cadence_prior`` on and the training
     cycles' durations spread enough; :mod:`pip_model.cadence_prior`)."""
-    control_cross_shrinkage_given_cadence: dict[str, float] = field(default_factory=dict)
-    """The cross-shrinkage of the covariance about the cadence regression (the one the
-    estimator conditions with when ``cadence_prior``)."""
     persons: int = 0
     """Persons (or inferred groups of recordings) the cross-shrinkage rule held out in turn."""
     persons_source: str = ""
@@ -192,12 +189,7 @@ class TrainingReport:
                or "none")
             + (f" (over {self.persons} persons, {self.persons_source})"
                if self.persons_source else ""),
-            "prior follows the cadence: "
-            + ("yes, command cross-covariance shrinkage about it: "
-               + (", ".join(f"{k} {v:.3f}"
-                            for k, v in self.control_cross_shrinkage_given_cadence.items())
-                  or "none")
-               if self.cadence_prior else "no"),
+            f"prior mean follows the cadence: {'yes' if self.cadence_prior else 'no'}",
             "fit residual (RMS) per channel:",
         ]
         lines += [f"  {k:28s} {v:10.4g}" for k, v in self.residual_rms.items()]
@@ -221,8 +213,8 @@ class PeriodicInteractionPrimitive:
     weight_cov_ : ndarray, shape (n_channels * n_basis, n_channels * n_basis)
         Pooled over every training cycle (speeds and persons).
     cadence_prior_ : CadencePrior or None
-        The prior mean's regression on the log stride duration and the covariance about it,
-        which the online estimator uses instead of ``weight_cov_`` (``[model] cadence_prior``).
+        The prior mean's regression on the log stride duration, which the online estimator
+        follows (``[model] cadence_prior``).
     noise_var_ : ndarray, shape (n_channels,)
         Per-channel observation noise variance (from the fit residual).
     lookup_ : PhaseLookupTable
@@ -381,23 +373,11 @@ class PeriodicInteractionPrimitive:
             cross_persons = len(set(clusters))
         else:
             clusters, cross_persons, persons_source = None, 0, ""
-        samples_per_cycle = res_count.max() / len(cycles)
-
-        def shrink_control(samples: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, dict]:
-            """The control blocks' cross-covariance shrunk by the configured rule."""
-            return _shrink_control_blocks(cfg, self.channel_names, basis, noise_var,
-                                          samples_per_cycle, samples, clusters, cov)
-
-        cov, cross_used = shrink_control(weights, cov)
+        cov, cross_used = _shrink_control_blocks(
+            cfg, self.channel_names, basis, noise_var, res_count.max() / len(cycles), weights,
+            clusters, cov)
         durations = np.array([c.duration_s for c in cycles])
-        cadence, cross_cadence = None, {}
-        if cfg.cadence_prior:
-            fitted = fit_cadence_regression(weights, durations)
-            if fitted is not None:
-                slope, ref, span, residuals = fitted
-                _, cov_c, _ = shrunk_covariance(residuals)
-                cov_c, cross_cadence = shrink_control(residuals, cov_c)
-                cadence = CadencePrior(slope, ref, span, cov_c)
+        cadence = fit_cadence_regression(weights, durations) if cfg.cadence_prior else None
         all_phase = np.concatenate(phases)
         lookup = PhaseLookupTable(*cfg.lookup_shape).fit(
             all_values[:, ia], all_values[:, iv], all_phase
@@ -432,7 +412,6 @@ class PeriodicInteractionPrimitive:
             shrinkage=lam,
             control_cross_shrinkage=cross_used,
             cadence_prior=cadence is not None,
-            control_cross_shrinkage_given_cadence=cross_cadence,
             persons=cross_persons,
             persons_source=persons_source,
             mean_cycle_duration_s=self.mean_cycle_duration_s_,

@@ -57,11 +57,18 @@ def test_regression_recovers_a_linear_relation_and_centres_the_residuals():
     x = np.log(durations)
     noise = 0.01 * rng.standard_normal((400, 12))
     weights = 3.0 + np.outer(x - x.mean(), slope_true) + noise
-    slope, ref, (lo, hi), residuals = fit_cadence_regression(weights, durations)
-    np.testing.assert_allclose(slope, slope_true, atol=0.01)
-    assert ref == pytest.approx(x.mean()) and lo == x.min() and hi == x.max()
-    np.testing.assert_allclose(residuals.mean(axis=0), 0.0, atol=1e-12)
-    np.testing.assert_allclose(residuals, noise - noise.mean(axis=0), atol=0.005)
+    prior = fit_cadence_regression(weights, durations)
+    np.testing.assert_allclose(prior.slope, slope_true, atol=0.01)
+    assert prior.log_duration_ref == pytest.approx(x.mean())
+    assert prior.log_duration_range == (x.min(), x.max())
+    pooled = weights.mean(axis=0)
+    np.testing.assert_allclose(prior.mean_at(pooled, prior.log_duration_ref), pooled)
+    # At each cycle's cadence the line leaves only the noise.
+    at = np.array([prior.mean_at(pooled, xi) for xi in x])
+    np.testing.assert_allclose(weights - at, noise - noise.mean(axis=0), atol=0.005)
+    # Outside the training cadences it holds the end value.
+    np.testing.assert_array_equal(prior.mean_at(pooled, x.max() + 1.0),
+                                  prior.mean_at(pooled, x.max()))
 
 
 def test_regression_needs_a_spread_of_cadences_and_valid_input():
@@ -80,17 +87,14 @@ def test_training_adds_the_cadence_prior_and_leaves_the_pooled_prior_alone(model
     assert plain.cadence_prior_ is None and not plain.report_.cadence_prior
     prior = cad.cadence_prior_
     assert prior is not None and cad.report_.cadence_prior
-    assert "prior follows the cadence: yes" in cad.report_.format()
+    assert "prior mean follows the cadence: yes" in cad.report_.format()
     np.testing.assert_array_equal(cad.weight_mean_, plain.weight_mean_)
     np.testing.assert_array_equal(cad.weight_cov_, plain.weight_cov_)
-    # Walking faster (shorter strides) must change the curves: a real slope, and less
-    # variance about the regression than pooled over the speeds.
     assert np.abs(prior.slope).max() > 0
-    assert np.trace(prior.cov) < np.trace(cad.weight_cov_)
-    np.linalg.cholesky(prior.cov)
     lo, hi = prior.log_duration_range
     assert lo < prior.log_duration_ref < hi
-    assert 0.0 <= cad.report_.control_cross_shrinkage_given_cadence["ankle_angle_deg"] <= 1.0
+    # The training cadences span the walks' speeds (0.6-1.3 m/s): at least 25 % apart.
+    assert hi - lo > math.log(1.25)
 
 
 def test_switched_off_the_estimator_is_the_pooled_model_exactly(models, slow_walk):
@@ -111,12 +115,19 @@ def test_the_prior_mean_follows_the_tracked_cadence(models):
     est = model.start_estimator(sample_period_s=0.01)
     x0 = prior.clip(log_stride_duration(est.rate_pct_per_s))
     np.testing.assert_allclose(est.mean, prior.mean_at(model.weight_mean_, x0))
-    # Nothing observed (no update), the rate set 15 % slower: the mean moves along the line.
+    # Nothing observed (no update), the rate set 15 % slower: until heel strikes have
+    # measured a stride the rate is the lookup's guess, and the mean stays.
+    nothing = np.full(len(model.observed_names), np.nan)
     est.rate_pct_per_s *= 0.85
     x1 = prior.clip(log_stride_duration(est.rate_pct_per_s))
     assert x1 != x0
     for _ in range(3):
-        est.step(np.full(len(model.observed_names), np.nan))
+        est.step(nothing)
+    np.testing.assert_allclose(est.mean, prior.mean_at(model.weight_mean_, x0), atol=1e-9)
+    # Once a stride is measured the mean moves along the line.
+    est._cadence_known = True
+    for _ in range(3):
+        est.step(nothing)
     np.testing.assert_allclose(est.mean, prior.mean_at(model.weight_mean_, x1), atol=1e-9)
     # Far outside the training cadences the prior does not extrapolate.
     est.rate_pct_per_s = 5.0
@@ -181,7 +192,7 @@ def test_model_file_keeps_it_and_rejects_broken_ones(models, tmp_path):
     path = model.save(tmp_path / "m.npz")
     back = PeriodicInteractionPrimitive.load(path)
     np.testing.assert_array_equal(back.cadence_prior_.slope, model.cadence_prior_.slope)
-    np.testing.assert_array_equal(back.cadence_prior_.cov, model.cadence_prior_.cov)
+    assert back.cadence_prior_.log_duration_ref == model.cadence_prior_.log_duration_ref
     assert back.cadence_prior_.log_duration_range == model.cadence_prior_.log_duration_range
     assert PeriodicInteractionPrimitive.load(models[False].save(tmp_path / "p.npz")) \
         .cadence_prior_ is None
@@ -198,16 +209,13 @@ def test_model_file_keeps_it_and_rejects_broken_ones(models, tmp_path):
         np.savez(out, **arrays)
         return out
 
-    cov = model.cadence_prior_.cov
+    slope = model.cadence_prior_.slope
     ref, lo, hi = model.cadence_prior_.as_array()
     cases = {
-        "partial": ({"cadence_weight_slope": None}, "all or none"),
+        "partial": ({"cadence_weight_slope": None}, "both or neither"),
         "shape": ({"cadence_weight_slope": np.zeros(3)}, "shape"),
-        "nan": ({"weight_cov_given_cadence": np.where(np.eye(len(cov)) > 0, np.nan, cov)},
-                "NaN"),
-        "asym": ({"weight_cov_given_cadence": cov + np.triu(np.full_like(cov, 1e-3), 1)},
-                 "not symmetric"),
-        "indef": ({"weight_cov_given_cadence": -cov}, "not positive definite"),
+        "nan": ({"cadence_weight_slope": np.r_[np.nan, slope[1:]]}, "NaN"),
+        "dtype": ({"cadence_log_duration": np.array([1, 0, 2])}, "dtype"),
         "range": ({"cadence_log_duration": np.array([hi + 1.0, lo, hi])}, "reference"),
     }
     for name, (change, message) in cases.items():
@@ -241,6 +249,6 @@ def test_without_a_spread_of_cadences_the_model_has_no_cadence_prior(recordings,
     monkeypatch.setattr(primitive, "fit_cadence_regression", lambda w, d: None)
     model = PeriodicInteractionPrimitive(_config(True)).fit(recordings[:3])
     assert model.cadence_prior_ is None and not model.report_.cadence_prior
-    assert "prior follows the cadence: no" in model.report_.format()
+    assert "prior mean follows the cadence: no" in model.report_.format()
     est = model.start_estimator(sample_period_s=0.01)
     np.testing.assert_array_equal(est.mean, model.weight_mean_)
