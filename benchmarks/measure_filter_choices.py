@@ -45,6 +45,7 @@ VARIANTS: dict[str, dict] = {
         "cfg": {"alignment": AlignmentConfig(method="dtw")},
         "est": {"forgetting_tau_s": 0.3},
     },
+    "cadence_prior_off": {"cfg": {"cadence_prior": False}},
     "control_cross_0": {"cfg": {"control_cross_shrinkage": 0.0}},
     "control_cross_0.6": {"cfg": {"control_cross_shrinkage": 0.6}},
     "control_cross_auto": {"cfg": {"control_cross_shrinkage": "auto"}},
