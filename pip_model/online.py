@@ -892,7 +892,10 @@ class OnlineEstimator:
         6.28 deg when it followed that rate, 6.10 when it does not). Moves smaller than
         ``CADENCE_STEP`` wait until they add up.
         """
-        x = self._cadence.clip(log_stride_duration(self.rate_pct_per_s))
+        rate = self.rate_pct_per_s
+        if not (rate > 0.0 and math.isfinite(rate)):  # no cadence to follow (a bad state)
+            return
+        x = self._cadence.clip(log_stride_duration(rate))
         dx = x - self._cadence_x
         if abs(dx) > CADENCE_STEP:
             self.mean += self._cadence.slope * dx

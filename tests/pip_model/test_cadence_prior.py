@@ -131,9 +131,14 @@ def test_the_prior_mean_follows_the_tracked_cadence(models):
     np.testing.assert_allclose(est.mean, prior.mean_at(model.weight_mean_, x1), atol=1e-9)
     # Far outside the training cadences the prior does not extrapolate.
     est.rate_pct_per_s = 5.0
-    est.step(np.full(len(model.observed_names), np.nan))
-    np.testing.assert_allclose(
-        est.mean, prior.mean_at(model.weight_mean_, prior.log_duration_range[1]), atol=1e-9)
+    est.step(nothing)
+    at_slowest = prior.mean_at(model.weight_mean_, prior.log_duration_range[1])
+    np.testing.assert_allclose(est.mean, at_slowest, atol=1e-9)
+    # A rate that is no cadence (a corrupted state) leaves the mean alone.
+    for bad in (0.0, -10.0, math.nan, math.inf):
+        est.rate_pct_per_s = bad
+        est._follow_cadence()
+        np.testing.assert_allclose(est.mean, at_slowest, atol=1e-9)
 
 
 def test_at_a_slow_or_fast_cadence_its_mean_is_nearer_the_walkers_curves(models):
