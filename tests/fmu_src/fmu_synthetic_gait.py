@@ -70,8 +70,10 @@ def fit_model(path, n_recordings: int = 4):
     config = PIPConfig(observed=OBSERVED_CHANNELS, latent=LATENT_CHANNELS,
                        control=("ankle_angle_deg",),
                        phase=("shank_angle_deg", "shank_velocity_dps"),
-                       n_basis=10, lookup_shape=(40, 40))
+                       n_basis=10, lookup_shape=(40, 40), cadence_prior=True)
     pip = PeriodicInteractionPrimitive(config).fit(
         [synthetic_recording(s) for s in range(n_recordings)])
+    # The recordings' cadences differ, so the FMU tests run the prior that follows them.
+    assert pip.cadence_prior_ is not None
     pip.save(path)
     return pip
