@@ -90,11 +90,12 @@ def main(argv=None) -> dict:
     ap.add_argument("--duration-s", type=float, default=60.0, help="per unseen walk")
     ap.add_argument("--speeds", type=float, nargs="+", default=[0.5, 0.9, 1.3],
                     help="constant speeds walked besides the ramp (m/s)")
-    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--workers", type=int, default=2, help="processes (1: in this one)")
     args = ap.parse_args(argv)
-    if args.subjects < 1 or args.train_subjects < 2 or args.duration_s <= SCORE_FROM_S:
-        ap.error("need >= 1 unseen subject, >= 2 training subjects and walks longer than "
-                 f"{SCORE_FROM_S:g} s")
+    if (args.subjects < 1 or args.train_subjects < 2 or args.duration_s <= SCORE_FROM_S
+            or args.workers < 1):
+        ap.error("need >= 1 unseen subject, >= 2 training subjects, >= 1 worker and walks "
+                 f"longer than {SCORE_FROM_S:g} s")
     t0 = time.perf_counter()
     model = _train(args.train_subjects, args.train_duration_s)
     report = model.report_
@@ -105,13 +106,17 @@ def main(argv=None) -> dict:
     model.save(model_path)
     jobs = [(model_path, i, args.speeds, args.duration_s) for i in range(args.subjects)]
     results = []
-    with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
-        for res in pool.map(_subject, jobs):
+    pool = ProcessPoolExecutor(max_workers=args.workers) if args.workers > 1 else None
+    try:
+        for res in (pool.map(_subject, jobs) if pool else map(_subject, jobs)):
             results.append(res)
             row = "  ".join(f"{w['condition']} {_rmse(w['pooled_prior']):.2f} -> "
                             f"{_rmse(w['cadence_prior']):.2f}" for w in res["walks"])
             print(f"[{time.perf_counter() - t0:6.1f} s] subject {res['subject_seed']}: {row}",
                   flush=True)
+    finally:
+        if pool is not None:
+            pool.shutdown()
     conditions = [w["condition"] for w in results[0]["walks"]]
     summary = {"conditions": {}, "per_subject": {}, "by_phase_bin_10pct": {}}
     for method in METHODS:

@@ -257,3 +257,25 @@ def test_without_a_spread_of_cadences_the_model_has_no_cadence_prior(recordings,
     assert "prior mean follows the cadence: no" in model.report_.format()
     est = model.start_estimator(sample_period_s=0.01)
     np.testing.assert_array_equal(est.mean, model.weight_mean_)
+
+
+def test_the_cadence_prior_benchmark_scores_both_priors_on_the_same_samples(tmp_path):
+    import json
+    import runpy
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[2] / "benchmarks" / "measure_cadence_prior.py"
+    bench = runpy.run_path(str(script), run_name="bench")
+    out = tmp_path / "cp.json"
+    bench["main"](["--subjects", "1", "--train-subjects", "3", "--train-duration-s", "20",
+                   "--duration-s", "12", "--speeds", "0.8", "--workers", "1", "--out", str(out)])
+    doc = json.loads(out.read_text())
+    res = doc["results"]
+    assert doc["protocol"]["unseen_subjects"] == [1000]
+    assert set(res["conditions"]) == {"ramp 0.6-1.3 m/s", "0.8 m/s"}
+    assert res["walks"] == 2 and 0 <= res["walks_better_with_cadence_prior"] <= 2
+    for method in ("pooled_prior", "cadence_prior"):
+        assert 0.0 < res[method] < 30.0 and len(res["by_phase_bin_10pct"][method]) == 10
+    # A different prior gives different estimates on the same samples.
+    assert res["pooled_prior"] != res["cadence_prior"]
+    assert out.with_suffix(".model.npz").is_file()
