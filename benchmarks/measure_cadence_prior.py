@@ -51,6 +51,7 @@ def _train(n_train: int, duration_s: float):
 def _subject(args) -> dict:
     """Every walk of one unseen subject, both methods: errors per sample and phase."""
     model_path, i, speeds, duration_s = args
+    from pip_model.evaluation import stream_recording
     from pip_model.primitive import PeriodicInteractionPrimitive
     from plant_models.gait import SpeedProfile, simulate_walk
     from plant_models.population import draw_subject
@@ -63,15 +64,13 @@ def _subject(args) -> dict:
     out = {"subject_seed": 1000 + i, "walks": []}
     for j, (name, profile) in enumerate(walks):
         rec = simulate_walk(subj, profile, duration_s, 100.0, seed=777 + 10 * i + j)
-        x = rec.select(model.observed_names)
         keep = rec.time_s >= SCORE_FROM_S
         truth = rec.channel("ankle_angle_deg")[keep]
         walk = {"condition": name, "true_phase_pct": rec.phase_pct[keep].tolist()}
         for method in METHODS:
-            est = model.start_estimator(sample_period_s=0.01,
-                                        use_cadence_prior=method == "cadence_prior")
-            ankle = np.array([est.step(x[k]).mean[ia] for k in range(rec.n_samples)])
-            walk[method] = (ankle[keep] - truth).tolist()
+            streamed = stream_recording(model, rec, estimator_options={
+                "use_cadence_prior": method == "cadence_prior"})
+            walk[method] = (streamed.mean[keep, ia] - truth).tolist()
         out["walks"].append(walk)
     return out
 
