@@ -11,22 +11,26 @@ The statistic is each channel's timing relative to the others:
 
 1. Every :data:`CHECK_PERIOD_S`, each observed channel is compared with the prior's mean
    curve at the running phase shifted by each lag of a grid (-150..150 ms, rate-scaled to
-   phase): an exponentially weighted squared error per lag (time constant
-   :data:`FAST_TAU_S`). The lag of least error is the channel's lag against the population
-   curve.
+   phase): a squared error per lag, exponentially weighted (time constant
+   :data:`FAST_TAU_S`) within each of :data:`PHASE_BINS` parts of the cycle and summed over
+   them, so that every part of the stride counts alike whichever part was walked last. The
+   lag of least error is the channel's lag against the population curve.
 2. The median over the channels is removed: a common lag is the phase's (a delayed heel
    sensor delays the phase it anchors), not one channel's.
 3. A person's own timing differs from the population's by a lag of their own, up to
    40 ms on the pressures and 130 ms on the thigh (measured over 12 unseen subjects x 3 walks).
    So what counts is the change: each channel's relative lag minus its slow baseline
-   (time constant :data:`BASELINE_TAU_S`, frozen while the channel is flagged).
+   (time constant :data:`BASELINE_TAU_S`, the plain mean of the lags seen until it has seen
+   that long, frozen while the channel is flagged).
 4. A change of at least the threshold (``[filter] delayed_input_s``) held for
    :data:`HOLD_S` flags the channel; it is treated as missing until the change has stayed
    below half the threshold for as long.
 5. A channel whose relative lag varies little between people may also have a bound
    (``[filter] delayed_input_bound_s``): a relative lag beyond it for :data:`HOLD_S` flags the
    channel too, and it clears below half the bound. That sees a delay present from the start,
-   which the change-point test cannot (the channel sets its own baseline).
+   which the change-point test cannot (the channel sets its own baseline). A person's timing
+   differences are fractions of the cycle, a link's delay is not: on strides longer than the
+   model's mean the bound grows with the stride duration.
 
 A channel must lag the median: several channels delayed together by one device (a whole
 insole) shift the median with them. Measured (README, "The sensor-fault campaign"): at the
@@ -51,6 +55,11 @@ LAGS_S = np.arange(-MAX_LAG_S, MAX_LAG_S + 1e-4, 0.01)
 FAST_TAU_S = 3.0
 """Time constant of each lag's squared error, s: about three strides."""
 
+PHASE_BINS = 10
+"""Parts of the cycle with an error of their own. With one error over the whole cycle, the last
+part of the stride weighed most and the best lag swung with the phase (by 50-60 ms within each
+stride at 0.5 m/s, where a 3 s time constant spans 1.5 strides)."""
+
 BASELINE_TAU_S = 20.0
 """Time constant of each channel's baseline relative lag, s (a person's own timing, which
 drifts as the speed changes)."""
@@ -65,21 +74,32 @@ CHECK_PERIOD_S = 0.04
 WARM_UP_S = 2.0 * FAST_TAU_S
 """Data a channel must have seen before its lag counts, s."""
 
+N_PARAMS = 6
+"""Scalars at the start of the parameter array (see :func:`mark_delayed`)."""
+
+N_SCALARS = 6
+"""Per-channel scalars after the lags' errors in the state array (see :func:`mark_delayed`)."""
+
+
 @njit(cache=True)
 def _update_lags(x, phase_pct, rate_pct_per_s, table, state, params) -> int:
-    """Update each finite channel's squared error per lag, and put its lag of least error (s)
-    in its scratch column once it is warm (NaN otherwise). Returns how many have one."""
+    """Update each finite channel's squared error per lag in the current part of the cycle,
+    and put its lag of least summed error (s) in its scratch column once it is warm (NaN
+    otherwise). Returns how many have one."""
     n = x.size
-    n_lags = (params.size - 5 - n) // 3
+    n_lags = (params.size - N_PARAMS - n) // 3
     n_grid = table.shape[1] - 1
     a_fast, warm = params[0], params[4]
     seen, now = n_lags + 2, n_lags + 4
+    n_bins = (state.shape[1] - n_lags - N_SCALARS) // n_lags
+    phase = phase_pct % 100.0
+    bin0 = n_lags + N_SCALARS + min(int(phase * n_bins / 100.0), n_bins - 1) * n_lags
     scale = n_grid / 100.0
-    g0 = (phase_pct % 100.0) * scale
+    g0 = phase * scale
     dg = rate_pct_per_s * scale
-    cell, frac = 5 + n_lags, 5 + 2 * n_lags
+    lag0, cell, frac = N_PARAMS, N_PARAMS + n_lags, N_PARAMS + 2 * n_lags
     for j in range(n_lags):  # each lag's phase, as a grid cell and a fraction of it
-        g = g0 - params[5 + j] * dg
+        g = g0 - params[lag0 + j] * dg
         g -= n_grid * math.floor(g / n_grid)
         i0 = min(int(g), n_grid - 1)  # g can round to n_grid itself
         params[cell + j] = i0
@@ -95,14 +115,17 @@ def _update_lags(x, phase_pct, rate_pct_per_s, table, state, params) -> int:
         for j in range(n_lags):
             i0 = int(params[cell + j])
             e = v - (table[c, i0] + params[frac + j] * (table[c, i0 + 1] - table[c, i0]))
-            s = state[c, j] + a_fast * (e * e - state[c, j])
-            state[c, j] = s
-            if s < best:
-                best = s
+            part = state[c, bin0 + j]
+            step = a_fast * (e * e - part)
+            state[c, bin0 + j] = part + step
+            total = state[c, j] + step  # the sum over the parts, kept up to date
+            state[c, j] = total
+            if total < best:
+                best = total
                 best_j = j
         state[c, seen] += 1.0
         if state[c, seen] >= warm:
-            state[c, now] = params[5 + best_j]
+            state[c, now] = params[lag0 + best_j]
             n_lag_now += 1
     return n_lag_now
 
@@ -153,25 +176,28 @@ def mark_delayed(
     table : ndarray, shape (n, n_grid + 1)
         The prior's mean curve of each channel at ``100 * j / n_grid`` % phase, the first
         column repeated at the end (so interpolation needs no wrap).
-    state : ndarray, shape (n, n_lags + 5)
-        Per channel, updated in place: the exponentially weighted squared error of each lag,
-        then the baseline relative lag (s; NaN = none yet), the hold counter and the updates
-        seen, the flag (0/1), and scratch (the channel's lag now, s).
-    params : ndarray, shape (5 + 3 * n_lags + n,)
-        Error weight ``1 - exp(-dt / FAST_TAU_S)``, baseline weight ``1 - exp(-dt /
-        BASELINE_TAU_S)``, threshold (s), hold (calls), warm-up (calls), then the lags tried
-        (s, ascending), then scratch for each lag's grid cell and fraction (shared by all
-        channels), then each channel's bound on its relative lag (s; inf = none). One array
-        each for state and parameters, so that a call unboxes few (each array argument costs
-        about 0.3 us here).
+    state : ndarray, shape (n, n_lags + 6 + n_bins * n_lags)
+        Per channel, updated in place: the squared error of each lag summed over the parts of
+        the cycle, then the baseline relative lag (s; NaN = none yet), the hold counter and
+        the updates seen, the flag (0/1), scratch (the channel's lag now, s), the baseline's
+        updates; then each part's exponentially weighted squared error of each lag (part by
+        part, ``n_lags`` each).
+    params : ndarray, shape (6 + 3 * n_lags + n,)
+        Error weight ``1 - exp(-dt * n_bins / FAST_TAU_S)`` (a part is updated on one call in
+        ``n_bins``), baseline weight ``1 - exp(-dt / BASELINE_TAU_S)``, threshold (s), hold
+        (calls), warm-up (calls), the reference rate (%/s; the bounds grow by this over the
+        rate when the rate is below it; 0 = never), then the lags tried (s, ascending), then
+        scratch for each lag's grid cell and fraction (shared by all channels), then each
+        channel's bound on its relative lag (s; inf = none). One array each for state and
+        parameters, so that a call unboxes few (each array argument costs about 0.3 us here).
     out : ndarray, shape (n,)
         Receives the checked sample.
     """
     n = x.size
-    n_lags = (params.size - 5 - n) // 3
-    a_base, thr, hold = params[1], params[2], params[3]
-    bound0 = 5 + 3 * n_lags
-    base, count, flag, now = n_lags, n_lags + 1, n_lags + 3, n_lags + 4
+    n_lags = (params.size - N_PARAMS - n) // 3
+    a_base, thr, hold, rate_ref = params[1], params[2], params[3], params[5]
+    bound0 = N_PARAMS + 3 * n_lags
+    base, count, flag, now, n_base = n_lags, n_lags + 1, n_lags + 3, n_lags + 4, n_lags + 5
     for c in range(n):
         out[c] = x[c]
     med = np.nan
@@ -181,6 +207,11 @@ def mark_delayed(
         n_lag_now = _update_lags(x, phase_pct, rate_pct_per_s, table, state, params)
         if n_lag_now >= 3:  # fewer cannot tell one channel's lag from the phase's
             med = _median_of_finite(state[:, now], n_lag_now)
+    # A person's timing differences are phase-like: on longer strides than the reference
+    # they are longer in seconds, and so is the bound.
+    stretch = 1.0
+    if rate_pct_per_s > 0.0 and rate_pct_per_s < rate_ref:
+        stretch = rate_ref / rate_pct_per_s
     flagged = False
     for c in range(n):
         lag = state[c, now]
@@ -189,14 +220,16 @@ def mark_delayed(
             if not math.isfinite(state[c, base]):
                 state[c, base] = rel
             change = rel - state[c, base]
-            bound = params[bound0 + c]
+            bound = params[bound0 + c] * stretch
             if state[c, flag] == 0.0:
                 late = change >= thr or rel >= bound
                 state[c, count] = state[c, count] + 1.0 if late else 0.0
                 if state[c, count] >= hold:
                     state[c, flag], state[c, count] = 1.0, 0.0
                 else:  # the baseline follows the person, never a flagged channel
-                    state[c, base] += a_base * (rel - state[c, base])
+                    state[c, n_base] += 1.0
+                    w = max(a_base, 1.0 / state[c, n_base])  # the plain mean at first
+                    state[c, base] += w * (rel - state[c, base])
             else:
                 back = change < 0.5 * thr and rel < 0.5 * bound
                 state[c, count] = state[c, count] + 1.0 if back else 0.0
@@ -221,10 +254,13 @@ class DelayCheck:
         Time between the calls to :meth:`mark`, s.
     bounds_s : array_like, shape (n,), optional
         Each channel's bound on its relative lag, s (inf = none, the default).
+    reference_rate_pct_per_s : float, optional
+        Phase rate (%/s) below which the bounds grow with the stride duration (the model's
+        mean cadence; 0 = they never do, the default).
     """
 
     def __init__(self, prior_curves: np.ndarray, threshold_s: float, call_period_s: float,
-                 bounds_s: np.ndarray | None = None):
+                 bounds_s: np.ndarray | None = None, reference_rate_pct_per_s: float = 0.0):
         curves = np.asarray(prior_curves, dtype=float)
         self.table = np.ascontiguousarray(np.vstack([curves, curves[:1]]).T)
         n = self.table.shape[0]
@@ -232,13 +268,18 @@ class DelayCheck:
         if bounds.shape != (n,) or np.any(~(bounds > 0)):
             raise ValueError(f"bounds_s: expected {n} values > 0 s (inf = none), got "
                              f"{bounds_s!r}")
+        rate_ref = float(reference_rate_pct_per_s)
+        if not (math.isfinite(rate_ref) and rate_ref >= 0):
+            raise ValueError(f"reference_rate_pct_per_s: expected a finite value >= 0, got "
+                             f"{reference_rate_pct_per_s!r}")
         dt = float(call_period_s)
         self.params = np.concatenate([[
-            1.0 - math.exp(-dt / FAST_TAU_S),
+            1.0 - math.exp(-dt * PHASE_BINS / FAST_TAU_S),
             1.0 - math.exp(-dt / BASELINE_TAU_S),
             float(threshold_s),
             max(1.0, round(HOLD_S / dt)),
             max(1.0, round(WARM_UP_S / dt)),
+            rate_ref,
         ], LAGS_S, np.zeros(2 * LAGS_S.size), bounds])
         self.out = np.empty(self.table.shape[0])
         self.reset()
@@ -246,7 +287,7 @@ class DelayCheck:
     def reset(self) -> None:
         """Forget every channel's lag (after a restart)."""
         k = LAGS_S.size
-        self.state = np.zeros((self.table.shape[0], k + 5))
+        self.state = np.zeros((self.table.shape[0], k + N_SCALARS + PHASE_BINS * k))
         self.state[:, k] = np.nan  # no baseline yet
 
     def mark(self, x: np.ndarray, phase_pct: float, rate_pct_per_s: float) -> bool:
@@ -260,12 +301,22 @@ class DelayCheck:
         return self.state[:, LAGS_S.size + 3] != 0.0
 
     def get_state(self) -> np.ndarray:
-        """The state as one array, shape (n, n_lags + 5) (a copy)."""
+        """The state as one array, shape (n, n_lags + 6 + n_bins * n_lags) (a copy)."""
         return self.state.copy()
 
     def set_state(self, state: np.ndarray) -> None:
         """Restore :meth:`get_state`'s array (shape checked by the caller)."""
         self.state[:] = state
+
+    def accepts_state(self, state: np.ndarray) -> bool | None:
+        """True if ``state`` has this check's shape, None if it is the shape of the check
+        before the parts of the cycle (a state from then: the check restarts), False
+        otherwise."""
+        if state.shape == self.state.shape:
+            return True
+        if state.shape == (self.table.shape[0], LAGS_S.size + 5):
+            return None
+        return False
 
 
 def warm_up() -> None:

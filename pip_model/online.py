@@ -489,6 +489,7 @@ class OnlineEstimator:
             self._delay = delayed_inputs.DelayCheck(
                 prior_mean[:, : self._n_obs], self.delayed_input_s,
                 self._delay_every * self.sample_period_s, cfg.delayed_input_bounds(),
+                reference_rate_pct_per_s=100.0 / model.mean_cycle_duration_s_,
             )
         self._n_forget = 0
         self.reset()
@@ -640,9 +641,13 @@ class OnlineEstimator:
                 self._delay.reset()
             else:
                 delayed = np.asarray(delayed, dtype=float)
-                if delayed.shape != self._delay.state.shape:
+                accepted = self._delay.accepts_state(delayed)
+                if accepted is False:
                     raise PIPValueError("set_state: delayed-input state has the wrong shape")
-                self._delay.set_state(delayed)
+                if accepted:
+                    self._delay.set_state(delayed)
+                else:  # from before the check kept an error per part of the cycle: restart
+                    self._delay.reset()
             self._delayed_mask = self._delay.flagged
             self._delayed_any = bool(self._delayed_mask.any())
         if self._fallback is not None:

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from pip_model.config import FilterConfig
-from pip_model.delayed_inputs import CHECK_PERIOD_S, DelayCheck
+from pip_model import delayed_inputs
+from pip_model.delayed_inputs import CHECK_PERIOD_S, LAGS_S, DelayCheck
 from pip_model.errors import PIPValueError
 from pip_model.online import Status
 
@@ -81,6 +82,69 @@ def test_a_bound_sees_a_channel_late_from_the_start():
         DelayCheck(_curves(grid), 0.04, CHECK_PERIOD_S, bounds_s=np.array([0.1, 0.0, 1, 1]))
 
 
+def _run_lagged(check: DelayCheck, lag_of_phase, rate: float, seconds: float) -> np.ndarray:
+    """Feed channels that follow the table, each late by ``lag_of_phase(phase_pct)`` (s, shape
+    (4,)), at ``rate``; each channel's lag of least error (s, NaN before warm-up) per call."""
+    lags = []
+    for k in range(round(seconds / CHECK_PERIOD_S)):
+        phase = (rate * k * CHECK_PERIOD_S) % 100.0
+        lag_s = lag_of_phase(phase)
+        x = np.array([_curves(np.array([phase - rate * lag_s[c]]))[0, c] for c in range(4)])
+        check.mark(x, phase, rate)
+        lags.append(check.state[:, LAGS_S.size + 4].copy())
+    return np.array(lags)
+
+
+def test_the_lag_does_not_swing_with_the_part_of_the_stride_walked_last(monkeypatch):
+    """A channel late in one half of its cycle and early in the other (a person whose timing
+    differs from the population's in shape, not by one lag): its best lag is the compromise
+    over the whole cycle, whichever part was walked last. With one error over the whole cycle
+    it swung within each stride (a 2 s stride, and a 3 s time constant that weighs the last
+    stride most)."""
+    grid = np.arange(N_GRID) * 100.0 / N_GRID
+    rate = 50.0
+
+    def lag_of_phase(phase):
+        return np.array([0.0, 0.0, 0.1 if phase < 50.0 else -0.1, 0.0])
+
+    def swing(check):
+        lags = _run_lagged(check, lag_of_phase, rate, 40.0)[-500:, 2]  # the last 20 s
+        return float(np.ptp(lags))
+
+    assert swing(DelayCheck(_curves(grid), 0.04, CHECK_PERIOD_S)) <= 0.011
+    monkeypatch.setattr(delayed_inputs, "PHASE_BINS", 1)
+    assert swing(DelayCheck(_curves(grid), 0.04, CHECK_PERIOD_S)) >= 0.035
+
+
+def test_a_timing_that_settles_after_the_warm_up_is_not_a_fault(check):
+    """A channel early for the first seconds (a person settling into a walk), then on time: its
+    baseline is the plain mean of the lags seen at first, which follows the settling; an
+    exponential average started at the first lag held it there and flagged the change."""
+    flags = _run(check, np.array([0.0, -0.06, 0.0, 0.0]), 7.0)
+    flags = np.vstack([flags, _run(check, np.zeros(4), 30.0, t0=7.0)])
+    assert not flags.any()
+
+
+def test_the_bound_grows_with_the_stride_below_the_reference_cadence():
+    """A person's timing differences are fractions of the cycle: a relative lag of 100 ms is
+    beyond a 70 ms bound on a 1.1 s stride, within it on a 2.2 s stride (the bound 140 ms)
+    when the model's mean cadence is the shorter stride; without a reference it is beyond
+    on both."""
+    grid = np.arange(N_GRID) * 100.0 / N_GRID
+    bounds = np.array([np.inf, 0.07, np.inf, np.inf])
+
+    def flagged(rate, reference):
+        check = DelayCheck(_curves(grid), 0.04, CHECK_PERIOD_S, bounds_s=bounds,
+                           reference_rate_pct_per_s=reference)
+        _run_lagged(check, lambda phase: np.array([0.0, 0.1, 0.0, 0.0]), rate, 20.0)
+        return bool(check.flagged[1])
+
+    assert flagged(90.0, 90.0) and flagged(45.0, 0.0)
+    assert not flagged(45.0, 90.0)
+    with pytest.raises(ValueError, match="reference_rate_pct_per_s"):
+        DelayCheck(_curves(grid), 0.04, CHECK_PERIOD_S, reference_rate_pct_per_s=-1.0)
+
+
 def test_missing_values_neither_flag_nor_break_the_check(check):
     grid = np.arange(N_GRID) * 100.0 / N_GRID
     _run(check, np.zeros(4), 20.0)
@@ -155,6 +219,13 @@ def test_state_round_trip_carries_the_check(small_model, small_test_recording):
     bad["delayed"] = bad["delayed"][:, :3]
     with pytest.raises(PIPValueError, match="delayed-input state"):
         b.set_state(bad)
+    # A state from before the check kept an error per part of the cycle: the check restarts.
+    old = a.get_state()
+    assert a._delay.flagged.any()
+    old["delayed"] = old["delayed"][:, : LAGS_S.size + 5]
+    b.set_state(old)
+    assert not b._delay.flagged.any() and not b._delay.state[:, : LAGS_S.size].any()
+    assert np.array_equal(b.mean, a.mean)
 
 
 @pytest.mark.parametrize("value", [-0.01, 0.2, float("nan"), float("inf")])

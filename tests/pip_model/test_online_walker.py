@@ -561,21 +561,25 @@ def test_the_cadence_guard_resets_a_rate_locked_far_off(walker_model):
     """Without the insole this walker's tracker starts 18 % slow and slips into a lock 15-20 %
     off for 10 s (the running phase laps the lookup); the stride time between two mid-swing
     peaks of the shank's velocity resets the rate once. With the insole the heel strikes keep
-    the rate, and the guard never fires: the outputs are the same as without it."""
+    the rate, and the guard never fires: the outputs are the same as without it. The locked
+    reference runs without the delayed-input check, which on its own also breaks this lock
+    (it flags channels whose lags the lapping phase scrambles: phase RMSE 21.5 -> 9.5 %)."""
     rec = simulate_walk(draw_subject(84), SpeedProfile.constant(1.0), 20.0, 100.0, seed=9)
 
-    def run(insole: bool, guard: bool):
+    def run(insole: bool, guard: bool, delay_check: bool = True):
         x = rec.select(walker_model.observed_names).copy()
         if not insole:
             for name in ("heel_pressure_mbar", "toe_pressure_mbar"):
                 x[:, walker_model.observed_names.index(name)] = np.nan
-        est = walker_model.start_estimator(sample_period_s=0.01, use_cadence_guard=guard)
+        est = walker_model.start_estimator(
+            sample_period_s=0.01, use_cadence_guard=guard,
+            **({} if delay_check else {"delayed_input_s": 0.0}))
         steps = [est.step(row) for row in x]
         err = phase_difference(np.array([s.phase_pct for s in steps[500:]]),
                                rec.phase_pct[500:])
         return float(np.sqrt(np.mean(err**2))), steps
 
-    locked, _ = run(insole=False, guard=False)
+    locked, _ = run(insole=False, guard=False, delay_check=False)
     guarded, steps = run(insole=False, guard=True)
     assert guarded < 0.5 * locked, (guarded, locked)
     fired = [k for k, s in enumerate(steps) if s.status & online.Status.CADENCE_RESET]
