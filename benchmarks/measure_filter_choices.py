@@ -46,6 +46,8 @@ VARIANTS: dict[str, dict] = {
         "est": {"forgetting_tau_s": 0.3},
     },
     "cadence_prior_off": {"cfg": {"cadence_prior": False}},
+    # The delayed-input check off: what its false alarms on fault-free walks cost.
+    "delayed_input_check_off": {"est": {"delayed_input_s": 0.0}},
     "control_cross_0": {"cfg": {"control_cross_shrinkage": 0.0}},
     "control_cross_0.6": {"cfg": {"control_cross_shrinkage": 0.6}},
     "control_cross_auto": {"cfg": {"control_cross_shrinkage": "auto"}},

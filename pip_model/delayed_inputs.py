@@ -74,7 +74,14 @@ CHECK_PERIOD_S = 0.04
 WARM_UP_S = 2.0 * FAST_TAU_S
 """Data a channel must have seen before its lag counts, s."""
 
-N_PARAMS = 6
+EVIDENCE_RATIO = 1.1
+"""A lag counts as late only if it fits clearly better: the error at the lag the channel should
+have (its baseline for the change test, the other channels' median for the bound) at least this
+many times the error at its best lag. On fault-free walks a live channel's lag wandered with a
+ratio of 1.0-1.2 (thigh, shank; a flat error curve with several minima), a channel 100 ms late
+gave 2.5-5.5 (medians)."""
+
+N_PARAMS = 7
 """Scalars at the start of the parameter array (see :func:`mark_delayed`)."""
 
 N_SCALARS = 6
@@ -155,6 +162,14 @@ def _median_of_finite(values, n_finite) -> float:
 
 
 @njit(cache=True)
+def _lag_index(lag_s, params, n_lags) -> int:
+    """Index of the lag tried nearest to ``lag_s`` (clipped to the grid)."""
+    lo, hi = params[N_PARAMS], params[N_PARAMS + n_lags - 1]
+    j = int(round((lag_s - lo) / (hi - lo) * (n_lags - 1)))
+    return min(max(j, 0), n_lags - 1)
+
+
+@njit(cache=True)
 def mark_delayed(
     x: np.ndarray,
     phase_pct: float,
@@ -182,11 +197,12 @@ def mark_delayed(
         the updates seen, the flag (0/1), scratch (the channel's lag now, s), the baseline's
         updates; then each part's exponentially weighted squared error of each lag (part by
         part, ``n_lags`` each).
-    params : ndarray, shape (6 + 3 * n_lags + n,)
+    params : ndarray, shape (7 + 3 * n_lags + n,)
         Error weight ``1 - exp(-dt * n_bins / FAST_TAU_S)`` (a part is updated on one call in
         ``n_bins``), baseline weight ``1 - exp(-dt / BASELINE_TAU_S)``, threshold (s), hold
         (calls), warm-up (calls), the reference rate (%/s; the bounds grow by this over the
-        rate when the rate is below it; 0 = never), then the lags tried (s, ascending), then
+        rate when the rate is below it; 0 = never), the evidence ratio (see
+        :data:`EVIDENCE_RATIO`), then the lags tried (s, ascending, equally spaced), then
         scratch for each lag's grid cell and fraction (shared by all channels), then each
         channel's bound on its relative lag (s; inf = none). One array each for state and
         parameters, so that a call unboxes few (each array argument costs about 0.3 us here).
@@ -195,7 +211,7 @@ def mark_delayed(
     """
     n = x.size
     n_lags = (params.size - N_PARAMS - n) // 3
-    a_base, thr, hold, rate_ref = params[1], params[2], params[3], params[5]
+    a_base, thr, hold, rate_ref, evidence = params[1], params[2], params[3], params[5], params[6]
     bound0 = N_PARAMS + 3 * n_lags
     base, count, flag, now, n_base = n_lags, n_lags + 1, n_lags + 3, n_lags + 4, n_lags + 5
     for c in range(n):
@@ -222,7 +238,12 @@ def mark_delayed(
             change = rel - state[c, base]
             bound = params[bound0 + c] * stretch
             if state[c, flag] == 0.0:
-                late = change >= thr or rel >= bound
+                late = False
+                if change >= thr or rel >= bound:  # and clearly so (EVIDENCE_RATIO)
+                    best = state[c, _lag_index(lag, params, n_lags)] * evidence
+                    late = ((change >= thr and state[c, _lag_index(
+                        med + state[c, base], params, n_lags)] >= best)
+                        or (rel >= bound and state[c, _lag_index(med, params, n_lags)] >= best))
                 state[c, count] = state[c, count] + 1.0 if late else 0.0
                 if state[c, count] >= hold:
                     state[c, flag], state[c, count] = 1.0, 0.0
@@ -257,10 +278,14 @@ class DelayCheck:
     reference_rate_pct_per_s : float, optional
         Phase rate (%/s) below which the bounds grow with the stride duration (the model's
         mean cadence; 0 = they never do, the default).
+    evidence_ratio : float, optional
+        How many times the error at the lag a channel should have must exceed the error at
+        its best lag for it to count as late (>= 1; default :data:`EVIDENCE_RATIO`).
     """
 
     def __init__(self, prior_curves: np.ndarray, threshold_s: float, call_period_s: float,
-                 bounds_s: np.ndarray | None = None, reference_rate_pct_per_s: float = 0.0):
+                 bounds_s: np.ndarray | None = None, reference_rate_pct_per_s: float = 0.0,
+                 evidence_ratio: float = EVIDENCE_RATIO):
         curves = np.asarray(prior_curves, dtype=float)
         self.table = np.ascontiguousarray(np.vstack([curves, curves[:1]]).T)
         n = self.table.shape[0]
@@ -272,6 +297,10 @@ class DelayCheck:
         if not (math.isfinite(rate_ref) and rate_ref >= 0):
             raise ValueError(f"reference_rate_pct_per_s: expected a finite value >= 0, got "
                              f"{reference_rate_pct_per_s!r}")
+        evidence = float(evidence_ratio)
+        if not (math.isfinite(evidence) and evidence >= 1):
+            raise ValueError(f"evidence_ratio: expected a finite value >= 1, got "
+                             f"{evidence_ratio!r}")
         dt = float(call_period_s)
         self.params = np.concatenate([[
             1.0 - math.exp(-dt * PHASE_BINS / FAST_TAU_S),
@@ -280,6 +309,7 @@ class DelayCheck:
             max(1.0, round(HOLD_S / dt)),
             max(1.0, round(WARM_UP_S / dt)),
             rate_ref,
+            evidence,
         ], LAGS_S, np.zeros(2 * LAGS_S.size), bounds])
         self.out = np.empty(self.table.shape[0])
         self.reset()

@@ -145,6 +145,32 @@ def test_the_bound_grows_with_the_stride_below_the_reference_cadence():
         DelayCheck(_curves(grid), 0.04, CHECK_PERIOD_S, reference_rate_pct_per_s=-1.0)
 
 
+def test_a_lag_the_data_cannot_tell_is_no_fault():
+    """A channel buried in noise (sd twice its range) fits every lag about as badly: its best
+    lag wanders by more than the threshold, but no lag fits clearly better than its baseline,
+    so it is never flagged. Without the evidence ratio (1.0) it was, 12 % of the time."""
+    grid = np.arange(N_GRID) * 100.0 / N_GRID
+
+    def flagged_share(ratio):
+        check = DelayCheck(_curves(grid), 0.04, CHECK_PERIOD_S, evidence_ratio=ratio)
+        rng = np.random.default_rng(1)
+        flags = []
+        for k in range(round(60.0 / CHECK_PERIOD_S)):
+            phase = (RATE_PCT_PER_S * k * CHECK_PERIOD_S) % 100.0
+            x = _curves(np.array([phase]))[0]
+            x[3] += 2.0 * rng.standard_normal()
+            check.mark(x, phase, RATE_PCT_PER_S)
+            flags.append(check.flagged.copy())
+        flags = np.array(flags)
+        assert not flags[:, :3].any()
+        return float(flags[:, 3].mean())
+
+    assert flagged_share(delayed_inputs.EVIDENCE_RATIO) == 0.0
+    assert flagged_share(1.0) > 0.05
+    with pytest.raises(ValueError, match="evidence_ratio"):
+        DelayCheck(_curves(grid), 0.04, CHECK_PERIOD_S, evidence_ratio=0.9)
+
+
 def test_missing_values_neither_flag_nor_break_the_check(check):
     grid = np.arange(N_GRID) * 100.0 / N_GRID
     _run(check, np.zeros(4), 20.0)
