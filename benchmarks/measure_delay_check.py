@@ -8,6 +8,10 @@ bound; the model's own bounds are replaced):
 - ``fault_free``: 12 unseen subjects (seeds 2000-2011) x 3 walks (60 s ramp 0.6 -> 1.3 m/s,
   30 s at 0.8 and at 1.2 m/s): ankle RMSE from 3 s, over walks (RMS), and the seconds a live
   channel was flagged (a false alarm);
+- ``fault_free_slow``: 12 other unseen subjects (seeds 3000-3011) x 30 s at each of
+  ``--slow-speeds`` (default 0.3, 0.4, 0.5, 0.7 m/s; the training speeds start at 0.5): per
+  speed, the walks with a live channel flagged, the share of samples flagged, and the ankle and
+  knee RMSE from 3 s (the knee rests on the shank and thigh, which false alarms hide);
 - ``delayed``: the sensor-fault campaign's 2 subjects (1001, 1002) at 1.1 m/s for 20 s, each
   observed channel 20 / 50 / 100 ms late from 10 s (the walker's own samples, shifted): ankle
   RMSE from 5 s and the seconds flagged; and each channel 50 / 100 ms late from the start
@@ -42,6 +46,8 @@ from plant_models.population import draw_subject  # noqa: E402
 
 SAMPLE_RATE_HZ = 100.0
 FREE_SUBJECTS = tuple(range(2000, 2012))
+SLOW_SUBJECTS = tuple(range(3000, 3012))
+SLOW_WALK_S = 30.0
 FREE_WALKS = (
     ("ramp 0.6-1.3 m/s, 60 s", lambda: SpeedProfile.ramp(0.6, 1.3, 0.0, 60.0), 60.0, 9),
     ("0.8 m/s, 30 s", lambda: SpeedProfile.constant(0.8), 30.0, 3),
@@ -52,17 +58,25 @@ DELAYS_SAMPLES = (2, 5, 10)
 FAULT_START_S = 10.0
 
 
-def stream(model, x: np.ndarray, threshold_s: float) -> tuple[np.ndarray, float]:
-    """Ankle estimate per sample and the seconds with DELAYED_INPUT set."""
+def stream_channels(model, x: np.ndarray, threshold_s: float, channels=("ankle_angle_deg",)
+                    ) -> tuple[np.ndarray, float]:
+    """Estimates of ``channels`` per sample, shape (n_samples, len(channels)), and the seconds
+    with DELAYED_INPUT set."""
     est = model.start_estimator(sample_period_s=1.0 / SAMPLE_RATE_HZ,
                                 delayed_input_s=threshold_s)
-    ia = model.channel_names.index("ankle_angle_deg")
-    ankle, flagged = np.empty(len(x)), 0
+    idx = [model.channel_names.index(c) for c in channels]
+    values, flagged = np.empty((len(x), len(idx))), 0
     for k, row in enumerate(x):
         r = est.step(row)
-        ankle[k] = r.mean[ia]
+        values[k] = r.mean[idx]
         flagged += bool(r.status & Status.DELAYED_INPUT)
-    return ankle, flagged / SAMPLE_RATE_HZ
+    return values, flagged / SAMPLE_RATE_HZ
+
+
+def stream(model, x: np.ndarray, threshold_s: float) -> tuple[np.ndarray, float]:
+    """Ankle estimate per sample and the seconds with DELAYED_INPUT set."""
+    values, flagged_s = stream_channels(model, x, threshold_s)
+    return values[:, 0], flagged_s
 
 
 def rmse(a: np.ndarray, b: np.ndarray) -> float:
@@ -94,8 +108,12 @@ def main(argv=None) -> int:
                          "delayed_input_bound_s in --config)")
     ap.add_argument("--config", type=Path, default=Path("configs/pip.toml"),
                     help="config whose bounded channels are the default --bound-channels")
+    ap.add_argument("--slow-speeds", type=float, nargs="*", default=[0.3, 0.4, 0.5, 0.7],
+                    help="speeds (m/s) of the slow fault-free walks (none: skip them)")
     ap.add_argument("--out", type=Path, default=Path("out/bench/delay_check.json"))
     args = ap.parse_args(argv)
+    if any(not (0 < v <= 3) for v in args.slow_speeds):
+        ap.error(f"--slow-speeds: expected speeds in (0, 3] m/s, got {args.slow_speeds}")
     if args.bound_channels is None:
         args.bound_channels = [c for c, _ in
                                PIPConfig.from_toml(args.config).filter.delayed_input_bound_s]
@@ -133,6 +151,31 @@ def main(argv=None) -> int:
     out["fault_free"]["per_setting"] = {
         name: {"ankle_rmse_deg": float(np.sqrt(np.mean(np.square(errs[name])))),
                "flagged_s": flagged[name]} for name, _, _ in settings}
+    slow: dict = {}
+    for v in args.slow_speeds:
+        cells = {name: {"walks_flagged": 0, "flagged_s": 0.0, "ankle": [], "knee": []}
+                 for name, _, _ in settings}
+        for sid in SLOW_SUBJECTS:
+            rec = simulate_walk(draw_subject(sid), SpeedProfile.constant(v), SLOW_WALK_S,
+                                SAMPLE_RATE_HZ, seed=sid)
+            x = rec.select(obs)
+            truth = rec.select(["ankle_angle_deg", "knee_angle_deg"])
+            k0 = round(3.0 * SAMPLE_RATE_HZ)
+            for name, m, t in settings:
+                est, f = stream_channels(m, x, t, ("ankle_angle_deg", "knee_angle_deg"))
+                cell = cells[name]
+                cell["walks_flagged"] += f > 0
+                cell["flagged_s"] += f
+                cell["ankle"].append(rmse(est[k0:, 0], truth[k0:, 0]))
+                cell["knee"].append(rmse(est[k0:, 1], truth[k0:, 1]))
+        slow[f"{v:g}"] = {
+            name: {"walks_flagged": c["walks_flagged"], "walks": len(SLOW_SUBJECTS),
+                   "flagged_share": c["flagged_s"] / (len(SLOW_SUBJECTS) * SLOW_WALK_S),
+                   "ankle_rmse_deg": float(np.sqrt(np.mean(np.square(c["ankle"])))),
+                   "knee_rmse_deg": float(np.sqrt(np.mean(np.square(c["knee"]))))}
+            for name, c in cells.items()}
+        print(f"slow walks at {v:g} m/s done ({time.perf_counter() - t0:.0f} s)", flush=True)
+    out["fault_free_slow"] = slow
     keys = []
     for sid in DELAY_SUBJECTS:
         rec = simulate_walk(draw_subject(sid), SpeedProfile.constant(1.1), 20.0, SAMPLE_RATE_HZ,
@@ -164,6 +207,10 @@ def main(argv=None) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(out, indent=1))
     print(json.dumps(out["fault_free"]["per_setting"], indent=1))
+    for v, cells in slow.items():
+        print(f"fault-free {v} m/s, walks flagged / share / ankle / knee RMSE (deg): " + "; ".join(
+            f"{name} {c['walks_flagged']}/{c['walks']} {100 * c['flagged_share']:.1f} % "
+            f"{c['ankle_rmse_deg']:.2f} {c['knee_rmse_deg']:.2f}" for name, c in cells.items()))
     print(f"{'mean of subjects ' + ', '.join(map(str, DELAY_SUBJECTS)):38s} "
           + " ".join(f"{name:>10s}" for name, _, _ in settings))
     for key in keys:

@@ -20,17 +20,20 @@ The statistic is each channel's timing relative to the others:
 3. A person's own timing differs from the population's by a lag of their own, up to
    40 ms on the pressures and 130 ms on the thigh (measured over 12 unseen subjects x 3 walks).
    So what counts is the change: each channel's relative lag minus its slow baseline
-   (time constant :data:`BASELINE_TAU_S`, the plain mean of the lags seen until it has seen
-   that long, frozen while the channel is flagged).
+   (time constant :data:`BASELINE_TAU_S`, the plain mean of its first
+   :data:`BASELINE_START_S`; frozen while the channel is flagged).
 4. A change of at least the threshold (``[filter] delayed_input_s``) held for
-   :data:`HOLD_S` flags the channel; it is treated as missing until the change has stayed
-   below half the threshold for as long.
+   :data:`HOLD_S` flags the channel, if the new lag also fits clearly better than the
+   baseline's (:data:`EVIDENCE_RATIO`: a live channel whose error curve is flat has a best
+   lag that wanders without meaning it); it is treated as missing until the change has
+   stayed below half the threshold for as long.
 5. A channel whose relative lag varies little between people may also have a bound
    (``[filter] delayed_input_bound_s``): a relative lag beyond it for :data:`HOLD_S` flags the
    channel too, and it clears below half the bound. That sees a delay present from the start,
    which the change-point test cannot (the channel sets its own baseline). A person's timing
    differences are fractions of the cycle, a link's delay is not: on strides longer than the
-   model's mean the bound grows with the stride duration.
+   model's mean the bound grows with the stride duration. The same evidence is asked for,
+   against the lag of the other channels' median.
 
 A channel must lag the median: several channels delayed together by one device (a whole
 insole) shift the median with them. Measured (README, "The sensor-fault campaign"): at the
@@ -64,6 +67,12 @@ BASELINE_TAU_S = 20.0
 """Time constant of each channel's baseline relative lag, s (a person's own timing, which
 drifts as the speed changes)."""
 
+BASELINE_START_S = 4.0
+"""The baseline is the plain mean of the relative lags of its first this many seconds (a
+person's timing settles after the warm-up; started at the first lag it held the unsettled
+value and flagged the settling), then the exponential average. Longer, it would follow a
+delay that starts soon after (a plain mean over t seconds adapts with a time constant t)."""
+
 HOLD_S = 0.5
 """A change must hold this long to flag a channel, and its end as long to clear it, s."""
 
@@ -81,7 +90,7 @@ many times the error at its best lag. On fault-free walks a live channel's lag w
 ratio of 1.0-1.2 (thigh, shank; a flat error curve with several minima), a channel 100 ms late
 gave 2.5-5.5 (medians)."""
 
-N_PARAMS = 7
+N_PARAMS = 8
 """Scalars at the start of the parameter array (see :func:`mark_delayed`)."""
 
 N_SCALARS = 6
@@ -197,12 +206,13 @@ def mark_delayed(
         the updates seen, the flag (0/1), scratch (the channel's lag now, s), the baseline's
         updates; then each part's exponentially weighted squared error of each lag (part by
         part, ``n_lags`` each).
-    params : ndarray, shape (7 + 3 * n_lags + n,)
+    params : ndarray, shape (8 + 3 * n_lags + n,)
         Error weight ``1 - exp(-dt * n_bins / FAST_TAU_S)`` (a part is updated on one call in
         ``n_bins``), baseline weight ``1 - exp(-dt / BASELINE_TAU_S)``, threshold (s), hold
         (calls), warm-up (calls), the reference rate (%/s; the bounds grow by this over the
         rate when the rate is below it; 0 = never), the evidence ratio (see
-        :data:`EVIDENCE_RATIO`), then the lags tried (s, ascending, equally spaced), then
+        :data:`EVIDENCE_RATIO`), the baseline's plain-mean start (calls), then the lags tried
+        (s, ascending, equally spaced), then
         scratch for each lag's grid cell and fraction (shared by all channels), then each
         channel's bound on its relative lag (s; inf = none). One array each for state and
         parameters, so that a call unboxes few (each array argument costs about 0.3 us here).
@@ -212,6 +222,7 @@ def mark_delayed(
     n = x.size
     n_lags = (params.size - N_PARAMS - n) // 3
     a_base, thr, hold, rate_ref, evidence = params[1], params[2], params[3], params[5], params[6]
+    n_start = params[7]
     bound0 = N_PARAMS + 3 * n_lags
     base, count, flag, now, n_base = n_lags, n_lags + 1, n_lags + 3, n_lags + 4, n_lags + 5
     for c in range(n):
@@ -249,7 +260,9 @@ def mark_delayed(
                     state[c, flag], state[c, count] = 1.0, 0.0
                 else:  # the baseline follows the person, never a flagged channel
                     state[c, n_base] += 1.0
-                    w = max(a_base, 1.0 / state[c, n_base])  # the plain mean at first
+                    w = a_base
+                    if state[c, n_base] <= n_start:  # the plain mean at first
+                        w = max(a_base, 1.0 / state[c, n_base])
                     state[c, base] += w * (rel - state[c, base])
             else:
                 back = change < 0.5 * thr and rel < 0.5 * bound
@@ -310,6 +323,7 @@ class DelayCheck:
             max(1.0, round(WARM_UP_S / dt)),
             rate_ref,
             evidence,
+            max(1.0, round(BASELINE_START_S / dt)),
         ], LAGS_S, np.zeros(2 * LAGS_S.size), bounds])
         self.out = np.empty(self.table.shape[0])
         self.reset()

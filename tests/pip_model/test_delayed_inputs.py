@@ -116,13 +116,20 @@ def test_the_lag_does_not_swing_with_the_part_of_the_stride_walked_last(monkeypa
     assert swing(DelayCheck(_curves(grid), 0.04, CHECK_PERIOD_S)) >= 0.035
 
 
-def test_a_timing_that_settles_after_the_warm_up_is_not_a_fault(check):
+def test_a_timing_that_settles_after_the_warm_up_is_not_a_fault(monkeypatch):
     """A channel early for the first seconds (a person settling into a walk), then on time: its
-    baseline is the plain mean of the lags seen at first, which follows the settling; an
-    exponential average started at the first lag held it there and flagged the change."""
-    flags = _run(check, np.array([0.0, -0.06, 0.0, 0.0]), 7.0)
-    flags = np.vstack([flags, _run(check, np.zeros(4), 30.0, t0=7.0)])
-    assert not flags.any()
+    baseline is the plain mean of the lags of its first seconds, which follows the settling;
+    an exponential average started at the first lag held it there and flagged the change."""
+    grid = np.arange(N_GRID) * 100.0 / N_GRID
+
+    def flags():
+        check = DelayCheck(_curves(grid), threshold_s=0.04, call_period_s=CHECK_PERIOD_S)
+        early = _run(check, np.array([0.0, -0.06, 0.0, 0.0]), 7.0)
+        return np.vstack([early, _run(check, np.zeros(4), 30.0, t0=7.0)])
+
+    assert not flags().any()
+    monkeypatch.setattr(delayed_inputs, "BASELINE_START_S", CHECK_PERIOD_S)
+    assert flags()[:, 1].any() and not flags()[:, [0, 2, 3]].any()
 
 
 def test_the_bound_grows_with_the_stride_below_the_reference_cadence():
