@@ -24,6 +24,8 @@ CV_CROSS_RULES = ("cv", "cv1se")
 """``control_cross_shrinkage`` rules that cross-validate over the persons."""
 PERSON_CROSS_RULES = (*CV_CROSS_RULES, "auto")
 """``control_cross_shrinkage`` rules that need the person of each recording."""
+CADENCE_COVARIANCES = ("pooled", "residual", "cv")
+"""Values of ``[model] cadence_covariance`` (see :class:`PIPConfig`)."""
 
 
 def _channel_table(value, key: str, what: str, valid, expected: str
@@ -189,6 +191,12 @@ class PIPConfig:
         training cycles' weights on their log stride duration; :mod:`pip_model.cadence_prior`)
         instead of staying at the mean of every speed. ``configs/pip.toml`` turns it on; off by
         default, as model files written before it have none.
+    cadence_covariance : {"pooled", "residual", "cv"}
+        The prior covariance with the cadence prior (:mod:`pip_model.cadence_covariance`): the
+        pooled one (the default, as before it existed), the one about the cadence line, or
+        their blend chosen by leave-persons-out cross-validation (``configs/pip.toml``; it
+        needs the persons, as ``control_cross_shrinkage = "cv"`` does). Anything but
+        ``"pooled"`` needs ``cadence_prior``.
     """
 
     observed: tuple[str, ...]
@@ -202,6 +210,7 @@ class PIPConfig:
     lookup_shape: tuple[int, int] = (100, 100)
     control_cross_shrinkage: float | str = 0.0
     cadence_prior: bool = False
+    cadence_covariance: str = "pooled"
     cycles: CycleConfig = field(default_factory=CycleConfig)
     alignment: AlignmentConfig = field(default_factory=AlignmentConfig)
     tracker: PhaseTrackerConfig = field(default_factory=PhaseTrackerConfig)
@@ -245,6 +254,15 @@ class PIPConfig:
         if not isinstance(self.cadence_prior, bool):
             raise PIPValueError(
                 f"cadence_prior: expected true or false, got {self.cadence_prior!r}"
+            )
+        if self.cadence_covariance not in CADENCE_COVARIANCES:
+            raise PIPValueError(
+                f"cadence_covariance: expected one of {list(CADENCE_COVARIANCES)}, got "
+                f"{self.cadence_covariance!r}"
+            )
+        if self.cadence_covariance != "pooled" and not self.cadence_prior:
+            raise PIPValueError(
+                f"cadence_covariance = {self.cadence_covariance!r} needs cadence_prior = true"
             )
         if self.ridge < 0:
             raise PIPValueError(f"ridge: expected >= 0, got {self.ridge!r}")
@@ -314,7 +332,7 @@ class PIPConfig:
             )
         model = dict(doc.get("model", {}))
         model_keys = {"n_basis", "kappa", "ridge", "lookup_shape", "control_cross_shrinkage",
-                      "cadence_prior"}
+                      "cadence_prior", "cadence_covariance"}
         bad = set(model) - model_keys
         if bad:
             raise PIPValueError(f"[model]: unknown keys {sorted(bad)}; known: {sorted(model_keys)}")
@@ -357,7 +375,8 @@ class PIPConfig:
             "channels": {k: list(d.pop(k))
                          for k in ("observed", "latent", "control", "phase", "phase_fallback")},
             "model": {k: d.pop(k) for k in ("n_basis", "kappa", "ridge", "lookup_shape",
-                                             "control_cross_shrinkage", "cadence_prior")},
+                                             "control_cross_shrinkage", "cadence_prior",
+                                             "cadence_covariance")},
         }
         out["model"]["lookup_shape"] = list(out["model"]["lookup_shape"])
         if out["model"]["kappa"] is None:

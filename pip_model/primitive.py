@@ -10,6 +10,7 @@ import numpy as np
 
 from pip_model.alignment import align_cycles
 from pip_model.basis import PHASE_PERIOD_PCT, VonMisesBasis
+from pip_model.cadence_covariance import cv_blend, residual_covariance
 from pip_model.cadence_prior import fit_cadence_regression
 from pip_model.config import CV_CROSS_RULES, PERSON_CROSS_RULES, PIPConfig
 from pip_model.cycles import Cycle, CycleSet, segment_recordings
@@ -163,6 +164,10 @@ class TrainingReport:
     cadence_prior: bool = False
     """Whether the prior follows the cadence (``[model] cadence_prior`` on and the training
     cycles' durations spread enough; :mod:`pip_model.cadence_prior`)."""
+    cadence_covariance_blend: float | None = None
+    """With the cadence prior and ``[model] cadence_covariance`` other than "pooled": the
+    prior covariance's blend ``g`` (0 = about the cadence line, 1 = pooled;
+    :mod:`pip_model.cadence_covariance`)."""
     persons: int = 0
     """Persons (or inferred groups of recordings) the cross-shrinkage rule held out in turn."""
     persons_source: str = ""
@@ -189,7 +194,10 @@ class TrainingReport:
                or "none")
             + (f" (over {self.persons} persons, {self.persons_source})"
                if self.persons_source else ""),
-            f"prior mean follows the cadence: {'yes' if self.cadence_prior else 'no'}",
+            f"prior mean follows the cadence: {'yes' if self.cadence_prior else 'no'}"
+            + ("" if self.cadence_covariance_blend is None else
+               f"; covariance {1 - self.cadence_covariance_blend:g} about the cadence line + "
+               f"{self.cadence_covariance_blend:g} pooled"),
             "fit residual (RMS) per channel:",
         ]
         lines += [f"  {k:28s} {v:10.4g}" for k, v in self.residual_rms.items()]
@@ -325,6 +333,39 @@ class PeriodicInteractionPrimitive:
                          persons_source="cycle sources")
         return self
 
+    def _cadence_covariance(self, cycles, weights, durations, clusters, basis, noise_var,
+                            samples_per_cycle, pooled_cov, cross_used):
+        """The prior covariance with the cadence prior: ``(1 - g)`` about the cadence line plus
+        ``g`` pooled, both cross-shrunk alike; ``g`` 0 ("residual") or cross-validated ("cv").
+
+        Returns
+        -------
+        cov : ndarray, shape (n_weights, n_weights)
+        blend : float
+            The ``g`` used.
+        """
+        cfg = self.config
+        blocks = [slice(j * cfg.n_basis, (j + 1) * cfg.n_basis)
+                  for j in (self.channel_names.index(name) for name in cfg.control)]
+        intensities = [cross_used[name] for name in cfg.control]
+        x = np.log(durations)
+        resid = residual_covariance(weights, x)
+        for block, s in zip(blocks, intensities, strict=True):
+            if s > 0:
+                resid = shrink_cross_block(resid, block, s)
+        if cfg.cadence_covariance == "residual":
+            g = 0.0
+        elif not blocks:  # nothing to predict: no evidence against the pooled covariance
+            g = 1.0
+        else:
+            if clusters is None:
+                clusters = [c.source if c.group is None else c.group for c in cycles]
+            noise_w, metric = _cv_noise_and_metric(basis, noise_var, len(cfg.observed),
+                                                   samples_per_cycle)
+            g, _ = cv_blend(weights, x, clusters, blocks, intensities,
+                            slice(0, len(cfg.observed) * cfg.n_basis), noise_w, metric)
+        return (1.0 - g) * resid + g * pooled_cov, float(g)
+
     def _fit_cycles(
         self, cycle_set: CycleSet, t0: float, n_recordings: int, persons_source: str
     ) -> None:
@@ -378,6 +419,11 @@ class PeriodicInteractionPrimitive:
             clusters, cov)
         durations = np.array([c.duration_s for c in cycles])
         cadence = fit_cadence_regression(weights, durations) if cfg.cadence_prior else None
+        blend = None
+        if cadence is not None and cfg.cadence_covariance != "pooled":
+            cov, blend = self._cadence_covariance(cycles, weights, durations, clusters, basis,
+                                                  noise_var, res_count.max() / len(cycles),
+                                                  cov, cross_used)
         all_phase = np.concatenate(phases)
         lookup = PhaseLookupTable(*cfg.lookup_shape).fit(
             all_values[:, ia], all_values[:, iv], all_phase
@@ -412,6 +458,7 @@ class PeriodicInteractionPrimitive:
             shrinkage=lam,
             control_cross_shrinkage=cross_used,
             cadence_prior=cadence is not None,
+            cadence_covariance_blend=blend,
             persons=cross_persons,
             persons_source=persons_source,
             mean_cycle_duration_s=self.mean_cycle_duration_s_,
