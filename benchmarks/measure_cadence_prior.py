@@ -3,8 +3,8 @@
 Trains ``configs/pip.toml`` (``[model] cadence_prior = true``) as the demo does (subjects 0-19
 of ``draw_subjects(22, 0)``, 0.5-1.3 m/s, 60 s each at 100 Hz) and streams unseen subjects
 (``draw_subject(1000 + i)``, the demo's unseen subject first) through the online estimator
-twice: with the cadence prior and with ``use_cadence_prior=False``, which conditions the pooled
-prior exactly as a model trained without it does. Each subject walks the demo's ramp (0.6 ->
+of that model and of the same recordings' model without the cadence prior (``cadence_prior =
+false``: the pooled mean and covariance). Each subject walks the demo's ramp (0.6 ->
 1.3 m/s over 60 s) and 60 s at each of ``--speeds``. Scored: the current-phase ankle estimate
 against the natural ankle, from 5 s on; RMSE per walk, per condition, per 10 % of the cycle and
 over everything.
@@ -35,7 +35,10 @@ SCORE_FROM_S = 5.0
 METHODS = ("pooled_prior", "cadence_prior")
 
 
-def _train(n_train: int, duration_s: float):
+def _train(n_train: int, duration_s: float) -> dict:
+    """The config's model and the pooled one, from the same recordings, by method name."""
+    import dataclasses
+
     from pip_model.config import PIPConfig
     from pip_model.primitive import PeriodicInteractionPrimitive
     from plant_models.gait import SpeedProfile, simulate_walk
@@ -45,19 +48,22 @@ def _train(n_train: int, duration_s: float):
     jobs = [(s, v) for s in subjects for v in TRAIN_SPEEDS_MPS]
     recs = [simulate_walk(s, SpeedProfile.constant(v), duration_s, 100.0, seed=k)
             for k, (s, v) in enumerate(jobs)]
-    return PeriodicInteractionPrimitive(PIPConfig.from_toml(CONFIG)).fit(recs)
+    cfg = PIPConfig.from_toml(CONFIG)
+    pooled = dataclasses.replace(cfg, cadence_prior=False, cadence_covariance="pooled")
+    return {"pooled_prior": PeriodicInteractionPrimitive(pooled).fit(recs),
+            "cadence_prior": PeriodicInteractionPrimitive(cfg).fit(recs)}
 
 
 def _subject(args) -> dict:
     """Every walk of one unseen subject, both methods: errors per sample and phase."""
-    model_path, i, speeds, duration_s = args
+    model_paths, i, speeds, duration_s = args
     from pip_model.evaluation import stream_recording
     from pip_model.primitive import PeriodicInteractionPrimitive
     from plant_models.gait import SpeedProfile, simulate_walk
     from plant_models.population import draw_subject
 
-    model = PeriodicInteractionPrimitive.load(model_path)
-    ia = model.channel_names.index("ankle_angle_deg")
+    models = {m: PeriodicInteractionPrimitive.load(p) for m, p in model_paths.items()}
+    ia = models["cadence_prior"].channel_names.index("ankle_angle_deg")
     subj = draw_subject(1000 + i)
     walks = [("ramp 0.6-1.3 m/s", SpeedProfile.ramp(0.6, 1.3, 0.0, duration_s))]
     walks += [(f"{v:g} m/s", SpeedProfile.constant(v)) for v in speeds]
@@ -68,8 +74,7 @@ def _subject(args) -> dict:
         truth = rec.channel("ankle_angle_deg")[keep]
         walk = {"condition": name, "true_phase_pct": rec.phase_pct[keep].tolist()}
         for method in METHODS:
-            streamed = stream_recording(model, rec, estimator_options={
-                "use_cadence_prior": method == "cadence_prior"})
+            streamed = stream_recording(models[method], rec)
             walk[method] = (streamed.mean[keep, ia] - truth).tolist()
         out["walks"].append(walk)
     return out
@@ -96,14 +101,17 @@ def main(argv=None) -> dict:
         ap.error("need >= 1 unseen subject, >= 2 training subjects, >= 1 worker and walks "
                  f"longer than {SCORE_FROM_S:g} s")
     t0 = time.perf_counter()
-    model = _train(args.train_subjects, args.train_duration_s)
-    report = model.report_
+    models = _train(args.train_subjects, args.train_duration_s)
+    report = models["cadence_prior"].report_
     print(f"[{time.perf_counter() - t0:6.1f} s] trained on {args.train_subjects} subjects; "
-          f"cross-shrinkage {report.control_cross_shrinkage}", flush=True)
+          f"cross-shrinkage {report.control_cross_shrinkage}; covariance blend "
+          f"{report.cadence_covariance_blend}", flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    model_path = args.out.with_suffix(".model.npz")
-    model.save(model_path)
-    jobs = [(model_path, i, args.speeds, args.duration_s) for i in range(args.subjects)]
+    model_paths = {}
+    for method, model in models.items():
+        model_paths[method] = args.out.with_suffix(f".{method}.model.npz")
+        model.save(model_paths[method])
+    jobs = [(model_paths, i, args.speeds, args.duration_s) for i in range(args.subjects)]
     results = []
     pool = ProcessPoolExecutor(max_workers=args.workers) if args.workers > 1 else None
     try:
@@ -155,7 +163,8 @@ def main(argv=None) -> dict:
                      [1000 + i for i in range(args.subjects)], "walk_duration_s":
                      args.duration_s, "score_from_s": SCORE_FROM_S, "sample_rate_hz": 100.0},
         "training": {"control_cross_shrinkage": report.control_cross_shrinkage,
-                     "log_stride_duration": model.cadence_prior_.as_array().tolist()},
+                     "cadence_covariance_blend": report.cadence_covariance_blend,
+                     "log_stride_duration": models["cadence_prior"].cadence_prior_.as_array().tolist()},
         "results": summary,
         "elapsed_s": time.perf_counter() - t0,
         "platform": {"python": platform.python_version(), "machine": platform.machine()},

@@ -45,7 +45,9 @@ VARIANTS: dict[str, dict] = {
         "cfg": {"alignment": AlignmentConfig(method="dtw")},
         "est": {"forgetting_tau_s": 0.3},
     },
-    "cadence_prior_off": {"cfg": {"cadence_prior": False}},
+    "cadence_prior_off": {"cfg": {"cadence_prior": False, "cadence_covariance": "pooled"}},
+    "cadence_covariance_pooled": {"cfg": {"cadence_covariance": "pooled"}},
+    "cadence_covariance_residual": {"cfg": {"cadence_covariance": "residual"}},
     # The delayed-input check off: what its false alarms on fault-free walks cost.
     "delayed_input_check_off": {"est": {"delayed_input_s": 0.0}},
     "control_cross_0": {"cfg": {"control_cross_shrinkage": 0.0}},

@@ -278,4 +278,5 @@ def test_the_cadence_prior_benchmark_scores_both_priors_on_the_same_samples(tmp_
         assert 0.0 < res[method] < 30.0 and len(res["by_phase_bin_10pct"][method]) == 10
     # A different prior gives different estimates on the same samples.
     assert res["pooled_prior"] != res["cadence_prior"]
-    assert out.with_suffix(".model.npz").is_file()
+    for method in ("pooled_prior", "cadence_prior"):
+        assert out.with_suffix(f".{method}.model.npz").is_file()
