@@ -164,7 +164,8 @@ def main(argv=None) -> dict:
                      args.duration_s, "score_from_s": SCORE_FROM_S, "sample_rate_hz": 100.0},
         "training": {"control_cross_shrinkage": report.control_cross_shrinkage,
                      "cadence_covariance_blend": report.cadence_covariance_blend,
-                     "log_stride_duration": models["cadence_prior"].cadence_prior_.as_array().tolist()},
+                     "log_stride_duration":
+                         models["cadence_prior"].cadence_prior_.as_array().tolist()},
         "results": summary,
         "elapsed_s": time.perf_counter() - t0,
         "platform": {"python": platform.python_version(), "machine": platform.machine()},

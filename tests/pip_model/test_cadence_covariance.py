@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from walker_channels import CHANNELS
 
 from pip_model.cadence_covariance import (
     BLEND_GRID,
@@ -15,14 +16,6 @@ from pip_model.primitive import PeriodicInteractionPrimitive
 from pip_model.weights import shrunk_covariance
 from plant_models.gait import SpeedProfile, simulate_walk
 from plant_models.population import draw_subjects
-
-CHANNELS = {
-    "observed": ["shank_angle_deg", "shank_velocity_dps", "thigh_angle_deg",
-                 "thigh_velocity_dps", "heel_pressure_mbar", "toe_pressure_mbar"],
-    "latent": ["ankle_angle_deg"],
-    "control": ["ankle_angle_deg"],
-    "phase": ["shank_angle_deg", "shank_velocity_dps"],
-}
 
 
 def _config(covariance: str) -> PIPConfig:

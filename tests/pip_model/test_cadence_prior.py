@@ -5,6 +5,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from walker_channels import CHANNELS
 
 from pip_model.cadence_prior import (
     MIN_LOG_DURATION_SD,
@@ -16,14 +17,6 @@ from pip_model.errors import PIPFileError, PIPValueError
 from pip_model.primitive import PeriodicInteractionPrimitive
 from plant_models.gait import SpeedProfile, simulate_walk
 from plant_models.population import draw_subject, draw_subjects
-
-CHANNELS = {
-    "observed": ["shank_angle_deg", "shank_velocity_dps", "thigh_angle_deg",
-                 "thigh_velocity_dps", "heel_pressure_mbar", "toe_pressure_mbar"],
-    "latent": ["ankle_angle_deg"],
-    "control": ["ankle_angle_deg"],
-    "phase": ["shank_angle_deg", "shank_velocity_dps"],
-}
 
 
 def _config(cadence: bool) -> PIPConfig:

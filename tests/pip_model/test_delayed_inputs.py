@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from pip_model.config import FilterConfig
 from pip_model import delayed_inputs
+from pip_model.config import FilterConfig
 from pip_model.delayed_inputs import CHECK_PERIOD_S, LAGS_S, DelayCheck
 from pip_model.errors import PIPValueError
 from pip_model.online import Status
