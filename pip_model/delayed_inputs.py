@@ -37,9 +37,11 @@ The statistic is each channel's timing relative to the others:
 
 A channel must lag the median: several channels delayed together by one device (a whole
 insole) shift the median with them. Measured (README, "The sensor-fault campaign"): at the
-default 30 ms, in the closed loop, a toe sensor 100 ms late costs 7.50 deg RMSE instead of
-10.54 (fault-free 6.15), and 6.4 s of 1440 s of fault-free walking were flagged offline (ankle
-RMSE 5.161 -> 5.163 deg); 100 ms late from the start, 7.22 instead of 12.09 with the bound.
+default 30 ms, in the closed loop, a toe sensor 100 ms late costs 7.68 deg RMSE instead of
+10.81 (fault-free 6.33); offline no live channel was flagged in 1440 s of fault-free walking at
+the demo's speeds nor in 12 walks each at 0.4, 0.5 and 0.7 m/s (at 0.3 m/s, below the training
+speeds, in 5 of 12); 100 ms late from the start, 7.34 deg with the bound (12.09 without, first
+version).
 """
 
 from __future__ import annotations
