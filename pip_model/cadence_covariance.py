@@ -60,7 +60,9 @@ def residual_covariance(weights: np.ndarray, log_durations: np.ndarray) -> np.nd
     return shrunk_covariance(resid)[1]
 
 
-def _cross_shrunk(cov: np.ndarray, blocks, intensities) -> np.ndarray:
+def cross_shrunk(cov: np.ndarray, blocks, intensities) -> np.ndarray:
+    """``cov`` with each block's cross-covariance shrunk by its intensity
+    (:func:`pip_model.weights.shrink_cross_block`; a new array where any is > 0)."""
     for block, s in zip(blocks, intensities, strict=True):
         if s > 0:
             cov = shrink_cross_block(cov, block, s)
@@ -122,8 +124,8 @@ def cv_blend(
     for f in range(n_folds):
         train, test = fold_of != f, fold_of == f
         mean, slope, xm = cadence_line(w[train], x[train])
-        pooled = _cross_shrunk(shrunk_covariance(w[train])[1], blocks, cross_intensities)
-        resid = _cross_shrunk(residual_covariance(w[train], x[train]), blocks,
+        pooled = cross_shrunk(shrunk_covariance(w[train])[1], blocks, cross_intensities)
+        resid = cross_shrunk(residual_covariance(w[train], x[train]), blocks,
                               cross_intensities)
         dev = w[test] - mean - np.outer(x[test] - xm, slope)  # about the fold's line
         d_obs = dev[:, obs_idx]

@@ -10,7 +10,7 @@ import numpy as np
 
 from pip_model.alignment import align_cycles
 from pip_model.basis import PHASE_PERIOD_PCT, VonMisesBasis
-from pip_model.cadence_covariance import cv_blend, residual_covariance
+from pip_model.cadence_covariance import cross_shrunk, cv_blend, residual_covariance
 from pip_model.cadence_prior import fit_cadence_regression
 from pip_model.config import CV_CROSS_RULES, PERSON_CROSS_RULES, PIPConfig
 from pip_model.cycles import Cycle, CycleSet, segment_recordings
@@ -349,10 +349,7 @@ class PeriodicInteractionPrimitive:
                   for j in (self.channel_names.index(name) for name in cfg.control)]
         intensities = [cross_used[name] for name in cfg.control]
         x = np.log(durations)
-        resid = residual_covariance(weights, x)
-        for block, s in zip(blocks, intensities, strict=True):
-            if s > 0:
-                resid = shrink_cross_block(resid, block, s)
+        resid = cross_shrunk(residual_covariance(weights, x), blocks, intensities)
         if cfg.cadence_covariance == "residual":
             g = 0.0
         elif not blocks:  # nothing to predict: no evidence against the pooled covariance
