@@ -110,8 +110,15 @@ def main(argv=None) -> int:
                     help="config whose bounded channels are the default --bound-channels")
     ap.add_argument("--slow-speeds", type=float, nargs="*", default=[0.3, 0.4, 0.5, 0.7],
                     help="speeds (m/s) of the slow fault-free walks (none: skip them)")
+    ap.add_argument("--subjects-per-part", type=int, default=None, metavar="N",
+                    help="only the first N subjects of each part (a quick run; default all)")
     ap.add_argument("--out", type=Path, default=Path("out/bench/delay_check.json"))
     args = ap.parse_args(argv)
+    if args.subjects_per_part is not None and args.subjects_per_part < 1:
+        ap.error(f"--subjects-per-part: expected >= 1, got {args.subjects_per_part}")
+    n_part = args.subjects_per_part
+    free_subjects, slow_subjects, delay_subjects = (
+        part[:n_part] for part in (FREE_SUBJECTS, SLOW_SUBJECTS, DELAY_SUBJECTS))
     if any(not (0 < v <= 3) for v in args.slow_speeds):
         ap.error(f"--slow-speeds: expected speeds in (0, 3] m/s, got {args.slow_speeds}")
     if args.bound_channels is None:
@@ -128,11 +135,13 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     out: dict = {"model": str(args.model), "settings": [s[0] for s in settings],
                  "bound_channels": args.bound_channels, "sample_rate_hz": SAMPLE_RATE_HZ,
+                 "subjects": {"fault_free": list(free_subjects), "fault_free_slow":
+                              list(slow_subjects), "delayed": list(delay_subjects)},
                  "fault_free": {}, "delayed": {}}
     errs = {name: [] for name, _, _ in settings}
     flagged = {name: 0.0 for name, _, _ in settings}
     total_s = 0.0
-    for sid in FREE_SUBJECTS:
+    for sid in free_subjects:
         for walk, profile, duration_s, seed in FREE_WALKS:
             rec = simulate_walk(draw_subject(sid), profile(), duration_s, SAMPLE_RATE_HZ,
                                 seed=seed)
@@ -155,7 +164,7 @@ def main(argv=None) -> int:
     for v in args.slow_speeds:
         cells = {name: {"walks_flagged": 0, "flagged_s": 0.0, "ankle": [], "knee": []}
                  for name, _, _ in settings}
-        for sid in SLOW_SUBJECTS:
+        for sid in slow_subjects:
             rec = simulate_walk(draw_subject(sid), SpeedProfile.constant(v), SLOW_WALK_S,
                                 SAMPLE_RATE_HZ, seed=sid)
             x = rec.select(obs)
@@ -169,15 +178,15 @@ def main(argv=None) -> int:
                 cell["ankle"].append(rmse(est[k0:, 0], truth[k0:, 0]))
                 cell["knee"].append(rmse(est[k0:, 1], truth[k0:, 1]))
         slow[f"{v:g}"] = {
-            name: {"walks_flagged": c["walks_flagged"], "walks": len(SLOW_SUBJECTS),
-                   "flagged_share": c["flagged_s"] / (len(SLOW_SUBJECTS) * SLOW_WALK_S),
+            name: {"walks_flagged": c["walks_flagged"], "walks": len(slow_subjects),
+                   "flagged_share": c["flagged_s"] / (len(slow_subjects) * SLOW_WALK_S),
                    "ankle_rmse_deg": float(np.sqrt(np.mean(np.square(c["ankle"])))),
                    "knee_rmse_deg": float(np.sqrt(np.mean(np.square(c["knee"]))))}
             for name, c in cells.items()}
         print(f"slow walks at {v:g} m/s done ({time.perf_counter() - t0:.0f} s)", flush=True)
     out["fault_free_slow"] = slow
     keys = []
-    for sid in DELAY_SUBJECTS:
+    for sid in delay_subjects:
         rec = simulate_walk(draw_subject(sid), SpeedProfile.constant(1.1), 20.0, SAMPLE_RATE_HZ,
                             seed=5)
         x, truth = rec.select(obs), rec.data[:, rec.channel_names.index("ankle_angle_deg")]
@@ -211,10 +220,10 @@ def main(argv=None) -> int:
         print(f"fault-free {v} m/s, walks flagged / share / ankle / knee RMSE (deg): " + "; ".join(
             f"{name} {c['walks_flagged']}/{c['walks']} {100 * c['flagged_share']:.1f} % "
             f"{c['ankle_rmse_deg']:.2f} {c['knee_rmse_deg']:.2f}" for name, c in cells.items()))
-    print(f"{'mean of subjects ' + ', '.join(map(str, DELAY_SUBJECTS)):38s} "
+    print(f"{'mean of subjects ' + ', '.join(map(str, delay_subjects)):38s} "
           + " ".join(f"{name:>10s}" for name, _, _ in settings))
     for key in keys:
-        cells = [out["delayed"][str(s)][key] for s in DELAY_SUBJECTS]
+        cells = [out["delayed"][str(s)][key] for s in delay_subjects]
         print(f"{key:38s} " + " ".join(
             f"{np.mean([c[name]['ankle_rmse_deg'] for c in cells]):10.2f}"
             for name, _, _ in settings))

@@ -286,3 +286,41 @@ def test_any_phase_and_rate_stay_inside_the_table(check, phase, rate):
         assert np.array_equal(check.state, before, equal_nan=True)
     else:
         assert np.isfinite(check.state[:, :-5]).all()
+
+
+def test_the_delay_check_benchmark_runs_small_and_scores_every_part(tmp_path):
+    """``benchmarks/measure_delay_check.py`` with one subject per part: fault-free walks at the
+    demo's and at slow speeds, and every channel delayed, each with the check off and on."""
+    import json
+    import runpy
+    from pathlib import Path
+
+    from pip_model.config import PIPConfig
+    from pip_model.primitive import PeriodicInteractionPrimitive
+    from plant_models.gait import SpeedProfile, simulate_walk
+    from plant_models.population import draw_subjects
+
+    root = Path(__file__).resolve().parents[2]
+    recs = [simulate_walk(s, SpeedProfile.constant(v), 20.0, 100.0, seed=10 * i + j)
+            for i, s in enumerate(draw_subjects(3, 21)) for j, v in enumerate((0.7, 1.2))]
+    model = PeriodicInteractionPrimitive(PIPConfig.from_toml(root / "configs" / "pip.toml"))
+    model_path = tmp_path / "m.npz"
+    model.fit(recs).save(model_path)
+    out = tmp_path / "dc.json"
+    bench = runpy.run_path(str(root / "benchmarks" / "measure_delay_check.py"), run_name="bench")
+    bench["main"](["--model", str(model_path), "--thresholds", "0", "0.03", "--bounds", "0.06",
+                   "--slow-speeds", "0.5", "--subjects-per-part", "1",
+                   "--config", str(root / "configs" / "pip.toml"), "--out", str(out)])
+    doc = json.loads(out.read_text())
+    assert doc["settings"] == ["0.0/0.06", "0.03/0.06"]
+    assert doc["subjects"] == {"fault_free": [2000], "fault_free_slow": [3000], "delayed": [1001]}
+    assert doc["fault_free"]["walking_s"] == 120.0
+    slow = doc["fault_free_slow"]["0.5"]
+    assert slow["0.0/0.06"]["walks_flagged"] == 0 and slow["0.0/0.06"]["walks"] == 1
+    for cell in slow.values():
+        assert 0.0 < cell["ankle_rmse_deg"] < 30.0 and 0.0 < cell["knee_rmse_deg"] < 30.0
+    rows = doc["delayed"]["1001"]
+    assert len(rows) == 1 + 8 * 5  # fault-free, then 3 mid-walk and 2 from-start delays each
+    toe = rows["toe_pressure_mbar 100 ms"]
+    assert toe["0.0/0.06"]["flagged_s"] == 0.0  # the check off never flags
+    assert toe["0.03/0.06"]["flagged_s"] > 0.0  # on, it sees a toe 100 ms late
