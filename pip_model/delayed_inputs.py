@@ -33,7 +33,8 @@ The statistic is each channel's timing relative to the others:
    which the change-point test cannot (the channel sets its own baseline). A person's timing
    differences are fractions of the cycle, a link's delay is not: on strides longer than the
    model's mean the bound grows with the stride duration. The same evidence is asked for,
-   against the lag of the other channels' median.
+   against the lag of the other channels' median. On strides longer than any in training
+   (where the population's curves are extrapolated) the change threshold grows too.
 
 A channel must lag the median: several channels delayed together by one device (a whole
 insole) shift the median with them. Measured (README, "The sensor-fault campaign"): at the
@@ -92,7 +93,7 @@ many times the error at its best lag. On fault-free walks a live channel's lag w
 ratio of 1.0-1.2 (thigh, shank; a flat error curve with several minima), a channel 100 ms late
 gave 2.5-5.5 (medians)."""
 
-N_PARAMS = 8
+N_PARAMS = 9
 """Scalars at the start of the parameter array (see :func:`mark_delayed`)."""
 
 N_SCALARS = 6
@@ -208,12 +209,14 @@ def mark_delayed(
         the updates seen, the flag (0/1), scratch (the channel's lag now, s), the baseline's
         updates; then each part's exponentially weighted squared error of each lag (part by
         part, ``n_lags`` each).
-    params : ndarray, shape (8 + 3 * n_lags + n,)
+    params : ndarray, shape (9 + 3 * n_lags + n,)
         Error weight ``1 - exp(-dt * n_bins / FAST_TAU_S)`` (a part is updated on one call in
         ``n_bins``), baseline weight ``1 - exp(-dt / BASELINE_TAU_S)``, threshold (s), hold
         (calls), warm-up (calls), the reference rate (%/s; the bounds grow by this over the
         rate when the rate is below it; 0 = never), the evidence ratio (see
-        :data:`EVIDENCE_RATIO`), the baseline's plain-mean start (calls), then the lags tried
+        :data:`EVIDENCE_RATIO`), the baseline's plain-mean start (calls), the slowest trained
+        rate (%/s; below it the threshold grows by this over the rate; 0 = never), then the
+        lags tried
         (s, ascending, equally spaced), then
         scratch for each lag's grid cell and fraction (shared by all channels), then each
         channel's bound on its relative lag (s; inf = none). One array each for state and
@@ -224,7 +227,7 @@ def mark_delayed(
     n = x.size
     n_lags = (params.size - N_PARAMS - n) // 3
     a_base, thr, hold, rate_ref, evidence = params[1], params[2], params[3], params[5], params[6]
-    n_start = params[7]
+    n_start, rate_slowest = params[7], params[8]
     bound0 = N_PARAMS + 3 * n_lags
     base, count, flag, now, n_base = n_lags, n_lags + 1, n_lags + 3, n_lags + 4, n_lags + 5
     for c in range(n):
@@ -241,6 +244,10 @@ def mark_delayed(
     stretch = 1.0
     if rate_pct_per_s > 0.0 and rate_pct_per_s < rate_ref:
         stretch = rate_ref / rate_pct_per_s
+    # Beyond the slowest trained cadence the population's curves are extrapolated, and a
+    # person's timing against them is unmeasured: the threshold grows with the stride too.
+    if rate_pct_per_s > 0.0 and rate_pct_per_s < rate_slowest:
+        thr *= rate_slowest / rate_pct_per_s
     flagged = False
     for c in range(n):
         lag = state[c, now]
@@ -293,6 +300,9 @@ class DelayCheck:
     reference_rate_pct_per_s : float, optional
         Phase rate (%/s) below which the bounds grow with the stride duration (the model's
         mean cadence; 0 = they never do, the default).
+    slowest_rate_pct_per_s : float, optional
+        Phase rate (%/s) below which the change threshold grows with the stride duration (the
+        slowest training cadence; 0 = it never does, the default).
     evidence_ratio : float, optional
         How many times the error at the lag a channel should have must exceed the error at
         its best lag for it to count as late (>= 1; default :data:`EVIDENCE_RATIO`).
@@ -300,7 +310,7 @@ class DelayCheck:
 
     def __init__(self, prior_curves: np.ndarray, threshold_s: float, call_period_s: float,
                  bounds_s: np.ndarray | None = None, reference_rate_pct_per_s: float = 0.0,
-                 evidence_ratio: float = EVIDENCE_RATIO):
+                 evidence_ratio: float = EVIDENCE_RATIO, slowest_rate_pct_per_s: float = 0.0):
         curves = np.asarray(prior_curves, dtype=float)
         self.table = np.ascontiguousarray(np.vstack([curves, curves[:1]]).T)
         n = self.table.shape[0]
@@ -312,6 +322,10 @@ class DelayCheck:
         if not (math.isfinite(rate_ref) and rate_ref >= 0):
             raise ValueError(f"reference_rate_pct_per_s: expected a finite value >= 0, got "
                              f"{reference_rate_pct_per_s!r}")
+        rate_slowest = float(slowest_rate_pct_per_s)
+        if not (math.isfinite(rate_slowest) and rate_slowest >= 0):
+            raise ValueError(f"slowest_rate_pct_per_s: expected a finite value >= 0, got "
+                             f"{slowest_rate_pct_per_s!r}")
         evidence = float(evidence_ratio)
         if not (math.isfinite(evidence) and evidence >= 1):
             raise ValueError(f"evidence_ratio: expected a finite value >= 1, got "
@@ -326,6 +340,7 @@ class DelayCheck:
             rate_ref,
             evidence,
             max(1.0, round(BASELINE_START_S / dt)),
+            rate_slowest,
         ], LAGS_S, np.zeros(2 * LAGS_S.size), bounds])
         self.out = np.empty(self.table.shape[0])
         self.reset()

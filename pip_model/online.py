@@ -490,6 +490,7 @@ class OnlineEstimator:
                 prior_mean[:, : self._n_obs], self.delayed_input_s,
                 self._delay_every * self.sample_period_s, cfg.delayed_input_bounds(),
                 reference_rate_pct_per_s=100.0 / model.mean_cycle_duration_s_,
+                slowest_rate_pct_per_s=float(model.phase_rate_range_pct_per_s_[0]),
             )
         self._n_forget = 0
         self.reset()

@@ -178,6 +178,28 @@ def test_a_lag_the_data_cannot_tell_is_no_fault():
         DelayCheck(_curves(grid), 0.04, CHECK_PERIOD_S, evidence_ratio=0.9)
 
 
+def test_beyond_the_slowest_trained_stride_the_threshold_grows():
+    """A channel 60 ms late from 20 s on, on a 2.2 s stride: flagged at the 40 ms threshold;
+    with the slowest trained stride at 1.1 s the threshold is 80 ms there, and it is not."""
+    grid = np.arange(N_GRID) * 100.0 / N_GRID
+    rate = 45.0
+
+    def flagged(slowest):
+        check = DelayCheck(_curves(grid), 0.04, CHECK_PERIOD_S,
+                           slowest_rate_pct_per_s=slowest)
+        for k in range(round(30.0 / CHECK_PERIOD_S)):
+            t = k * CHECK_PERIOD_S
+            lag = np.array([0.0, 0.06 if t >= 20.0 else 0.0, 0.0, 0.0])
+            x = np.array([_curves(np.array([rate * (t - lag[c])]))[0, c] for c in range(4)])
+            check.mark(x, (rate * t) % 100.0, rate)
+        return bool(check.flagged[1])
+
+    assert flagged(0.0) and flagged(40.0)  # no reference, or one slower than the walk
+    assert not flagged(90.0)
+    with pytest.raises(ValueError, match="slowest_rate_pct_per_s"):
+        DelayCheck(_curves(grid), 0.04, CHECK_PERIOD_S, slowest_rate_pct_per_s=float("nan"))
+
+
 def test_missing_values_neither_flag_nor_break_the_check(check):
     grid = np.arange(N_GRID) * 100.0 / N_GRID
     _run(check, np.zeros(4), 20.0)
