@@ -41,7 +41,7 @@ insole) shift the median with them. Measured (README, "The sensor-fault campaign
 default 30 ms, in the closed loop, a toe sensor 100 ms late costs 7.68 deg RMSE instead of
 10.81 (fault-free 6.33); offline no live channel was flagged in 1440 s of fault-free walking at
 the demo's speeds nor in 12 walks each at 0.4, 0.5 and 0.7 m/s (at 0.3 m/s, below the training
-speeds, in 5 of 12); 100 ms late from the start, 7.34 deg with the bound (12.09 without, first
+speeds, in 2 of 12); 100 ms late from the start, 7.34 deg with the bound (12.09 without, first
 version).
 """
 
