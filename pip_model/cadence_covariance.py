@@ -18,38 +18,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from pip_model.cadence_prior import cadence_line
 from pip_model.errors import PIPValueError
 from pip_model.weights import _cluster_codes, shrink_cross_block, shrunk_covariance
 
 BLEND_GRID = (0.0, 0.25, 0.5, 0.75, 1.0)
 """Blends tried, 0 = the residual covariance, 1 = the pooled one."""
-
-
-def cadence_line(weights: np.ndarray, log_durations: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray, float]:
-    """Least-squares line of each weight on the log stride duration.
-
-    Parameters
-    ----------
-    weights : ndarray, shape (n_cycles, n_weights)
-    log_durations : ndarray, shape (n_cycles,)
-
-    Returns
-    -------
-    mean : ndarray, shape (n_weights,)
-        The weights' mean (the line's value at the mean log duration).
-    slope : ndarray, shape (n_weights,)
-        Change of each weight per unit of log duration (0 if the durations do not spread).
-    log_duration_mean : float
-    """
-    w = np.asarray(weights, dtype=float)
-    x = np.asarray(log_durations, dtype=float)
-    mean = w.mean(axis=0)
-    xm = float(x.mean())
-    xc = x - xm
-    ss = float(xc @ xc)
-    slope = (xc @ (w - mean)) / ss if ss > 0 else np.zeros(w.shape[1])
-    return mean, slope, xm
 
 
 def residual_covariance(weights: np.ndarray, log_durations: np.ndarray) -> np.ndarray:

@@ -89,7 +89,32 @@ def fit_cadence_regression(weights: np.ndarray, durations_s: np.ndarray) -> Cade
     x = np.log(d)
     if x.size < 3 or float(np.std(x)) < MIN_LOG_DURATION_SD:
         return None
-    ref = float(x.mean())
-    xc = x - ref
-    slope = (xc @ (w - w.mean(axis=0))) / float(xc @ xc)
+    _, slope, ref = cadence_line(w, x)
     return CadencePrior(slope, ref, (float(x.min()), float(x.max())))
+
+
+def cadence_line(weights: np.ndarray, log_durations: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, float]:
+    """Least-squares line of each weight on the log stride duration.
+
+    Parameters
+    ----------
+    weights : ndarray, shape (n_cycles, n_weights)
+    log_durations : ndarray, shape (n_cycles,)
+
+    Returns
+    -------
+    mean : ndarray, shape (n_weights,)
+        The weights' mean (the line's value at the mean log duration).
+    slope : ndarray, shape (n_weights,)
+        Change of each weight per unit of log duration (0 if the durations do not spread).
+    log_duration_mean : float
+    """
+    w = np.asarray(weights, dtype=float)
+    x = np.asarray(log_durations, dtype=float)
+    mean = w.mean(axis=0)
+    xm = float(x.mean())
+    xc = x - xm
+    ss = float(xc @ xc)
+    slope = (xc @ (w - mean)) / ss if ss > 0 else np.zeros(w.shape[1])
+    return mean, slope, xm

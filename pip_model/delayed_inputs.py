@@ -284,6 +284,14 @@ def mark_delayed(
     return flagged
 
 
+def _finite_at_least(name: str, value, low: float) -> float:
+    """``value`` as a float, or a ValueError naming ``name`` unless it is finite and >= low."""
+    v = float(value)
+    if not (math.isfinite(v) and v >= low):
+        raise ValueError(f"{name}: expected a finite value >= {low:g}, got {value!r}")
+    return v
+
+
 class DelayCheck:
     """The check's parameters and state for one estimator.
 
@@ -318,18 +326,9 @@ class DelayCheck:
         if bounds.shape != (n,) or np.any(~(bounds > 0)):
             raise ValueError(f"bounds_s: expected {n} values > 0 s (inf = none), got "
                              f"{bounds_s!r}")
-        rate_ref = float(reference_rate_pct_per_s)
-        if not (math.isfinite(rate_ref) and rate_ref >= 0):
-            raise ValueError(f"reference_rate_pct_per_s: expected a finite value >= 0, got "
-                             f"{reference_rate_pct_per_s!r}")
-        rate_slowest = float(slowest_rate_pct_per_s)
-        if not (math.isfinite(rate_slowest) and rate_slowest >= 0):
-            raise ValueError(f"slowest_rate_pct_per_s: expected a finite value >= 0, got "
-                             f"{slowest_rate_pct_per_s!r}")
-        evidence = float(evidence_ratio)
-        if not (math.isfinite(evidence) and evidence >= 1):
-            raise ValueError(f"evidence_ratio: expected a finite value >= 1, got "
-                             f"{evidence_ratio!r}")
+        rate_ref = _finite_at_least("reference_rate_pct_per_s", reference_rate_pct_per_s, 0)
+        rate_slowest = _finite_at_least("slowest_rate_pct_per_s", slowest_rate_pct_per_s, 0)
+        evidence = _finite_at_least("evidence_ratio", evidence_ratio, 1)
         dt = float(call_period_s)
         self.params = np.concatenate([[
             1.0 - math.exp(-dt * PHASE_BINS / FAST_TAU_S),

@@ -308,7 +308,7 @@ class OnlineEstimator:
         self._prior_mean = model.weight_mean_.copy()
         self._prior_cov = model.weight_cov_.copy()
         # The prior mean that follows the cadence, when the model has one: it moves with the
-        # tracked rate (the covariance stays the pooled one).
+        # tracked rate (the covariance stays the model's).
         self._cadence = getattr(model, "cadence_prior_", None) if use_cadence_prior else None
         self._cadence_x = 0.0  # log stride duration the mean was last moved to
         self._noise_var = (model.noise_var_ * (fcfg.noise_scale * self.noise_scale)

@@ -107,6 +107,17 @@ def observed_limits(values: np.ndarray) -> np.ndarray:
     return np.vstack([np.where(seen, lo, 0.0), np.where(seen, hi, 0.0)])
 
 
+def _control_blocks(cfg: PIPConfig, channel_names) -> list[slice]:
+    """Each control channel's weights in the weight vector, in ``cfg.control`` order."""
+    return [slice(j * cfg.n_basis, (j + 1) * cfg.n_basis)
+            for j in (channel_names.index(name) for name in cfg.control)]
+
+
+def _cycle_persons(cycles: list[Cycle]) -> list:
+    """The person of each cycle: its recording's group, or the recording itself."""
+    return [c.source if c.group is None else c.group for c in cycles]
+
+
 def _shrink_control_blocks(cfg: PIPConfig, channel_names, basis: VonMisesBasis,
                            noise_var: np.ndarray, samples_per_cycle: float,
                            samples: np.ndarray, clusters, cov: np.ndarray
@@ -127,10 +138,7 @@ def _shrink_control_blocks(cfg: PIPConfig, channel_names, basis: VonMisesBasis,
         The intensity used per control channel.
     """
     rule = cfg.control_cross_shrinkage
-    blocks = [
-        slice(j * cfg.n_basis, (j + 1) * cfg.n_basis)
-        for j in (channel_names.index(name) for name in cfg.control)
-    ]
+    blocks = _control_blocks(cfg, channel_names)
     if rule == "auto":
         intensities = [cluster_cross_intensity(samples, clusters, b) for b in blocks]
     elif rule in CV_CROSS_RULES:
@@ -219,7 +227,8 @@ class PeriodicInteractionPrimitive:
     basis_ : VonMisesBasis
     weight_mean_ : ndarray, shape (n_channels * n_basis,)
     weight_cov_ : ndarray, shape (n_channels * n_basis, n_channels * n_basis)
-        Pooled over every training cycle (speeds and persons).
+        Pooled over every training cycle (speeds and persons), or with the cadence prior the
+        one ``[model] cadence_covariance`` chose (about the cadence line, or a blend).
     cadence_prior_ : CadencePrior or None
         The prior mean's regression on the log stride duration, which the online estimator
         follows (``[model] cadence_prior``).
@@ -345,8 +354,7 @@ class PeriodicInteractionPrimitive:
             The ``g`` used.
         """
         cfg = self.config
-        blocks = [slice(j * cfg.n_basis, (j + 1) * cfg.n_basis)
-                  for j in (self.channel_names.index(name) for name in cfg.control)]
+        blocks = _control_blocks(cfg, self.channel_names)
         intensities = [cross_used[name] for name in cfg.control]
         x = np.log(durations)
         resid = cross_shrunk(residual_covariance(weights, x), blocks, intensities)
@@ -356,7 +364,7 @@ class PeriodicInteractionPrimitive:
             g = 1.0
         else:
             if clusters is None:
-                clusters = [c.source if c.group is None else c.group for c in cycles]
+                clusters = _cycle_persons(cycles)
             noise_w, metric = _cv_noise_and_metric(basis, noise_var, len(cfg.observed),
                                                    samples_per_cycle)
             g, _ = cv_blend(weights, x, clusters, blocks, intensities,
@@ -407,7 +415,7 @@ class PeriodicInteractionPrimitive:
                 if len(set(clusters)) == len({c.group for c in cycles}):
                     persons_source = "inferred: no groups found, one person per recording"
             else:
-                clusters = [c.source if c.group is None else c.group for c in cycles]
+                clusters = _cycle_persons(cycles)
             cross_persons = len(set(clusters))
         else:
             clusters, cross_persons, persons_source = None, 0, ""
