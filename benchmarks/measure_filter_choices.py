@@ -48,6 +48,8 @@ VARIANTS: dict[str, dict] = {
     "cadence_prior_off": {"cfg": {"cadence_prior": False, "cadence_covariance": "pooled"}},
     "cadence_covariance_pooled": {"cfg": {"cadence_covariance": "pooled"}},
     "cadence_covariance_residual": {"cfg": {"cadence_covariance": "residual"}},
+    # The prior that knows the cadence from the start (before the unknown-cadence prior).
+    "unknown_cadence_off": {"est": {"use_unknown_cadence": False}},
     # The delayed-input check off: what its false alarms on fault-free walks cost.
     "delayed_input_check_off": {"est": {"delayed_input_s": 0.0}},
     "control_cross_0": {"cfg": {"control_cross_shrinkage": 0.0}},

@@ -16,8 +16,9 @@ import numpy as np
 from pip_model.basis import VonMisesBasis
 from pip_model.cadence_prior import CadencePrior
 from pip_model.config import PIPConfig
-from pip_model.errors import PIPError, PIPFileError
+from pip_model.errors import PIPError, PIPFileError, PIPValueError
 from pip_model.phase import PhaseLookupTable
+from pip_model.unknown_cadence import UnknownCadence
 
 FORMAT_NAME = "pipcosim-pip-model"
 FORMAT_VERSION = 1
@@ -34,8 +35,12 @@ FALLBACK_PREFIX = "fallback_lookup"
 CADENCE_ARRAYS = ("cadence_weight_slope", "cadence_log_duration")
 """The cadence prior (:class:`pip_model.cadence_prior.CadencePrior`): slope and ``[reference,
 lowest, highest]`` log stride duration; both or neither."""
+UNKNOWN_CADENCE_ARRAYS = ("unknown_cadence_cov", "unknown_cadence_cross", "unknown_cadence_var")
+"""The prior before a person's stride is measured (:class:`pip_model.unknown_cadence.
+UnknownCadence`): all three or none, only with the cadence prior. A file without them (older
+ones, or a pooled covariance) starts from ``weight_cov``, as if the cadence were known."""
 OPTIONAL_ARRAYS = ("observed_limits", *(f"{FALLBACK_PREFIX}_{f}" for f in LOOKUP_FIELDS),
-                   *CADENCE_ARRAYS)
+                   *CADENCE_ARRAYS, *UNKNOWN_CADENCE_ARRAYS)
 """Arrays newer builds write; a file without them loads with the feature they serve off
 (``observed_limits``: the online frozen-input check; ``fallback_lookup_*``: the
 ``[channels] phase_fallback`` table, which the file's config must then not name;
@@ -83,6 +88,10 @@ def save_model(model, path: str | Path) -> Path:
     if cadence is not None:
         arrays.update(cadence_weight_slope=cadence.slope,
                       cadence_log_duration=cadence.as_array())
+    unknown = getattr(model, "unknown_cadence_", None)
+    if unknown is not None:
+        arrays.update(unknown_cadence_cov=unknown.cov, unknown_cadence_cross=unknown.cross,
+                      unknown_cadence_var=np.array([unknown.var]))
     tmp = path.with_name(path.name + ".tmp.npz")
     header_bytes = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
     np.savez(
@@ -158,6 +167,9 @@ def load_model(path: str | Path):
         **_lookup_shapes(FALLBACK_PREFIX, (e, f)),
         "cadence_weight_slope": (n_w,),
         "cadence_log_duration": (3,),
+        "unknown_cadence_cov": (n_w, n_w),
+        "unknown_cadence_cross": (n_w,),
+        "unknown_cadence_var": (1,),
     }
     fallback_found = [a for a in _lookup_shapes(FALLBACK_PREFIX, (e, f)) if a in arrays]
     if config.phase_fallback and len(fallback_found) < len(LOOKUP_FIELDS):
@@ -171,6 +183,11 @@ def load_model(path: str | Path):
     if cadence_found and len(cadence_found) < len(CADENCE_ARRAYS):
         raise _fail(path, f"it has {cadence_found} of the cadence prior's arrays "
                           f"{list(CADENCE_ARRAYS)}: both or neither")
+    unknown_found = [a for a in UNKNOWN_CADENCE_ARRAYS if a in arrays]
+    if unknown_found and (len(unknown_found) < len(UNKNOWN_CADENCE_ARRAYS) or not cadence_found):
+        raise _fail(path, f"it has {unknown_found} of the unknown-cadence prior's arrays "
+                          f"{list(UNKNOWN_CADENCE_ARRAYS)}: all or none, and only with the "
+                          f"cadence prior's {list(CADENCE_ARRAYS)}")
     if cadence_found and not config.cadence_prior:
         raise _fail(path, "it has cadence prior arrays but its config has [model] "
                           "cadence_prior off")
@@ -198,6 +215,17 @@ def load_model(path: str | Path):
             raise _fail(path, f"cadence_log_duration: expected lowest <= reference <= highest, "
                               f"got {[ref, lo, hi]}")
         cadence = CadencePrior(arrays["cadence_weight_slope"], ref, (lo, hi))
+    unknown = None
+    if unknown_found:
+        p0 = arrays["unknown_cadence_cov"]
+        if not np.allclose(p0, p0.T, rtol=1e-10, atol=1e-12 * np.abs(p0).max()):
+            raise _fail(path, "unknown_cadence_cov is not symmetric")
+        unknown = UnknownCadence(p0, arrays["unknown_cadence_cross"],
+                                 float(arrays["unknown_cadence_var"][0]))
+        try:
+            unknown.observation()
+        except PIPValueError as exc:
+            raise _fail(path, str(exc)) from None
     if np.any(arrays["noise_var"] <= 0) or mean_duration <= 0 or not sample_period > 0:
         raise _fail(path, "noise variances and cycle duration must be positive")
     limits = arrays.get("observed_limits")
@@ -213,6 +241,7 @@ def load_model(path: str | Path):
     model.weight_mean_ = arrays["weight_mean"]
     model.weight_cov_ = cov
     model.cadence_prior_ = cadence
+    model.unknown_cadence_ = unknown
     model.noise_var_ = arrays["noise_var"]
     model.lookup_ = _load_lookup(arrays, "lookup", (e, f))
     model.fallback_lookup_ = (

@@ -36,6 +36,7 @@ from pip_model.errors import PIPValueError
 from pip_model.phase import PhaseTrackerConfig, cell_trust
 from pip_model.phase_fallback import PhaseFallback
 from pip_model.threads import limit_blas_threads
+from pip_model.unknown_cadence import condition_on_cadence
 
 if TYPE_CHECKING:  # pragma: no cover
     from pip_model.primitive import PeriodicInteractionPrimitive
@@ -84,6 +85,12 @@ CADENCE_STEP = 0.002
 """Smallest change of the log stride duration (0.2 % of the stride) that moves the mean along
 the cadence prior; smaller ones add up until they pass it (the phase rate moves a little on
 every lookup)."""
+UNKNOWN_CADENCE_STRIDES = 2.0
+"""Without a measured stride for this many of the slowest trained strides after a (re)start,
+the prior's mean cadence is taken as measured (:meth:`OnlineEstimator._condition_on_cadence`):
+no insole, or its heel sensor out. On the IMUs alone the prior that knows the cadence tracks
+better than the one that covers its spread (README "Choices made by measurement")."""
+
 DEFERRED_COLUMNS = 48
 """Columns of the deferred low-rank downdate buffer (6 updates of 8 observed channels); when
 every sample is an update, the buffer is folded when the next update would not fit."""
@@ -236,6 +243,11 @@ class OnlineEstimator:
         Let the prior mean follow the tracked cadence when the model has a cadence prior
         (default; :mod:`pip_model.cadence_prior`). False conditions the pooled prior, as a
         model without one does.
+    use_unknown_cadence : bool
+        Until heel strikes have measured a stride, start from the model's prior with the
+        cadence unknown (``unknown_cadence_``, when it has one) and condition on the measured
+        cadence then (default; :mod:`pip_model.unknown_cadence`). False starts from the
+        covariance for a known cadence, at the prior's mean cadence.
     """
 
     _MIN_DEBOUNCE = 3
@@ -262,6 +274,7 @@ class OnlineEstimator:
         use_phase_fallback: bool = True,
         use_cadence_guard: bool = True,
         use_cadence_prior: bool = True,
+        use_unknown_cadence: bool = True,
     ):
         for name, value, ok in (
             ("sample_period_s", sample_period_s, sample_period_s > 0),
@@ -311,6 +324,14 @@ class OnlineEstimator:
         # tracked rate (the covariance stays the model's).
         self._cadence = getattr(model, "cadence_prior_", None) if use_cadence_prior else None
         self._cadence_x = 0.0  # log stride duration the mean was last moved to
+        # Until a stride is measured the cadence is unknown: the prior covers its spread too,
+        # and the first measured stride is an observation of the weights (u | w ~ N(k^T (w -
+        # m0), r); pip_model.unknown_cadence).
+        self._unknown = None
+        if self._cadence is not None and use_unknown_cadence:
+            self._unknown = getattr(model, "unknown_cadence_", None)
+        if self._unknown is not None:
+            self._cadence_obs_k, self._cadence_obs_r = self._unknown.observation()
         self._noise_var = (model.noise_var_ * (fcfg.noise_scale * self.noise_scale)
                            * cfg.channel_noise_factors())
         self._obs_noise = self._noise_var[: self._n_obs].copy()
@@ -418,6 +439,11 @@ class OnlineEstimator:
             raise PIPValueError(f"update_period_s: expected > 0, got {update_period_s!r}")
         self._update_every = max(1, round(update_period_s / self.sample_period_s))
         self._update_dt = self._update_every * self.sample_period_s
+        # No stride measured for this long after a (re)start (no insole, or its heel sensor
+        # out): the prior's mean cadence is taken as measured (an update sample).
+        slowest_stride_s = PHASE_PERIOD_PCT / float(model.phase_rate_range_pct_per_s_[0])
+        self._assume_cadence_k = self._update_every * math.ceil(
+            UNKNOWN_CADENCE_STRIDES * slowest_stride_s / self._update_dt)
         self.update_period_s = self._update_dt
         # Forgetting applied every `_forget_every` samples with the exact OU factor, half-way
         # between updates so that no single step pays for both.
@@ -427,7 +453,9 @@ class OnlineEstimator:
             lam = math.exp(-self._forget_every * self.sample_period_s / self.forgetting_tau_s)
             self._forget_mean = lam
             self._forget_cov = lam * lam
-            self._prior_cov_term = (1.0 - lam * lam) * self._prior_cov
+            self._prior_cov_term = self._known_cov_term = (1.0 - lam * lam) * self._prior_cov
+            if self._unknown is not None:
+                self._unknown_cov_term = (1.0 - lam * lam) * self._unknown.cov
             self._prior_mean_term = (1.0 - lam) * self._prior_mean
         else:
             self._forget_mean = None
@@ -505,6 +533,9 @@ class OnlineEstimator:
             self._cadence_x = self._cadence.clip(log_stride_duration(self.rate_pct_per_s))
             self.mean = self._cadence.mean_at(self._prior_mean, self._cadence_x)
             self._set_forget_prior()
+        if self._unknown is not None:
+            self._pb = self._unknown.cov.copy()
+            self._unknown_mean = self.mean.copy()  # m0: the prior mean the spread is about
         # Deferred downdate factors W^T, one per row (see _fold).
         self._wt = np.zeros((DEFERRED_COLUMNS + self._n_obs, self._n_w))
         self._m = 0
@@ -525,6 +556,7 @@ class OnlineEstimator:
         # 30 % off at the ends of the speed range); later ones are blended in with the gains.
         self._anchored = False
         self._cadence_known = False
+        self._set_forget_cov()
         self._phase_pred = (0.0, math.inf, 0.0, math.inf)
         self._phase_rejects = 0
         self._phase_ok = 0
@@ -612,6 +644,7 @@ class OnlineEstimator:
         self._last_strike_k = int(scalars[8])
         self._anchored = bool(scalars[9])
         self._cadence_known = bool(scalars[10])
+        self._set_forget_cov()
         self._phase_rejects = int(scalars[11])
         self._phase_ok = int(scalars[12])
         self._gate_grace = int(scalars[13])
@@ -870,7 +903,8 @@ class OnlineEstimator:
             if plausible and self._rate_lo <= rate <= self._rate_hi:
                 gain = self.tracker.cadence_gain if self._cadence_known else 1.0
                 self.rate_pct_per_s += gain * (rate - self.rate_pct_per_s)
-                self._cadence_known = True
+                if not self._cadence_known:
+                    self._first_stride()
         self._last_strike_k = self._k
         self._toe_min, self._toe_peak = math.inf, -math.inf
 
@@ -886,6 +920,48 @@ class OnlineEstimator:
         if self._forget_mean is not None:
             self._prior_mean_term = (1.0 - self._forget_mean) * self._cadence.mean_at(
                 self._prior_mean, self._cadence_x)
+
+    def _cadence_unknown(self) -> bool:
+        """Whether the prior still covers the cadence's spread (no stride measured yet, and
+        not yet given up on one)."""
+        return (self._unknown is not None and not self._cadence_known
+                and self._k < self._assume_cadence_k)
+
+    def _set_forget_cov(self) -> None:
+        """The forgetting's pull toward the prior covariance, with the cadence's spread while
+        the cadence is unknown."""
+        if self._forget_mean is not None:
+            self._prior_cov_term = (self._unknown_cov_term if self._cadence_unknown()
+                                    else self._known_cov_term)
+
+    def _first_stride(self) -> None:
+        """Heel strikes have measured the first stride: condition on its cadence (while the
+        prior still covers the cadence's spread; after that, :meth:`_follow_cadence` moves
+        the mean as for any later change)."""
+        unknown = self._cadence_unknown()
+        self._cadence_known = True
+        rate = self.rate_pct_per_s
+        if unknown and rate > 0.0 and math.isfinite(rate):
+            x = self._cadence.clip(log_stride_duration(rate))
+            self._condition_on_cadence(x - self._cadence_x)
+            self._cadence_x = x
+            self._set_forget_prior()
+        self._set_forget_cov()
+
+    def _condition_on_cadence(self, deviation: float) -> None:
+        """Condition the weights on the cadence (log stride duration ``deviation`` from the
+        prior mean's); from then on the prior is the one for a known cadence.
+
+        The weights have been conditioned on the sensors under the prior that covers every
+        cadence; part of what they learnt is the cadence itself, so moving the mean the whole
+        way along the slope (as :meth:`_follow_cadence` does for later changes) would count it
+        twice (:mod:`pip_model.unknown_cadence`).
+        """
+        self._fold()
+        condition_on_cadence(self.mean, self._pb, self._unknown_mean, self._cadence_obs_k,
+                             self._cadence_obs_r, deviation)
+        if self._forget_mean is not None:
+            self._prior_cov_term = self._known_cov_term
 
     def _follow_cadence(self) -> None:
         """Move the mean (and the prior it relaxes to) along the cadence regression.
@@ -1094,6 +1170,9 @@ class OnlineEstimator:
             if self._toe_idx is not None and not self._cadence_known and self._last_strike_k >= 0:
                 self._toe_off(float(x[self._toe_idx]))
         self._k += 1
+        if (self._k == self._assume_cadence_k and self._unknown is not None
+                and not self._cadence_known):
+            self._condition_on_cadence(0.0)  # no stride measured: the prior's mean cadence
         if self._forget_mean is not None and self._k % self._forget_every == self._forget_offset:
             self._forget()
         # Basis at the current and the lookahead phase; the observed channels' slopes times

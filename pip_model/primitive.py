@@ -19,6 +19,7 @@ from pip_model.io import Recording
 from pip_model.online import OnlineEstimator, Status
 from pip_model.persons import infer_persons
 from pip_model.phase import PhaseLookupTable
+from pip_model.unknown_cadence import unknown_cadence_prior
 from pip_model.weights import (
     cluster_cross_intensity,
     cv_cross_intensities,
@@ -232,6 +233,10 @@ class PeriodicInteractionPrimitive:
     cadence_prior_ : CadencePrior or None
         The prior mean's regression on the log stride duration, which the online estimator
         follows (``[model] cadence_prior``).
+    unknown_cadence_ : UnknownCadence or None
+        With a covariance that leaves part of the cadences' spread out (about the cadence line,
+        or a blend): the prior before a person's stride is measured
+        (:mod:`pip_model.unknown_cadence`).
     noise_var_ : ndarray, shape (n_channels,)
         Per-channel observation noise variance (from the fit residual).
     lookup_ : PhaseLookupTable
@@ -429,6 +434,14 @@ class PeriodicInteractionPrimitive:
             cov, blend = self._cadence_covariance(cycles, weights, durations, clusters, basis,
                                                   noise_var, res_count.max() / len(cycles),
                                                   cov, cross_used)
+        unknown = None
+        if cadence is not None and blend is not None and blend < 1.0:
+            # The part of the cadences' spread the covariance leaves out (all of it about the
+            # line; none with the pooled one), for the prior before a stride is measured.
+            unknown = unknown_cadence_prior(
+                cov, cadence.slope, (1.0 - blend) * float(np.var(np.log(durations))),
+                _control_blocks(cfg, self.channel_names),
+                [cross_used[name] for name in cfg.control])
         all_phase = np.concatenate(phases)
         lookup = PhaseLookupTable(*cfg.lookup_shape).fit(
             all_values[:, ia], all_values[:, iv], all_phase
@@ -443,6 +456,7 @@ class PeriodicInteractionPrimitive:
         self.weight_mean_ = mean
         self.weight_cov_ = cov
         self.cadence_prior_ = cadence
+        self.unknown_cadence_ = unknown
         self.noise_var_ = noise_var
         self.lookup_ = lookup
         self.fallback_lookup_ = fallback
