@@ -3,11 +3,11 @@
 Walking faster changes every curve of the cycle, and it changes the cadence with it. The
 tracker measures the cadence (its phase rate, re-anchored by heel strikes), so the prior's mean
 need not sit at the middle of all speeds: it moves along the training cycles' linear regression
-of the weights on the log stride duration. The covariance stays the pooled one: the cadence is
-only a proxy for the speed (people of one speed walk at different cadences), and with the
-speed's spread left in the prior the sensors can still correct the mean where the person's
-cadence misleads it. Measured (with the covariance about the regression as the alternative) in
-README "Choices made by measurement".
+of the weights on the log stride duration. The covariance that goes with it is chosen in
+training (``[model] cadence_covariance``: pooled, about the line, or a cross-validated blend;
+:mod:`pip_model.cadence_covariance`), and before a person's first stride the estimator widens
+it by the cadences' spread it leaves out (:mod:`pip_model.unknown_cadence`). Measured in README
+"Choices made by measurement".
 """
 
 from __future__ import annotations
