@@ -40,10 +40,13 @@ import array
 import ctypes
 import difflib
 import gc
+import itertools
 import shutil
 import sys
 import tempfile
+import threading
 import time
+import weakref
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
@@ -308,24 +311,61 @@ def check_system(system: SystemConfig, infos: Mapping[str, FmuInfo],
 # --------------------------------------------------------------------------- instances
 
 
+def _log_callbacks() -> tuple[Any, Any, Any]:
+    """The ctypes logger, allocator and deallocator callbacks, one set for the process.
+
+    fmpy's printf proxy (``fmpy.logging.addLoggerProxy``) keeps the logger it forwards to in
+    one C global of the process, overwritten by every call. With a logger callback per run, that
+    global pointed at the last run's: an FMU of another run in the same process (the campaign's
+    threaded workers) logged into the wrong run, and once that run's callback object was
+    collected, into freed memory. So the callbacks live as long as the process, and each run's
+    messages are told apart by the ``componentEnvironment`` its callback struct carries.
+    """
+    global _LOG_CALLBACKS
+    with _LOG_LOCK:
+        if _LOG_CALLBACKS is None:
+            from fmpy.fmi1 import calloc, free
+            from fmpy.fmi2 import (
+                fmi2CallbackAllocateMemoryTYPE,
+                fmi2CallbackFreeMemoryTYPE,
+                fmi2CallbackLoggerTYPE,
+            )
+
+            _LOG_CALLBACKS = (fmi2CallbackLoggerTYPE(_dispatch_log),
+                              fmi2CallbackAllocateMemoryTYPE(calloc),
+                              fmi2CallbackFreeMemoryTYPE(free))
+        return _LOG_CALLBACKS
+
+
+def _dispatch_log(env, instance_name, status, category, message) -> None:
+    """The process's logger callback: the message goes to the run its environment names
+    (dropped if that run is over)."""
+    logs = _LOG_RUNS.get(env or 0)
+    if logs is not None:
+        logs.add(instance_name, status, message)
+
+
+_LOG_LOCK = threading.Lock()
+_LOG_CALLBACKS: tuple[Any, Any, Any] | None = None
+_LOG_RUNS: weakref.WeakValueDictionary[int, _Logs] = weakref.WeakValueDictionary()
+_LOG_KEYS = itertools.count(1)
+
+
 class _Logs:
-    """fmpy logger callback that keeps the last messages of every instance."""
+    """The last messages of every FMU instance of one run (the fmpy logger callback's share)."""
 
     def __init__(self) -> None:
-        from fmpy.fmi1 import calloc, free
-        from fmpy.fmi2 import (
-            fmi2CallbackAllocateMemoryTYPE,
-            fmi2CallbackFreeMemoryTYPE,
-            fmi2CallbackFunctions,
-            fmi2CallbackLoggerTYPE,
-        )
+        from fmpy.fmi2 import fmi2CallbackFunctions
 
+        logger, allocate, free = _log_callbacks()
         self.messages: dict[str, deque[str]] = {}
+        self.key = next(_LOG_KEYS)
         self.callbacks = fmi2CallbackFunctions()
-        self._logger = fmi2CallbackLoggerTYPE(self._log)
-        self.callbacks.logger = self._logger
-        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self.callbacks.logger = logger
+        self.callbacks.allocateMemory = allocate
+        self.callbacks.freeMemory = free
+        self.callbacks.componentEnvironment = self.key
+        _LOG_RUNS[self.key] = self
         try:
             from fmpy.logging import addLoggerProxy
 
@@ -333,7 +373,7 @@ class _Logs:
         except Exception:  # pragma: no cover - the proxy only formats printf arguments
             pass
 
-    def _log(self, env, instance_name, status, category, message) -> None:
+    def add(self, instance_name, status, message) -> None:
         name = (instance_name or b"?").decode("utf-8", "replace")
         label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
         text = (message or b"").decode("utf-8", "replace")
