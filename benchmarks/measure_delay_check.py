@@ -56,6 +56,8 @@ FREE_WALKS = (
 DELAY_SUBJECTS = (1001, 1002)
 DELAYS_SAMPLES = (2, 5, 10)
 FAULT_START_S = 10.0
+ESTIMATOR_OPTIONS: dict = {}
+"""Further keyword arguments of every estimator (``--drop-late-heel-strikes``)."""
 
 
 def stream_channels(model, x: np.ndarray, threshold_s: float, channels=("ankle_angle_deg",)
@@ -63,7 +65,7 @@ def stream_channels(model, x: np.ndarray, threshold_s: float, channels=("ankle_a
     """Estimates of ``channels`` per sample, shape (n_samples, len(channels)), and the seconds
     with DELAYED_INPUT set."""
     est = model.start_estimator(sample_period_s=1.0 / SAMPLE_RATE_HZ,
-                                delayed_input_s=threshold_s)
+                                delayed_input_s=threshold_s, **ESTIMATOR_OPTIONS)
     idx = [model.channel_names.index(c) for c in channels]
     values, flagged = np.empty((len(x), len(idx))), 0
     for k, row in enumerate(x):
@@ -112,8 +114,14 @@ def main(argv=None) -> int:
                     help="speeds (m/s) of the slow fault-free walks (none: skip them)")
     ap.add_argument("--subjects-per-part", type=int, default=None, metavar="N",
                     help="only the first N subjects of each part (a quick run; default all)")
+    ap.add_argument("--drop-late-heel-strikes", action="store_true",
+                    help="drop a heel sensor flagged late with its strikes (as before they "
+                         "were kept, shifted by its measured delay)")
     ap.add_argument("--out", type=Path, default=Path("out/bench/delay_check.json"))
     args = ap.parse_args(argv)
+    ESTIMATOR_OPTIONS.clear()
+    if args.drop_late_heel_strikes:
+        ESTIMATOR_OPTIONS["use_late_heel_strikes"] = False
     if args.subjects_per_part is not None and args.subjects_per_part < 1:
         ap.error(f"--subjects-per-part: expected >= 1, got {args.subjects_per_part}")
     n_part = args.subjects_per_part
@@ -134,6 +142,7 @@ def main(argv=None) -> int:
                 for t in args.thresholds for b in (args.bounds if t > 0 else args.bounds[:1])]
     t0 = time.perf_counter()
     out: dict = {"model": str(args.model), "settings": [s[0] for s in settings],
+                 "estimator_options": dict(ESTIMATOR_OPTIONS),
                  "bound_channels": args.bound_channels, "sample_rate_hz": SAMPLE_RATE_HZ,
                  "subjects": {"fault_free": list(free_subjects), "fault_free_slow":
                               list(slow_subjects), "delayed": list(delay_subjects)},

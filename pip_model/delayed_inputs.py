@@ -36,6 +36,11 @@ The statistic is each channel's timing relative to the others:
    against the lag of the other channels' median. On strides longer than any in training
    (where the population's curves are extrapolated) the change threshold grows too.
 
+A flagged channel's delay is measured as long as it stays flagged (:meth:`DelayCheck.delay_s`):
+a late heel sensor's strikes still anchor the phase, each taken that much earlier
+(``OnlineEstimator(use_late_heel_strikes=...)``), where dropping them left the phase to the
+lookup alone.
+
 A channel must lag the median: several channels delayed together by one device (a whole
 insole) shift the median with them. Measured (README, "The sensor-fault campaign"): at the
 default 30 ms, in the closed loop, a toe sensor 100 ms late costs 7.68 deg RMSE instead of
@@ -266,7 +271,11 @@ def mark_delayed(
                         or (rel >= bound and state[c, _lag_index(med, params, n_lags)] >= best))
                 state[c, count] = state[c, count] + 1.0 if late else 0.0
                 if state[c, count] >= hold:
-                    state[c, flag], state[c, count] = 1.0, 0.0
+                    # 1 = by the change (the delay is the change), 2 = by the bound alone
+                    # (late from the start: the delay is the relative lag itself).
+                    by_change = change >= thr and state[c, _lag_index(
+                        med + state[c, base], params, n_lags)] >= best
+                    state[c, flag], state[c, count] = (1.0 if by_change else 2.0), 0.0
                 else:  # the baseline follows the person, never a flagged channel
                     state[c, n_base] += 1.0
                     w = a_base
@@ -359,6 +368,23 @@ class DelayCheck:
     def flagged(self) -> np.ndarray:
         """Which channels are flagged now, shape (n,) of bool."""
         return self.state[:, LAGS_S.size + 3] != 0.0
+
+    def delay_s(self, channel: int) -> float:
+        """A flagged channel's delay now, s (NaN when not flagged or not measured now).
+
+        Its relative lag minus its baseline when the change flagged it (the baseline is the
+        person's own timing, frozen since), the relative lag itself when the bound did (a
+        channel late from the start has no baseline of its own).
+        """
+        k = LAGS_S.size
+        flag = self.state[channel, k + 3]
+        lags = self.state[:, k + 4]
+        lag = lags[channel]
+        finite = lags[np.isfinite(lags)]
+        if flag == 0.0 or not math.isfinite(lag) or finite.size < 3:
+            return math.nan
+        rel = lag - float(np.median(finite))
+        return rel - self.state[channel, k] if flag == 1.0 else rel
 
     def get_state(self) -> np.ndarray:
         """The state as one array, shape (n, n_lags + 6 + n_bins * n_lags) (a copy)."""

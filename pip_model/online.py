@@ -248,6 +248,11 @@ class OnlineEstimator:
         cadence unknown (``unknown_cadence_``, when it has one) and condition on the measured
         cadence then (default; :mod:`pip_model.unknown_cadence`). False starts from the
         covariance for a known cadence, at the prior's mean cadence.
+    use_late_heel_strikes : bool
+        While the delayed-input check has the heel sensor flagged late, keep anchoring the
+        phase on its strikes, each taken as early as the check measures the sensor late
+        (:meth:`pip_model.delayed_inputs.DelayCheck.delay_s`; default). False drops them with
+        the rest of its samples: the phase then runs on the lookup alone.
     """
 
     _MIN_DEBOUNCE = 3
@@ -275,6 +280,7 @@ class OnlineEstimator:
         use_cadence_guard: bool = True,
         use_cadence_prior: bool = True,
         use_unknown_cadence: bool = True,
+        use_late_heel_strikes: bool = True,
     ):
         for name, value, ok in (
             ("sample_period_s", sample_period_s, sample_period_s > 0),
@@ -358,6 +364,8 @@ class OnlineEstimator:
         ev = cfg.cycles.event_channel
         self._unload_advance = 0.0
         self._event_idx = cfg.observed.index(ev) if ev in cfg.observed else None
+        self._event_shift_s = 0.0  # how much earlier the strike being detected happened, s
+        self._late_strikes = bool(use_late_heel_strikes)
         prior_mean, prior_sd = model.predict_prior(PRIOR_GRID_POINTS)
         grid_pct = 100.0 / PRIOR_GRID_POINTS
         if self._event_idx is not None and self.tracker.heel_strike_gain > 0:
@@ -868,10 +876,9 @@ class OnlineEstimator:
         self._event_above = True
         if self._last_strike_k >= 0 and self._k - self._last_strike_k < self._event_refractory_k:
             return
-        # The strike happened (debounce - 1) samples ago.
-        event_now = self._event_phase + (
-            self.rate_pct_per_s * (self._event_debounce - 1) * self.sample_period_s
-        )
+        # The strike happened (debounce - 1) samples ago (and a late sensor's that much more).
+        event_now = self._event_phase + self.rate_pct_per_s * (
+            (self._event_debounce - 1) * self.sample_period_s + self._event_shift_s)
         if not self._initialised:
             # No usable phase lookup since the (re)start: the phase sensors are missing (a
             # dead IMU at power-up) or far from every trained cycle. The strike starts the
@@ -1062,6 +1069,7 @@ class OnlineEstimator:
             self._follow_cadence()
         check = (self._delay is not None and self._initialised
                  and self._k % self._delay_every == self._delay_offset)
+        event_raw = float(x[self._event_idx]) if self._event_idx is not None else math.nan
         # The phase sensors' values are there (not missing, not frozen), before the
         # delayed-input check may hide them; needed on its samples and on update samples only.
         phase_present = (update or check) and math.isfinite(x[self._ia] + x[self._iv])
@@ -1161,6 +1169,17 @@ class OnlineEstimator:
                 self._fallback.calibrate(float(x[self._ja]), float(x[self._jv]), self.phase_pct)
         if self._event_idx is not None:
             ev = float(x[self._event_idx])
+            shift_s = 0.0
+            if (self._late_strikes and not math.isfinite(ev) and self._delayed_any
+                    and self._delayed_mask[self._event_idx]):
+                # The heel sensor flagged late: its strikes still mark the cycle, as much
+                # earlier than they arrive as the check measures it late.
+                shift_s = self._delay.delay_s(self._event_idx)
+                if math.isfinite(shift_s) and shift_s > 0:
+                    ev = event_raw
+                else:
+                    shift_s = 0.0
+            self._event_shift_s = shift_s
             # Only a change of the detector's state needs the full check (on most samples, none;
             # NaN compares false and is skipped, as the check itself would).
             if (ev < self._event_rearm and (self._event_above or self._event_count)) or (

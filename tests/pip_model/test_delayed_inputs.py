@@ -346,3 +346,59 @@ def test_the_delay_check_benchmark_runs_small_and_scores_every_part(tmp_path):
     toe = rows["toe_pressure_mbar 100 ms"]
     assert toe["0.0/0.06"]["flagged_s"] == 0.0  # the check off never flags
     assert toe["0.03/0.06"]["flagged_s"] > 0.0  # on, it sees a toe 100 ms late
+
+
+def test_a_flagged_channel_has_its_delay_measured(check):
+    _run(check, np.zeros(4), 20.0)
+    assert np.isnan(check.delay_s(2))  # not flagged: no delay
+    _run(check, np.array([0.0, 0.0, 0.08, 0.0]), 10.0, t0=20.0)
+    assert list(np.flatnonzero(check.flagged)) == [2]
+    assert check.delay_s(2) == pytest.approx(0.08, abs=0.015)  # the change from its baseline
+    assert np.isnan(check.delay_s(1))
+
+
+def test_a_channel_late_from_the_start_has_its_relative_lag_as_its_delay():
+    grid = np.arange(N_GRID) * 100.0 / N_GRID
+    check = DelayCheck(_curves(grid), threshold_s=0.04, call_period_s=CHECK_PERIOD_S,
+                       bounds_s=np.array([np.inf, 0.07, np.inf, np.inf]))
+    _run(check, np.array([0.0, 0.1, 0.0, 0.0]), 20.0)
+    assert check.flagged[1]
+    assert check.delay_s(1) == pytest.approx(0.1, abs=0.015)  # its baseline is the delay
+
+
+@pytest.fixture(scope="module")
+def walker_model():
+    from pip_model.config import PIPConfig
+    from pip_model.primitive import PeriodicInteractionPrimitive
+    from plant_models.gait import SpeedProfile, simulate_walk
+    from plant_models.population import draw_subjects
+
+    recs = [simulate_walk(s, SpeedProfile.constant(v), 30.0, 100.0, seed=10 * i + j)
+            for i, s in enumerate(draw_subjects(4, 11))
+            for j, v in enumerate((0.6, 0.9, 1.3))]
+    return PeriodicInteractionPrimitive(PIPConfig.from_toml("configs/pip.toml")).fit(recs)
+
+
+def test_a_late_heel_sensor_keeps_anchoring_the_phase_with_its_strikes_shifted(walker_model):
+    """A heel sensor 100 ms late from 15 s on: flagged, its strikes still anchor the phase,
+    each taken as early as the check measures the sensor late; dropped with its samples, the
+    phase runs on the lookup alone and follows the walk less closely."""
+    from pip_model.phase import phase_difference
+    from plant_models.gait import SpeedProfile, simulate_walk
+    from plant_models.population import draw_subject
+
+    rec = simulate_walk(draw_subject(5200), SpeedProfile.constant(1.0), 45.0, 100.0, seed=4)
+    names = walker_model.observed_names
+    x = _delayed(rec.select(names), names.index("heel_pressure_mbar"), 1500, 10)
+    errors = {}
+    for keep in (True, False):
+        est = walker_model.start_estimator(sample_period_s=0.01, use_late_heel_strikes=keep)
+        res = [est.step(row) for row in x]
+        flagged = np.array([bool(r.status & Status.DELAYED_INPUT) for r in res])
+        assert not flagged[:1500].any() and flagged[-1000:].all()
+        assert est._delay.delay_s(names.index("heel_pressure_mbar")) == pytest.approx(
+            0.1, abs=0.03)
+        phase = np.array([r.phase_pct for r in res])
+        errors[keep] = float(np.sqrt(np.mean(
+            phase_difference(phase[-1000:], rec.phase_pct[-1000:]) ** 2)))
+    assert errors[True] < 0.8 * errors[False], errors
