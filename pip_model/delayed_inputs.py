@@ -211,9 +211,9 @@ def mark_delayed(
     state : ndarray, shape (n, n_lags + 6 + n_bins * n_lags)
         Per channel, updated in place: the squared error of each lag summed over the parts of
         the cycle, then the baseline relative lag (s; NaN = none yet), the hold counter and
-        the updates seen, the flag (0/1), scratch (the channel's lag now, s), the baseline's
-        updates; then each part's exponentially weighted squared error of each lag (part by
-        part, ``n_lags`` each).
+        the updates seen, the flag (0; 1 = flagged by the change, 2 = by the bound alone),
+        scratch (the channel's lag now, s), the baseline's updates; then each part's
+        exponentially weighted squared error of each lag (part by part, ``n_lags`` each).
     params : ndarray, shape (9 + 3 * n_lags + n,)
         Error weight ``1 - exp(-dt * n_bins / FAST_TAU_S)`` (a part is updated on one call in
         ``n_bins``), baseline weight ``1 - exp(-dt / BASELINE_TAU_S)``, threshold (s), hold

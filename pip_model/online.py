@@ -364,7 +364,7 @@ class OnlineEstimator:
         ev = cfg.cycles.event_channel
         self._unload_advance = 0.0
         self._event_idx = cfg.observed.index(ev) if ev in cfg.observed else None
-        self._event_shift_s = 0.0  # how much earlier the strike being detected happened, s
+        self._event_late = False  # the event channel's sample is a late sensor's
         self._late_strikes = bool(use_late_heel_strikes)
         prior_mean, prior_sd = model.predict_prior(PRIOR_GRID_POINTS)
         grid_pct = 100.0 / PRIOR_GRID_POINTS
@@ -877,8 +877,11 @@ class OnlineEstimator:
         if self._last_strike_k >= 0 and self._k - self._last_strike_k < self._event_refractory_k:
             return
         # The strike happened (debounce - 1) samples ago (and a late sensor's that much more).
+        late_s = self._delay.delay_s(self._event_idx) if self._event_late else 0.0
+        if not late_s >= 0.0:  # flagged, but its delay not measured now: no anchor
+            return
         event_now = self._event_phase + self.rate_pct_per_s * (
-            (self._event_debounce - 1) * self.sample_period_s + self._event_shift_s)
+            (self._event_debounce - 1) * self.sample_period_s + late_s)
         if not self._initialised:
             # No usable phase lookup since the (re)start: the phase sensors are missing (a
             # dead IMU at power-up) or far from every trained cycle. The strike starts the
@@ -1169,17 +1172,12 @@ class OnlineEstimator:
                 self._fallback.calibrate(float(x[self._ja]), float(x[self._jv]), self.phase_pct)
         if self._event_idx is not None:
             ev = float(x[self._event_idx])
-            shift_s = 0.0
-            if (self._late_strikes and not math.isfinite(ev) and self._delayed_any
-                    and self._delayed_mask[self._event_idx]):
-                # The heel sensor flagged late: its strikes still mark the cycle, as much
-                # earlier than they arrive as the check measures it late.
-                shift_s = self._delay.delay_s(self._event_idx)
-                if math.isfinite(shift_s) and shift_s > 0:
-                    ev = event_raw
-                else:
-                    shift_s = 0.0
-            self._event_shift_s = shift_s
+            # The heel sensor flagged late: its strikes still mark the cycle, as much earlier
+            # than they arrive as the check measures it late (looked up at a strike only).
+            self._event_late = (self._late_strikes and not math.isfinite(ev)
+                                and self._delayed_any and self._delayed_mask[self._event_idx])
+            if self._event_late:
+                ev = event_raw
             # Only a change of the detector's state needs the full check (on most samples, none;
             # NaN compares false and is skipped, as the check itself would).
             if (ev < self._event_rearm and (self._event_above or self._event_count)) or (
