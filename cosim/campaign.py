@@ -454,9 +454,12 @@ def _guard_worker_exit() -> None:
     """Skip interpreter finalization in a worker that ran pythonfmu FMUs off the main thread.
 
     Measured: a pythonfmu FMU stepped from any non-main thread (dask runs tasks in a thread
-    pool) makes the process abort at interpreter exit with "free(): corrupted unsorted chunks",
-    after all results are delivered; from the main thread it does not. The worker's results are
-    sent and written by then, so its process exits directly instead. Only in a worker *child
+    pool) made the process abort at interpreter exit with "free(): corrupted unsorted chunks",
+    after all results are delivered. The cause was scipy's libgfortran loaded for the first time
+    inside the FMU's call; :mod:`cosim.master` now loads it first, which cured it in every run
+    measured. This guard stays for FMUs of other makers whose code loads such libraries
+    itself. The worker's results are sent and written by then, so its process exits directly
+    instead. Only in a worker *child
     process*: in the user's own process (threaded local cluster, tests) exiting this way would
     skip their exit handlers and override their exit status.
     """

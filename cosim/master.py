@@ -55,6 +55,14 @@ from typing import Any
 
 import numpy as np
 
+# scipy's LAPACK wrappers load its bundled libgfortran. Loaded for the first time inside a
+# pythonfmu FMU's call (the PipController imports scipy.linalg on instantiation) from a worker
+# thread, the process aborted at exit, in libgfortran's exit handler (_gfortrani_close_units ->
+# free: "free(): corrupted unsorted chunks"), after every result was written: 6 of 6 runs of the
+# demo's system in a thread, 0 of 11 with this import first (in any thread, before the FMU).
+# tests/cosim/test_master_exit.py.
+import scipy.linalg  # noqa: E402, F401, I001
+
 from cosim import pacing
 from cosim.errors import CosimRuntimeError, CosimValueError
 from cosim.metrics import configured_metrics, timing_stats_us

@@ -12,11 +12,13 @@ FMU_SCRIPTS = {
     "source": "cosimtest_step_source.py",
     "delay": "cosimtest_delay.py",
     "counter": "cosimtest_counter.py",
+    "lapack": "cosimtest_lapack.py",
 }
 FMU_FILES = {
     "source": "CosimtestStepSource.fmu",
     "delay": "CosimtestDelay.fmu",
     "counter": "CosimtestCounter.fmu",
+    "lapack": "CosimtestLapack.fmu",
 }
 
 
@@ -34,7 +36,7 @@ def _build(script: Path, out_dir: Path) -> None:
 
 @pytest.fixture(scope="session")
 def cosim_fmus(tmp_path_factory) -> dict[str, Path]:
-    """Paths of the built test FMUs: ``{"source", "delay", "counter"}``."""
+    """Paths of the built test FMUs: ``{"source", "delay", "counter", "lapack"}``."""
     out = tmp_path_factory.mktemp("cosim_fmus")
     here = Path(__file__).parent / "fmus"
     for script in FMU_SCRIPTS.values():
@@ -48,7 +50,7 @@ def cosim_fmus(tmp_path_factory) -> dict[str, Path]:
 @pytest.fixture
 def write_system(tmp_path, cosim_fmus):
     """Write a system file into ``tmp_path``; ``{source}``/``{delay}``/``{counter}`` in the
-    text are replaced by the FMU paths. Returns the file's path."""
+    text (and ``{lapack}``) are replaced by the FMU paths. Returns the file's path."""
 
     def write(text: str, name: str = "system.toml") -> Path:
         for key, path in cosim_fmus.items():
