@@ -263,18 +263,17 @@ def mark_delayed(
             change = rel - state[c, base]
             bound = params[bound0 + c] * stretch
             if state[c, flag] == 0.0:
-                late = False
+                late = by_change = False
                 if change >= thr or rel >= bound:  # and clearly so (EVIDENCE_RATIO)
                     best = state[c, _lag_index(lag, params, n_lags)] * evidence
-                    late = ((change >= thr and state[c, _lag_index(
-                        med + state[c, base], params, n_lags)] >= best)
-                        or (rel >= bound and state[c, _lag_index(med, params, n_lags)] >= best))
+                    by_change = change >= thr and state[c, _lag_index(
+                        med + state[c, base], params, n_lags)] >= best
+                    late = by_change or (
+                        rel >= bound and state[c, _lag_index(med, params, n_lags)] >= best)
                 state[c, count] = state[c, count] + 1.0 if late else 0.0
                 if state[c, count] >= hold:
                     # 1 = by the change (the delay is the change), 2 = by the bound alone
                     # (late from the start: the delay is the relative lag itself).
-                    by_change = change >= thr and state[c, _lag_index(
-                        med + state[c, base], params, n_lags)] >= best
                     state[c, flag], state[c, count] = (1.0 if by_change else 2.0), 0.0
                 else:  # the baseline follows the person, never a flagged channel
                     state[c, n_base] += 1.0
@@ -380,10 +379,10 @@ class DelayCheck:
         flag = self.state[channel, k + 3]
         lags = self.state[:, k + 4]
         lag = lags[channel]
-        finite = lags[np.isfinite(lags)]
-        if flag == 0.0 or not math.isfinite(lag) or finite.size < 3:
+        n_finite = int(np.isfinite(lags).sum())
+        if flag == 0.0 or not math.isfinite(lag) or n_finite < 3:
             return math.nan
-        rel = lag - float(np.median(finite))
+        rel = lag - _median_of_finite(lags, n_finite)  # the median the check removes
         return rel - self.state[channel, k] if flag == 1.0 else rel
 
     def get_state(self) -> np.ndarray:

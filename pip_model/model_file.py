@@ -101,6 +101,11 @@ def save_model(model, path: str | Path) -> Path:
     return path
 
 
+def _symmetric(a: np.ndarray) -> bool:
+    """Whether a square matrix is symmetric to rounding."""
+    return bool(np.allclose(a, a.T, rtol=1e-10, atol=1e-12 * np.abs(a).max()))
+
+
 def _fail(path: Path, problem: str) -> PIPFileError:
     return PIPFileError(f"{path}: not a valid PIP model file: {problem}")
 
@@ -202,7 +207,7 @@ def load_model(path: str | Path):
         if not np.all(np.isfinite(arr)):
             raise _fail(path, f"{name} contains NaN or Inf")
     cov = arrays["weight_cov"]
-    if not np.allclose(cov, cov.T, rtol=1e-10, atol=1e-12 * np.abs(cov).max()):
+    if not _symmetric(cov):
         raise _fail(path, "weight_cov is not symmetric")
     try:
         np.linalg.cholesky(cov)
@@ -218,7 +223,7 @@ def load_model(path: str | Path):
     unknown = None
     if unknown_found:
         p0 = arrays["unknown_cadence_cov"]
-        if not np.allclose(p0, p0.T, rtol=1e-10, atol=1e-12 * np.abs(p0).max()):
+        if not _symmetric(p0):
             raise _fail(path, "unknown_cadence_cov is not symmetric")
         unknown = UnknownCadence(p0, arrays["unknown_cadence_cross"],
                                  float(arrays["unknown_cadence_var"][0]))

@@ -960,7 +960,8 @@ class OnlineEstimator:
 
     def _condition_on_cadence(self, deviation: float) -> None:
         """Condition the weights on the cadence (log stride duration ``deviation`` from the
-        prior mean's); from then on the prior is the one for a known cadence.
+        prior mean's); the caller then has the forgetting pull toward the prior for a known
+        cadence (:meth:`_set_forget_cov`).
 
         The weights have been conditioned on the sensors under the prior that covers every
         cadence; part of what they learnt is the cadence itself, so moving the mean the whole
@@ -970,8 +971,6 @@ class OnlineEstimator:
         self._fold()
         condition_on_cadence(self.mean, self._pb, self._unknown_mean, self._cadence_obs_k,
                              self._cadence_obs_r, deviation)
-        if self._forget_mean is not None:
-            self._prior_cov_term = self._known_cov_term
 
     def _follow_cadence(self) -> None:
         """Move the mean (and the prior it relaxes to) along the cadence regression.
@@ -1072,7 +1071,7 @@ class OnlineEstimator:
             self._follow_cadence()
         check = (self._delay is not None and self._initialised
                  and self._k % self._delay_every == self._delay_offset)
-        event_raw = float(x[self._event_idx]) if self._event_idx is not None else math.nan
+        unchecked = x  # the sample before the delayed-input check may hide late channels
         # The phase sensors' values are there (not missing, not frozen), before the
         # delayed-input check may hide them; needed on its samples and on update samples only.
         phase_present = (update or check) and math.isfinite(x[self._ia] + x[self._iv])
@@ -1177,7 +1176,7 @@ class OnlineEstimator:
             self._event_late = (self._late_strikes and not math.isfinite(ev)
                                 and self._delayed_any and self._delayed_mask[self._event_idx])
             if self._event_late:
-                ev = event_raw
+                ev = float(unchecked[self._event_idx])
             # Only a change of the detector's state needs the full check (on most samples, none;
             # NaN compares false and is skipped, as the check itself would).
             if (ev < self._event_rearm and (self._event_above or self._event_count)) or (
@@ -1190,6 +1189,7 @@ class OnlineEstimator:
         if (self._k == self._assume_cadence_k and self._unknown is not None
                 and not self._cadence_known):
             self._condition_on_cadence(0.0)  # no stride measured: the prior's mean cadence
+            self._set_forget_cov()
         if self._forget_mean is not None and self._k % self._forget_every == self._forget_offset:
             self._forget()
         # Basis at the current and the lookahead phase; the observed channels' slopes times

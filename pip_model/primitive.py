@@ -347,8 +347,8 @@ class PeriodicInteractionPrimitive:
                          persons_source="cycle sources")
         return self
 
-    def _cadence_covariance(self, cycles, weights, durations, clusters, basis, noise_var,
-                            samples_per_cycle, pooled_cov, cross_used):
+    def _cadence_covariance(self, cycles, weights, durations, slope, clusters, basis,
+                            noise_var, samples_per_cycle, pooled_cov, cross_used):
         """The prior covariance with the cadence prior: ``(1 - g)`` about the cadence line plus
         ``g`` pooled, both cross-shrunk alike; ``g`` 0 ("residual") or cross-validated ("cv").
 
@@ -357,6 +357,9 @@ class PeriodicInteractionPrimitive:
         cov : ndarray, shape (n_weights, n_weights)
         blend : float
             The ``g`` used.
+        unknown : UnknownCadence or None
+            The prior before a person's stride is measured: ``cov`` with the part of the
+            cadences' spread it leaves out (all of it about the line; None when pooled).
         """
         cfg = self.config
         blocks = _control_blocks(cfg, self.channel_names)
@@ -374,7 +377,12 @@ class PeriodicInteractionPrimitive:
                                                    samples_per_cycle)
             g, _ = cv_blend(weights, x, clusters, blocks, intensities,
                             slice(0, len(cfg.observed) * cfg.n_basis), noise_w, metric)
-        return (1.0 - g) * resid + g * pooled_cov, float(g)
+        cov = (1.0 - g) * resid + g * pooled_cov
+        unknown = None
+        if g < 1.0:
+            unknown = unknown_cadence_prior(cov, slope, (1.0 - g) * float(np.var(x)), blocks,
+                                            intensities)
+        return cov, float(g), unknown
 
     def _fit_cycles(
         self, cycle_set: CycleSet, t0: float, n_recordings: int, persons_source: str
@@ -429,19 +437,11 @@ class PeriodicInteractionPrimitive:
             clusters, cov)
         durations = np.array([c.duration_s for c in cycles])
         cadence = fit_cadence_regression(weights, durations) if cfg.cadence_prior else None
-        blend = None
+        blend = unknown = None
         if cadence is not None and cfg.cadence_covariance != "pooled":
-            cov, blend = self._cadence_covariance(cycles, weights, durations, clusters, basis,
-                                                  noise_var, res_count.max() / len(cycles),
-                                                  cov, cross_used)
-        unknown = None
-        if cadence is not None and blend is not None and blend < 1.0:
-            # The part of the cadences' spread the covariance leaves out (all of it about the
-            # line; none with the pooled one), for the prior before a stride is measured.
-            unknown = unknown_cadence_prior(
-                cov, cadence.slope, (1.0 - blend) * float(np.var(np.log(durations))),
-                _control_blocks(cfg, self.channel_names),
-                [cross_used[name] for name in cfg.control])
+            cov, blend, unknown = self._cadence_covariance(
+                cycles, weights, durations, cadence.slope, clusters, basis, noise_var,
+                res_count.max() / len(cycles), cov, cross_used)
         all_phase = np.concatenate(phases)
         lookup = PhaseLookupTable(*cfg.lookup_shape).fit(
             all_values[:, ia], all_values[:, iv], all_phase
