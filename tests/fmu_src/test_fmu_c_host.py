@@ -51,13 +51,16 @@ def host_environment() -> dict[str, str]:
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
 @pytest.mark.skipif(libpython() is None, reason="this Python has no shared libpython")
-def test_c_host_gives_the_same_outputs_as_fmpy(built_fmus, tmp_path):
+@pytest.mark.parametrize("step_thread", ["main", "thread"])
+def test_c_host_gives_the_same_outputs_as_fmpy(built_fmus, tmp_path, step_thread):
+    """Stepped from the host's main thread or from a worker thread (as hosts that step FMUs in
+    parallel do): the same outputs, and the process exits cleanly."""
     from fmpy import extract, read_model_description
 
     fmu = built_fmus.fmus["PipController"]
     exe = tmp_path / "host"
     subprocess.run(["gcc", "-O1", "-Wall", "-Werror", "-I", str(fmpy_include()), "-o",
-                    str(exe), str(HERE / "c_host" / "host.c"), "-ldl"], check=True)
+                    str(exe), str(HERE / "c_host" / "host.c"), "-ldl", "-lpthread"], check=True)
     rec = synthetic_recording(seed=11, duration_s=3.0, sample_period_s=0.001)
     inputs = rec.data[:, :8].copy()
     inputs[1000:1100, 4] = np.nan  # missing data must travel through C as well
@@ -74,7 +77,7 @@ def test_c_host_gives_the_same_outputs_as_fmpy(built_fmus, tmp_path):
     result = subprocess.run(
         [str(exe), str(unzip), md.coSimulation.modelIdentifier, md.guid, str(csv), "0.001",
          ",".join(str(by_name[n].valueReference) for n in in_names),
-         ",".join(str(by_name[n].valueReference) for n in out_names)],
+         ",".join(str(by_name[n].valueReference) for n in out_names), step_thread],
         env=host_environment(), capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr[-3000:]
     c_out = np.loadtxt(result.stdout.splitlines(), delimiter=",", ndmin=2)
