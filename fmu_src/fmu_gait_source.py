@@ -15,9 +15,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Variability, Integer, Real
+from pythonfmu import Boolean, DefaultExperiment, Fmi2Causality, Fmi2Variability, Integer, Real
 
-from fmu_src.runtime import GuardedSlave, require, substeps
+from fmu_src.runtime import COMMUNICATION_STEP_S, GuardedSlave, require, substeps
 from plant_models.channels import LATENT_CHANNELS, OBSERVED_CHANNELS
 
 _FMU = "GaitSource"
@@ -33,6 +33,8 @@ class GaitSource(GuardedSlave):
     description = ("Synthetic walking human (plant_models.gait): 8 sensors, 6 latent "
                    "ground-truth channels, phase, heel-strike events and ankle load torque")
     FMU_STATE_SUPPORTED = True
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0,
+                                           step_size=COMMUNICATION_STEP_S)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -44,7 +46,7 @@ class GaitSource(GuardedSlave):
         self.ramp_end_s = 0.0
         self.sensor_noise_scale = 1.0
         self.noise_seed = 0
-        self.sample_period_s = 0.001
+        self.sample_period_s = COMMUNICATION_STEP_S
         self.compute_ahead = False
         self._out = np.zeros(len(_REAL_OUT))
         self._event = 0

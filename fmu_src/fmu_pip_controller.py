@@ -15,6 +15,7 @@ import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
 
 from fmu_src.runtime import (
+    COMMUNICATION_STEP_S,
     CONTROLLER_STATUS_BITS,
     PIP_STATUS_BITS,
     STATUS_ESTIMATOR_ERROR,
@@ -99,7 +100,7 @@ class PipController(CommandLimitedSlave):
         # parameters (fixed: set before exitInitializationMode)
         self.lookahead_s = 0.02
         self.noise_scale = 1.0
-        self.sample_period_s = 0.001
+        self.sample_period_s = COMMUNICATION_STEP_S
         self.gate_sigma = 5.0
         self.fallback_sd_deg = 10.0
         # 20 ms, measured in the closed loop over 12 unseen subjects: the posterior's small step
@@ -258,6 +259,10 @@ class PipController(CommandLimitedSlave):
         self._limiter = self._command_limiter(start)
         self._out[0] = self._limiter.last_deg
         self._out[1] = 0.0
+        # Before the first step the estimates are the prior's at phase 0 (what the first step
+        # gives without data), not NaN: a tool reads outputs after initialization too.
+        mean, sd = self._estimator.predict_trajectory(1)
+        self._mean_ch, self._sd_ch = mean[0], sd[0]
 
     def _prior_trajectory(self) -> np.ndarray:
         """Prior mean of the control channel over 0..100 % phase, shape (n_points,)."""

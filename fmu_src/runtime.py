@@ -9,8 +9,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from pythonfmu import Fmi2Slave, Real
+from pythonfmu import DefaultExperiment, Fmi2Slave, Real
 from pythonfmu.enums import Fmi2Status
+
+COMMUNICATION_STEP_S = 0.001
+"""The communication step the FMUs are made for (the sensors' and controllers' 1 kHz sample
+period), proposed to tools as the DefaultExperiment's stepSize."""
 
 # Status bits set by the controllers themselves (estimator flags use the low 16 bits).
 STATUS_CMD_CLIPPED = 1 << 16
@@ -76,6 +80,9 @@ class GuardedSlave(Fmi2Slave):
     """
 
     FMU_NAME = "FMU"
+    default_experiment = DefaultExperiment(start_time=0.0, step_size=COMMUNICATION_STEP_S)
+    """The model description's DefaultExperiment: the step tools propose (pythonfmu reads
+    this class attribute); a subclass may add a stop time."""
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import xml.etree.ElementTree as ET
 import zipfile
 
@@ -29,6 +30,34 @@ def test_every_fmu_validates_and_has_a_unique_script_module(built_fmus):
             modules[name] = zf.read("resources/slavemodule.txt").decode().strip()
             assert f"binaries/linux64/{name}.so" in zf.namelist()
     assert len(set(modules.values())) == 4, modules
+
+
+def test_tools_get_a_default_experiment_at_the_fmus_own_step(built_fmus):
+    """The DefaultExperiment proposes the 1 ms step the FMUs sample at, and a tool that runs
+    an FMU with the model description's defaults alone (fmpy's ``simulate_fmu``, no inputs
+    connected) steps it there and gets finite outputs, also before the first step."""
+    import numpy as np
+    from fmpy import simulate_fmu
+
+    for name, path in built_fmus.fmus.items():
+        root, _, _ = _md(path)
+        experiment = root.find("DefaultExperiment")
+        assert experiment is not None, name
+        assert float(experiment.get("stepSize")) == 0.001, name
+        starts = {sv.get("name"): sv[0].get("start") for sv in root.find("ModelVariables")}
+        if "sample_period_s" in starts:
+            assert float(starts["sample_period_s"]) == 0.001, name
+        result = simulate_fmu(str(path))
+        stop_s = float(experiment.get("stopTime", 1.0))
+        assert result["time"][-1] == pytest.approx(stop_s), name
+        # fmpy steps at the proposed step, doubled until a run has at most 1000 steps
+        h_s = np.diff(result["time"])
+        expected_s = 0.001 * 2 ** max(0, math.ceil(math.log2(stop_s / 0.001 / 1000)))
+        assert np.allclose(h_s, expected_s, rtol=0, atol=1e-9), (name, h_s[:3])
+        for field in result.dtype.names:
+            assert np.all(np.isfinite(result[field])), (name, field)
+    assert float(_md(built_fmus.fmus["GaitSource"])[0].find("DefaultExperiment")
+                 .get("stopTime")) == 10.0
 
 
 def test_units_are_declared_with_si_exponents(built_fmus):
