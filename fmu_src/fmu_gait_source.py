@@ -22,6 +22,8 @@ from plant_models.channels import LATENT_CHANNELS, OBSERVED_CHANNELS
 
 _FMU = "GaitSource"
 _REAL_OUT = (*OBSERVED_CHANNELS, *LATENT_CHANNELS, "phase_pct", "load_torque_Nm")
+PRECOMPUTE_MAX_S = 3600.0
+"""Most walk ``precompute_s`` may compute at initialization, s (an hour: 490 MB at 1 kHz)."""
 
 
 class GaitSource(GuardedSlave):
@@ -48,6 +50,8 @@ class GaitSource(GuardedSlave):
         self.noise_seed = 0
         self.sample_period_s = COMMUNICATION_STEP_S
         self.compute_ahead = False
+        self.precompute_s = 0.0
+        self._stop_time_s = None  # fmi2SetupExperiment's stop time, if the host set one
         self._out = np.zeros(len(_REAL_OUT))
         self._event = 0
         self._stream = None
@@ -80,6 +84,12 @@ class GaitSource(GuardedSlave):
             "thread (for runs paced to the wall clock: no step then waits for a whole chunk, "
             "40-50 ms at 1 kHz; in runs as fast as possible it slows the other FMUs' steps)",
             **par))
+        self.register_variable(Real(
+            "precompute_s", description="Seconds of walk computed at initialization, before "
+            "the first step (at most to the experiment's stop time when the host sets one; "
+            f"0 = none, at most {PRECOMPUTE_MAX_S:g} s; 136 kB per second at 1 kHz): no step "
+            "then computes a chunk, and no thread competes with the steps (for runs paced to "
+            "the wall clock)", **par))
         for i, name in enumerate(_REAL_OUT):
             if name in OBSERVED_CHANNELS:
                 what = f"Sensor {name}, with sensor noise"
@@ -133,16 +143,27 @@ class GaitSource(GuardedSlave):
                                       prefetch=bool(self.compute_ahead))
         except ValueError as exc:
             raise ValueError(f"{_FMU}: invalid gait parameters: {exc}") from exc
+        require(math.isfinite(self.precompute_s) and 0.0 <= self.precompute_s
+                <= PRECOMPUTE_MAX_S, _FMU, "precompute_s", f"finite and in [0, "
+                f"{PRECOMPUTE_MAX_S:g}] s (0 = none)", self.precompute_s)
+        if self.precompute_s > 0.0:
+            until_s = float(self.precompute_s)
+            if self._stop_time_s is not None:
+                until_s = min(until_s, self._stop_time_s)
+            self._stream.precompute(until_s)
         names = self._stream.row_names
-        self._row_index = tuple(names.index(name) for name in _REAL_OUT)
+        self._row_index = np.array([names.index(name) for name in _REAL_OUT])
         self._step_size_s = math.nan
         self._take(*self._stream.advance(1))
 
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        # None when the host sets no stop time (older pythonfmu versions pass none at all)
+        self._stop_time_s = (float(stop_time) if stop_time is not None
+                             and math.isfinite(stop_time) else None)
+
     def _take(self, row, event: int) -> None:
         """Outputs from a row of :meth:`GaitStream.advance` and its heel-strike flag."""
-        out = self._out
-        for i, j in enumerate(self._row_index):
-            out[i] = row[j]
+        self._out[:] = row[self._row_index]
         self._event = event
 
     def _step(self, current_time, step_size):

@@ -48,6 +48,7 @@ knee positive = flexion.
 
 from __future__ import annotations
 
+import math
 import threading
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -706,11 +707,21 @@ def simulate_walk(subject: Subject, speed_profile: SpeedProfile, duration_s: flo
     )
 
 
+def _same_carry(a: dict, b: dict) -> bool:
+    """Whether two chunk carries (:meth:`_Walker.chunk`) are the same state."""
+    return (np.array_equal(a["Phi"], b["Phi"]) and np.array_equal(a["rate"], b["rate"])
+            and a["sensors"].keys() == b["sensors"].keys()
+            and all(np.array_equal(a["sensors"][k], b["sensors"][k]) for k in a["sensors"]))
+
+
 def _chunk_rows(walker: _Walker, chunk: int, carry: dict,
-                n_columns: int) -> tuple[list[list[float]], np.ndarray, dict]:
-    """Chunk ``chunk`` as rows of its first ``n_columns`` columns, its events, the next carry."""
+                n_columns: int) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Chunk ``chunk``'s first ``n_columns`` columns (read-only, shape (chunk_n, n_columns)),
+    its events and the next carry."""
     table, events, carry_next = walker.chunk(chunk, carry)
-    return table[:, :n_columns].tolist(), events, carry_next
+    values = np.ascontiguousarray(table[:, :n_columns])
+    values.flags.writeable = False  # advance() hands out its rows
+    return values, events, carry_next
 
 
 class _ChunkThread:
@@ -738,7 +749,7 @@ class _ChunkThread:
     def join(self) -> None:
         self._thread.join()
 
-    def result(self) -> tuple[list[list[float]], np.ndarray, dict]:
+    def result(self) -> tuple[np.ndarray, np.ndarray, dict]:
         """The chunk (waits for the thread); its error, if it failed."""
         self._thread.join()
         if self._error is not None:
@@ -758,6 +769,10 @@ class GaitStream:
     With ``prefetch=True`` the next chunk is computed on a background thread while the
     current one is read, so no step waits for a whole chunk (at 1 kHz that wait was 20-40 ms,
     once a second). The samples are the same; :meth:`close` waits for the thread.
+
+    :meth:`precompute` computes the chunks up to a time at once (for a run whose length is
+    known, before it starts): a step then only switches to a finished chunk, and no thread
+    competes with the steps. The samples are the same.
     """
 
     subject: Subject
@@ -774,21 +789,28 @@ class GaitStream:
                                self.seed)
         self._names = (*CHANNEL_NAMES, "time_s", "phase_pct")
         self._ahead: _ChunkThread | None = None
+        # Chunks computed by precompute(): chunk -> (carry at its start, values (n, columns),
+        # events, carry after it).
+        self._ready: dict[int, tuple[dict, np.ndarray, np.ndarray, dict]] = {}
         self._restore(0, 0, self._walker.initial_carry())
 
     def _restore(self, chunk: int, pos: int, carry_start: dict) -> None:
         self.close()
-        self._use(chunk, carry_start,
-                  _chunk_rows(self._walker, chunk, carry_start, len(self._names)))
+        ready = self._ready.get(chunk)
+        if ready is not None and _same_carry(ready[0], carry_start):
+            computed = ready[1:]
+        else:
+            computed = _chunk_rows(self._walker, chunk, carry_start, len(self._names))
+        self._use(chunk, carry_start, computed)
         self._pos = pos
 
     def _use(self, chunk: int, carry_start: dict,
-             computed: tuple[list[list[float]], np.ndarray, dict]) -> None:
+             computed: tuple[np.ndarray, np.ndarray, dict]) -> None:
         """Make ``computed`` (from :func:`_chunk_rows`) the current chunk."""
         self._chunk = chunk
         self._carry_start = carry_start
         self._rows, self._events, self._carry_next = computed
-        if self.prefetch:
+        if self.prefetch and chunk + 1 not in self._ready:
             self._ahead = _ChunkThread(self._walker, chunk + 1, self._carry_next,
                                        len(self._names))
 
@@ -800,6 +822,38 @@ class GaitStream:
         self._use(ahead.chunk, ahead.carry, ahead.result())
         self._pos = 0
 
+    def precompute(self, until_s: float) -> int:
+        """Compute every chunk after the current one up to the sample at ``until_s`` now.
+
+        Parameters
+        ----------
+        until_s : float
+            Simulated time (s) the precomputed samples reach (finite; at most the current
+            chunk: nothing to do).
+
+        Returns
+        -------
+        int
+            How many chunks were computed. They are kept for the stream's life (a restored
+            state reuses them): ``8 * len(row_names)`` bytes per sample, 136 kB per second
+            of walk at 1 kHz.
+        """
+        until_s = float(until_s)
+        if not math.isfinite(until_s):
+            raise PlantValueError(f"until_s: expected a finite time (s), got {until_s!r}")
+        self.close()  # a chunk computed ahead on the thread is the next one
+        last = int(math.floor(until_s / self.sample_period_s + 1e-9)) // self._walker.chunk_n
+        n_columns = len(self._names)
+        carry, chunk, done = self._carry_next, self._chunk + 1, 0
+        while chunk <= last:
+            if chunk not in self._ready:
+                self._ready[chunk] = (carry, *_chunk_rows(self._walker, chunk, carry,
+                                                          n_columns))
+                done += 1
+            carry = self._ready[chunk][3]
+            chunk += 1
+        return done
+
     def close(self) -> None:
         """Wait for a chunk being computed ahead, if any (the stream stays usable)."""
         ahead, self._ahead = self._ahead, None
@@ -809,7 +863,7 @@ class GaitStream:
     def step(self) -> dict[str, float]:
         """Return the next sample (and advance)."""
         row, event = self.advance(1)
-        out = dict(zip(self._names, row, strict=True))
+        out = dict(zip(self._names, row.tolist(), strict=True))
         out["gait_event"] = event
         return out
 
@@ -818,13 +872,14 @@ class GaitStream:
         """Names of the values of a row of :meth:`advance`: CHANNEL_NAMES, time_s, phase_pct."""
         return self._names
 
-    def advance(self, n_samples: int) -> tuple[list[float], int]:
+    def advance(self, n_samples: int) -> tuple[np.ndarray, int]:
         """Advance by ``n_samples`` (>= 1) and return the last one as a row, without a dict.
 
         Returns
         -------
-        row : list of float, length ``len(row_names)``
-            The last sample's values, in :attr:`row_names` order.
+        row : ndarray, shape (len(row_names),)
+            The last sample's values, in :attr:`row_names` order (a read-only view of the
+            chunk: no copy per step).
         gait_event : int
             1 if a heel strike fell on any of the samples, else 0.
         """

@@ -29,14 +29,19 @@ def _run(fmu_path, n_steps, step_s=0.001, start=None, state_at=None):
     return names + ["gait_event"], np.array(rows)
 
 
-@pytest.mark.parametrize("compute_ahead", [False, True])
-def test_outputs_equal_simulate_walk(built_fmus, compute_ahead):
+CHUNKING = [{"compute_ahead": False}, {"compute_ahead": True}, {"precompute_s": 1.7},
+            {"precompute_s": 1.7, "compute_ahead": True}]
+"""The ways the walk is computed: chunks in the step, ahead on a thread, before the run."""
+
+
+@pytest.mark.parametrize("chunking", CHUNKING)
+def test_outputs_equal_simulate_walk(built_fmus, chunking):
     from plant_models.gait import SpeedProfile, simulate_walk
     from plant_models.population import draw_subject
     from plant_models.sensors import SensorConfig
 
     start = {"subject_seed": 5, "speed_mps": 1.3, "noise_seed": 2, "speed_start_mps": 1.3,
-             "speed_end_mps": 1.3, "compute_ahead": compute_ahead}
+             "speed_end_mps": 1.3, **chunking}
     names, out = _run(built_fmus.fmus["GaitSource"], 2500, start=start)
     rec = simulate_walk(draw_subject(5), SpeedProfile.constant(1.3), 2.501, 1000.0,
                         SensorConfig(), seed=2)
@@ -71,11 +76,11 @@ def test_noise_scale_zero_is_noiseless_and_ramp_changes_cadence(built_fmus):
     assert strides[-1] < strides[0] - 0.1  # faster walking, shorter strides
 
 
-@pytest.mark.parametrize("compute_ahead", [False, True])
-def test_gait_state_round_trip(built_fmus, compute_ahead):
+@pytest.mark.parametrize("chunking", CHUNKING)
+def test_gait_state_round_trip(built_fmus, chunking):
     inst = FmuInstance(built_fmus.fmus["GaitSource"])
     inst.instantiate()
-    inst.initialize({"subject_seed": 1, "compute_ahead": compute_ahead})
+    inst.initialize({"subject_seed": 1, **chunking})
     vr = [inst.vr(n) for n in inst.names("output") if inst.vars[n].type == "Real"]
 
     def run(k0, k1):
@@ -93,6 +98,37 @@ def test_gait_state_round_trip(built_fmus, compute_ahead):
     inst.fmu.freeFMUstate(state)
     inst.close()
     np.testing.assert_array_equal(a, b)
+
+
+def test_precompute_stops_at_the_stop_time_and_is_validated(built_fmus):
+    """With the host's stop time set, the walk is precomputed only up to it (an hour asked
+    for, 1.2 s computed) and the outputs are the same."""
+    import gc
+
+    fmu = built_fmus.fmus["GaitSource"]
+    _, ref = _run(fmu, 1500)
+    inst = FmuInstance(fmu)
+    inst.instantiate()
+    inst.fmu.setupExperiment(startTime=0.0, stopTime=1.2)
+    inst.fmu.enterInitializationMode()
+    inst.set("precompute_s", 3600.0)
+    inst.fmu.exitInitializationMode()
+    # The FMU's Python object lives in this interpreter (fmpy loads the binary in-process).
+    slave, = (o for o in gc.get_objects() if type(o).__name__ == "GaitSource"
+              and getattr(o, "precompute_s", None) == 3600.0)
+    assert sorted(slave._stream._ready) == [1]  # chunk 0 is the current one
+    vr = [inst.vr(n) for n in inst.names("output") if inst.vars[n].type == "Real"]
+    out = []
+    for k in range(1500):  # past the stop time: computed in the steps, as without
+        inst.fmu.doStep(k * 0.001, 0.001)
+        out.append(inst.fmu.getReal(vr))
+    inst.close()
+    np.testing.assert_array_equal(np.array(out), ref[1:, :-1])  # ref: from the sample at 0
+    for bad in (-1.0, float("nan"), 7200.0):
+        inst = FmuInstance(fmu)
+        inst.instantiate()
+        inst.initialize({"precompute_s": bad})
+        assert_refused(inst, "precompute_s")
 
 
 def test_invalid_speed_is_named(built_fmus):

@@ -191,19 +191,25 @@ def test_bad_inputs_raise_plant_value_error(subject, call, match):
     assert issubclass(PlantValueError, ValueError)
 
 
+def _same(a, b) -> bool:
+    """Two results of :meth:`GaitStream.advance` (row, event) are the same."""
+    return np.array_equal(a[0], b[0]) and a[1] == b[1]
+
+
 def test_prefetching_stream_gives_the_same_samples_and_reports_a_failed_chunk(subject):
     prof = SpeedProfile.steps((0.8, 1.2), (0.0, 1.5), transition_s=0.5)
     ref = GaitStream(subject, prof, 0.001, SensorConfig(), seed=9)
     ahead = GaitStream(subject, prof, 0.001, SensorConfig(), seed=9, prefetch=True)
     # across three chunk boundaries, in steps of 1 and several samples at once
     for n in (1, 7, 1, 333, 1, 998, 1, 1, 1000, 3):
-        assert ahead.advance(n) == ref.advance(n)
+        assert _same(ahead.advance(n), ref.advance(n))
     state = ahead.get_state()
     after = [ahead.advance(1) for _ in range(1500)]
     ahead.set_state(state)  # waits for the chunk being computed ahead, then restarts there
-    assert [ahead.advance(1) for _ in range(1500)] == after
+    assert all(_same(ahead.advance(1), a) for a in after)
     ahead.close()
-    assert ahead.advance(1)[0] == ref.advance(1 + 1500)[0]  # still usable after close
+    # still usable after close (the row only: ref's event spans its 1501 samples)
+    assert np.array_equal(ahead.advance(1)[0], ref.advance(1 + 1500)[0])
 
     # A chunk that fails on the thread fails the step that needs it, with its own error.
     failing = GaitStream(subject, prof, 0.001, SensorConfig(), seed=9, prefetch=True)
@@ -220,3 +226,28 @@ def test_prefetching_stream_gives_the_same_samples_and_reports_a_failed_chunk(su
     failing.advance(1000)  # the whole of chunk 0
     with pytest.raises(FloatingPointError, match="chunk 1 failed"):
         failing.advance(1)
+
+
+def test_precomputed_stream_gives_the_same_samples_and_states(subject):
+    prof = SpeedProfile.steps((0.8, 1.2), (0.0, 1.5), transition_s=0.5)
+    ref = GaitStream(subject, prof, 0.001, SensorConfig(), seed=9)
+    pre = GaitStream(subject, prof, 0.001, SensorConfig(), seed=9)
+    assert pre.precompute(2.5) == 2  # chunks 1 and 2 (chunk 0 is the current one)
+    assert pre.precompute(2.5) == 0
+    computed = []
+    pre._walker.chunk = lambda c, carry: computed.append(c)  # noqa: ARG005 - must not run
+    # across both precomputed chunk boundaries, in steps of 1 and several samples at once
+    for n in (1, 7, 333, 998, 1, 1, 600):
+        assert _same(pre.advance(n), ref.advance(n))
+    state = pre.get_state()  # in chunk 1
+    after = [pre.advance(1) for _ in range(900)]
+    pre.set_state(state)  # the precomputed chunk again, not a new computation
+    assert all(_same(pre.advance(1), a) for a in after)
+    assert computed == []
+    # Beyond the precomputed time the stream computes its chunks as before.
+    del pre._walker.chunk
+    ref.advance(900)
+    for _ in range(3):
+        assert _same(pre.advance(500), ref.advance(500))
+    with pytest.raises(PlantValueError, match="until_s"):
+        pre.precompute(float("nan"))
