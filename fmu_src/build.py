@@ -9,8 +9,9 @@ builder on a staged copy of the script, then rewrites ``modelDescription.xml`` i
 - ``<ModelStructure><InitialUnknowns>`` listing every output that is not ``initial="exact"``;
 - ``canGetAndSetFMUstate`` from the model class attribute ``FMU_STATE_SUPPORTED`` (default
   False: pythonfmu's own state covers registered variables only, so a class must implement
-  its hidden state explicitly before it may claim support); ``canSerializeFMUstate`` is
-  always false (the state is a live Python object).
+  its hidden state explicitly before it may claim support); ``canSerializeFMUstate`` also
+  needs ``FMU_STATE_SERIALIZABLE`` (the project's base class, which writes such a state as
+  tagged JSON, no pickle: :mod:`fmu_src.state_codec`).
 
 The result is validated with :func:`fmpy.validation.validate_fmu`; problems raise
 :class:`FmuBuildError`.
@@ -101,7 +102,8 @@ def _unit_element(spec: UnitSpec) -> ET.Element:
     return unit
 
 
-def patch_model_description(xml_bytes: bytes, fmu_state_supported: bool) -> bytes:
+def patch_model_description(xml_bytes: bytes, fmu_state_supported: bool,
+                            fmu_state_serializable: bool = False) -> bytes:
     """Add units, initial unknowns and honest state flags to a pythonfmu model description.
 
     Parameters
@@ -110,6 +112,8 @@ def patch_model_description(xml_bytes: bytes, fmu_state_supported: bool) -> byte
         ``modelDescription.xml`` as written by pythonfmu.
     fmu_state_supported : bool
         Whether the model implements FMU state get/set for all of its state.
+    fmu_state_serializable : bool
+        Whether that state can also be written as bytes (only with ``fmu_state_supported``).
 
     Returns
     -------
@@ -121,7 +125,8 @@ def patch_model_description(xml_bytes: bytes, fmu_state_supported: bool) -> byte
     if cs is None:
         raise FmuBuildError("modelDescription.xml has no <CoSimulation> element")
     cs.set("canGetAndSetFMUstate", "true" if fmu_state_supported else "false")
-    cs.set("canSerializeFMUstate", "false")
+    serializable = fmu_state_supported and fmu_state_serializable
+    cs.set("canSerializeFMUstate", "true" if serializable else "false")
 
     variables = root.find("ModelVariables")
     if variables is None:
@@ -244,9 +249,10 @@ def build_fmu(
         fmu_path, model_class = _run_pythonfmu(staged, out_dir, staged_resources)
 
     supported = bool(getattr(model_class, "FMU_STATE_SUPPORTED", False))
+    serializable = bool(getattr(model_class, "FMU_STATE_SERIALIZABLE", False))
     with zipfile.ZipFile(fmu_path) as zf:
         xml_bytes = zf.read("modelDescription.xml")
-    _rewrite_zip(fmu_path, patch_model_description(xml_bytes, supported))
+    _rewrite_zip(fmu_path, patch_model_description(xml_bytes, supported, serializable))
 
     problems = validate(fmu_path)
     if problems:

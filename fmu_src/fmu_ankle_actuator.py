@@ -12,7 +12,7 @@ import math
 import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
 
-from fmu_src.runtime import GuardedSlave, require
+from fmu_src.runtime import GuardedSlave, guard_state_restore, require
 
 _FMU = "AnkleActuator"
 _OUTPUTS = (
@@ -137,6 +137,7 @@ class AnkleActuator(GuardedSlave):
         state["_aa"] = (act, self._out.copy())
         return state
 
+    @guard_state_restore
     def _set_fmu_state(self, state):
         state = dict(state)
         act, out = state.pop("_aa")

@@ -23,6 +23,7 @@ from fmu_src.runtime import (
     CONTROLLER_STATUS_BITS,
     STATUS_INPUT_MISSING,
     CommandLimitedSlave,
+    guard_state_restore,
     require,
 )
 
@@ -179,6 +180,7 @@ class BaselineController(CommandLimitedSlave):
                         self._limiter.last_deg if self._limiter is not None else None)
         return state
 
+    @guard_state_restore
     def _set_fmu_state(self, state):
         state = dict(state)
         out, status, t_hs, duration, armed, last = state.pop("_bc")

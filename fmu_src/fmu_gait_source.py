@@ -17,7 +17,13 @@ import math
 import numpy as np
 from pythonfmu import Boolean, DefaultExperiment, Fmi2Causality, Fmi2Variability, Integer, Real
 
-from fmu_src.runtime import COMMUNICATION_STEP_S, GuardedSlave, require, substeps
+from fmu_src.runtime import (
+    COMMUNICATION_STEP_S,
+    GuardedSlave,
+    guard_state_restore,
+    require,
+    substeps,
+)
 from plant_models.channels import LATENT_CHANNELS, OBSERVED_CHANNELS
 
 _FMU = "GaitSource"
@@ -189,6 +195,7 @@ class GaitSource(GuardedSlave):
         state["_gs"] = (stream, self._out.copy(), self._event)
         return state
 
+    @guard_state_restore
     def _set_fmu_state(self, state):
         state = dict(state)
         stream, out, event = state.pop("_gs")

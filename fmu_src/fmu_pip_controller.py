@@ -24,6 +24,7 @@ from fmu_src.runtime import (
     STATUS_PHASE_SENSORS_LOST,
     CommandLimitedSlave,
     fallback_weight,
+    guard_state_restore,
     require,
     substeps,
 )
@@ -364,6 +365,7 @@ class PipController(CommandLimitedSlave):
         state["_pc_frozen"] = None if self._frozen is None else self._frozen.copy()
         return state
 
+    @guard_state_restore
     def _set_fmu_state(self, state):
         state = dict(state)
         arrays = state.pop("_pc_arrays")

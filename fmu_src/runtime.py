@@ -6,6 +6,7 @@ script, so it may be imported by host code and tests as well).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -107,11 +108,55 @@ class GuardedSlave(Fmi2Slave):
             self.log(f"{self.FMU_NAME}: {self._error}", Fmi2Status.error)
             return False
 
+    # fmi2SerializeFMUstate / fmi2DeSerializeFMUstate (pythonfmu calls these on the class).
+    FMU_STATE_SERIALIZABLE = True
+    """States are plain values and numpy arrays (:mod:`fmu_src.state_codec`); the build
+    declares canSerializeFMUstate for a class that also sets ``FMU_STATE_SUPPORTED``."""
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        from fmu_src.state_codec import state_to_bytes
+
+        return state_to_bytes(state)
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes):
+        """The state, or a refusal that :func:`guard_state_restore` reports: a Python
+        exception here would be fatal to the host."""
+        from fmu_src.state_codec import StateCodecError, state_from_bytes
+
+        try:
+            return state_from_bytes(data)
+        except StateCodecError as exc:
+            return {_INVALID_STATE: str(exc)}
+
     def _configure(self) -> None:  # pragma: no cover - every FMU overrides it
         raise NotImplementedError
 
     def _step(self, current_time: float, step_size: float) -> bool:  # pragma: no cover
         raise NotImplementedError
+
+
+_INVALID_STATE = "__invalid_state__"
+"""Key of the state :meth:`GuardedSlave._fmu_state_from_bytes` returns for bytes it refused."""
+
+
+def guard_state_restore(set_fmu_state):
+    """Decorate an FMU's ``_set_fmu_state``: a state it cannot restore (bytes refused by
+    :mod:`fmu_src.state_codec`, or another FMU's state) is logged at fmi2Error status and
+    every later doStep is refused, instead of an exception that pythonfmu makes fatal."""
+
+    @functools.wraps(set_fmu_state)
+    def guarded(self, state):
+        try:
+            if isinstance(state, dict) and _INVALID_STATE in state:
+                raise ValueError(state[_INVALID_STATE])
+            set_fmu_state(self, state)
+        except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
+            self._error = f"the FMU state could not be restored: {exc!r}"
+            self.log(f"{self.FMU_NAME}: {self._error}", Fmi2Status.error)
+
+    return guarded
 
 
 class CommandLimitedSlave(GuardedSlave):

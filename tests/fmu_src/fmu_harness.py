@@ -160,3 +160,24 @@ def assert_refused(inst: FmuInstance, expected: str) -> None:
     else:
         raise AssertionError("doStep after a failed initialization was not refused")
     inst.close()
+
+
+def input_rows(names: list[str], n_steps: int, step_s: float):
+    """Plausible values for an FMU's inputs, shape (n_steps, len(names)): the sensors from a
+    synthetic walk, sine waves for the actuator's command (deg) and load torque (N.m)."""
+    import numpy as np
+    from fmu_synthetic_gait import synthetic_recording
+
+    rec = synthetic_recording(seed=5, duration_s=n_steps * step_s, sample_period_s=step_s)
+    t = np.arange(n_steps) * step_s
+    columns = []
+    for name in names:
+        if name in rec.channel_names:
+            columns.append(rec.data[:n_steps, rec.channel_names.index(name)])
+        elif name == "ankle_angle_cmd_deg":
+            columns.append(10.0 * np.sin(2 * np.pi * t))
+        elif name == "load_torque_Nm":
+            columns.append(20.0 * np.sin(2 * np.pi * t))
+        else:
+            raise ValueError(f"input_rows: no values for input {name!r}")
+    return np.column_stack(columns) if columns else np.empty((n_steps, 0))

@@ -91,7 +91,7 @@ def test_initial_unknowns_and_state_flags(built_fmus):
         assert {u.get("index") for u in ms.find("InitialUnknowns")} == outputs
         cs = root.find("CoSimulation")
         assert cs.get("canGetAndSetFMUstate") == "true"
-        assert cs.get("canSerializeFMUstate") == "false"
+        assert cs.get("canSerializeFMUstate") == "true"
 
 
 def test_state_flag_is_false_unless_the_class_implements_it():
@@ -100,8 +100,10 @@ def test_state_flag_is_false_unless_the_class_implements_it():
            b'<ModelVariables><ScalarVariable name="y_deg" valueReference="0" '
            b'causality="output"><Real/></ScalarVariable></ModelVariables>'
            b'<ModelStructure/></fmiModelDescription>')
-    root = ET.fromstring(patch_model_description(xml, fmu_state_supported=False))
+    root = ET.fromstring(patch_model_description(xml, fmu_state_supported=False,
+                                                 fmu_state_serializable=True))
     assert root.find("CoSimulation").get("canGetAndSetFMUstate") == "false"
+    assert root.find("CoSimulation").get("canSerializeFMUstate") == "false"
     assert root.find("ModelVariables/ScalarVariable/Real").get("unit") == "deg"
 
 

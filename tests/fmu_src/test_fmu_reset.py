@@ -5,8 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from fmu_harness import FmuInstance
-from fmu_synthetic_gait import synthetic_recording
+from fmu_harness import FmuInstance, input_rows
 
 pytestmark = pytest.mark.fmu
 
@@ -20,22 +19,6 @@ CASES = {
     "BaselineController": ({"stride_duration_s": 1.2}, {"stride_duration_s": -1.0}),
     "AnkleActuator": ({"can_latency_s": 0.002}, {"can_latency_s": -1.0}),
 }
-
-
-def _inputs(inst: FmuInstance) -> np.ndarray:
-    """Input rows for the FMU's inputs, shape (N_STEPS, n_inputs)."""
-    names = inst.names("input")
-    rec = synthetic_recording(seed=5, duration_s=N_STEPS * STEP_S, sample_period_s=STEP_S)
-    t = np.arange(N_STEPS) * STEP_S
-    columns = []
-    for name in names:
-        if name in rec.channel_names:
-            columns.append(rec.data[:N_STEPS, rec.channel_names.index(name)])
-        elif name == "ankle_angle_cmd_deg":
-            columns.append(10.0 * np.sin(2 * np.pi * t))
-        else:  # load torque
-            columns.append(20.0 * np.sin(2 * np.pi * t))
-    return np.column_stack(columns) if columns else np.empty((N_STEPS, 0))
 
 
 def _run(inst: FmuInstance, start: dict, inputs: np.ndarray) -> np.ndarray:
@@ -57,7 +40,7 @@ def test_reset_gives_a_fresh_instance(built_fmus, name):
     good, bad = CASES[name]
     inst = FmuInstance(built_fmus.fmus[name], instance_name=f"reset_{name}")
     inst.instantiate()
-    inputs = _inputs(inst)
+    inputs = input_rows(inst.names("input"), N_STEPS, STEP_S)
     first = _run(inst, good, inputs)
     assert np.all(np.isfinite(first))
 
