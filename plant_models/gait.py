@@ -708,10 +708,13 @@ def simulate_walk(subject: Subject, speed_profile: SpeedProfile, duration_s: flo
 
 
 def _same_carry(a: dict, b: dict) -> bool:
-    """Whether two chunk carries (:meth:`_Walker.chunk`) are the same state."""
-    return (np.array_equal(a["Phi"], b["Phi"]) and np.array_equal(a["rate"], b["rate"])
+    """Whether two chunk carries (:meth:`_Walker.chunk`) are the same state (NaN = NaN)."""
+    def same(x, y) -> bool:
+        return np.array_equal(x, y, equal_nan=True)
+
+    return (same(a["Phi"], b["Phi"]) and same(a["rate"], b["rate"])
             and a["sensors"].keys() == b["sensors"].keys()
-            and all(np.array_equal(a["sensors"][k], b["sensors"][k]) for k in a["sensors"]))
+            and all(same(a["sensors"][k], b["sensors"][k]) for k in a["sensors"]))
 
 
 def _chunk_rows(walker: _Walker, chunk: int, carry: dict,
