@@ -49,15 +49,39 @@ def _check_module_name(stem: str) -> None:
             f"FMU script module name {stem!r} is already imported in this process; pythonfmu "
             "would run that module instead of the FMU's copy (never import FMU scripts)"
         )
-    try:
-        spec = importlib.util.find_spec(stem)
-    except (ImportError, ValueError):
-        spec = None
+    spec = _find_spec(stem)
+    while spec is not None and _is_fmu_resources(spec.origin, stem):
+        # An FMU instantiated earlier in this process put its resources folder on sys.path
+        # (pythonfmu imports the script from there, once, at fmi2Instantiate): not a host
+        # module. Without the folder on the path the build cannot import that old copy.
+        folder = str(Path(spec.origin).parent)
+        sys.path[:] = [p for p in sys.path if p != folder]
+        importlib.invalidate_caches()
+        spec = _find_spec(stem)
     if spec is not None:
         raise FmuBuildError(
             f"FMU script module name {stem!r} is importable on the host path ({spec.origin}); "
             "give the script a unique name"
         )
+
+
+def _find_spec(stem: str):
+    try:
+        return importlib.util.find_spec(stem)
+    except (ImportError, ValueError):
+        return None
+
+
+def _is_fmu_resources(origin: str | None, stem: str) -> bool:
+    """Whether ``origin`` is the script ``stem`` in an extracted FMU's resources folder."""
+    if not origin:
+        return False
+    folder = Path(origin).parent
+    marker = folder / "slavemodule.txt"
+    try:
+        return folder.name == "resources" and marker.read_text().strip() == stem
+    except OSError:
+        return False
 
 
 def _run_pythonfmu(script: Path, dest: Path, project_files: list[Path]) -> tuple[Path, object]:

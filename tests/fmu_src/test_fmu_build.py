@@ -125,6 +125,31 @@ def test_script_module_names_must_not_shadow_host_modules(tmp_path):
         build_fmu(tmp_path / "missing.py", tmp_path / "out")
 
 
+def test_a_process_that_ran_an_fmu_can_build_it_again(built_fmus, tmp_path, monkeypatch):
+    """An FMU instantiated in this process leaves its resources folder (with its script) on
+    sys.path: the build drops that folder instead of refusing the script's name, and still
+    refuses a host module of that name."""
+    import sys
+
+    from fmu_harness import FmuInstance
+
+    inst = FmuInstance(built_fmus.fmus["GaitSource"], unzip_dir=tmp_path / "unzipped")
+    inst.instantiate()
+    resources = str(tmp_path / "unzipped" / "resources")
+    assert resources in sys.path  # pythonfmu put it there
+    built = build_all_fmus(built_fmus.model, tmp_path / "again", names=("GaitSource",))
+    assert validate(built["GaitSource"]) == []
+    assert resources not in sys.path
+    inst.close()
+
+    shadow = tmp_path / "host"
+    shadow.mkdir()
+    (shadow / "fmu_gait_source.py").write_text("x = 1\n")
+    monkeypatch.syspath_prepend(str(shadow))
+    with pytest.raises(FmuBuildError, match="importable on the host path"):
+        build_all_fmus(built_fmus.model, tmp_path / "third", names=("GaitSource",))
+
+
 def test_cli_builds_and_prints_json(built_fmus, tmp_path, capsys):
     from cosim.cli import main
 
