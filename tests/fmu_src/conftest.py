@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import importlib.util
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from fmu_harness import upstream_missing
 
 
 @dataclass(frozen=True)
@@ -16,15 +16,6 @@ class BuiltFmus:
     model: Path
     fmus: dict[str, Path]
     pip: object
-
-
-def upstream_missing(module: str) -> str | None:
-    """Reason to skip when an upstream module has not landed yet, else None."""
-    try:
-        found = importlib.util.find_spec(module) is not None
-    except ModuleNotFoundError:
-        found = False
-    return None if found else f"upstream module {module} not available yet"
 
 
 @pytest.fixture(scope="session")

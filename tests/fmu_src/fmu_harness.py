@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 from ctypes import byref
 from pathlib import Path
 
@@ -13,6 +14,15 @@ from fmpy.fmi2 import (
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
 )
+
+
+def upstream_missing(module: str) -> str | None:
+    """Reason to skip when an upstream module has not landed yet, else None."""
+    try:
+        found = importlib.util.find_spec(module) is not None
+    except ModuleNotFoundError:
+        found = False
+    return None if found else f"upstream module {module} not available yet"
 
 
 class FmuInstance:

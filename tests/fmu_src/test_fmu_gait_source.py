@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import upstream_missing
-from fmu_harness import FmuInstance, assert_refused
+from fmu_harness import FmuInstance, assert_refused, upstream_missing
 
 pytestmark = [
     pytest.mark.fmu,
