@@ -52,6 +52,9 @@ VARIANTS: dict[str, dict] = {
     "unknown_cadence_off": {"est": {"use_unknown_cadence": False}},
     # The delayed-input check off: what its false alarms on fault-free walks cost.
     "delayed_input_check_off": {"est": {"delayed_input_s": 0.0}},
+    # The other latent channels' cross-covariance shrinkage: cross-validated, or none.
+    "latent_cross_cv": {"cfg": {"latent_cross_shrinkage": "cv"}},
+    "latent_cross_0": {"cfg": {"latent_cross_shrinkage": 0.0}},
     "control_cross_0": {"cfg": {"control_cross_shrinkage": 0.0}},
     "control_cross_0.6": {"cfg": {"control_cross_shrinkage": 0.6}},
     "control_cross_auto": {"cfg": {"control_cross_shrinkage": "auto"}},
@@ -137,11 +140,15 @@ def run(
                 np.mean([f["mae"]["ankle_moment_Nmm_per_kg"] for f in folds])
             ),
             "phase_rmse_pct": float(np.mean([f["phase_rmse_pct"] for f in folds])),
+            "latent_mae": {c: float(np.mean([f["mae"][c] for f in folds]))
+                           for c in model.latent_names},
             "control_cross_shrinkage": [m["ankle_angle_deg"] for m in shrink],
             "persons_per_fold": persons_seen,
             "seconds": time.perf_counter() - t0,
         }
-        print(name, {k: np.round(v, 3).tolist() for k, v in results[name].items()}, flush=True)
+        print(name, {k: ({c: round(x, 3) for c, x in v.items()} if isinstance(v, dict)
+                         else np.round(v, 3).tolist()) for k, v in results[name].items()},
+              flush=True)
     doc = {
         "protocol": "leave-one-subject-out",
         "n_subjects": n_subjects,

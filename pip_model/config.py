@@ -186,6 +186,14 @@ class PIPConfig:
         intensity of that block with the training cycles clustered by person
         (:func:`pip_model.weights.cluster_cross_intensity`). All three need the persons: the
         ``groups`` of :meth:`PeriodicInteractionPrimitive.fit`.
+    latent_cross_shrinkage : float or {"cv", "cv1se", "auto"}
+        The same for each latent channel that is not a control channel (the biomechanics the
+        estimator predicts beside the command), each with an intensity of its own; 0 (the
+        default, as before it existed) leaves them as estimated. Their cross-covariances with
+        the sensors carry over to a new person even less than the command's: ``"cv"``
+        (``configs/pip.toml``) takes 0.71-0.86 for the demo's moments and forces and 0 for the
+        knee angle, and their predicted SDs then cover the errors as they should (README,
+        "How honest the uncertainty is"). The command and the phase are not affected.
     cadence_prior : bool
         Let the prior mean of the weights follow the tracked cadence (the regression of the
         training cycles' weights on their log stride duration; :mod:`pip_model.cadence_prior`)
@@ -209,6 +217,7 @@ class PIPConfig:
     ridge: float = 1e-6
     lookup_shape: tuple[int, int] = (100, 100)
     control_cross_shrinkage: float | str = 0.0
+    latent_cross_shrinkage: float | str = 0.0
     cadence_prior: bool = False
     cadence_covariance: str = "pooled"
     cycles: CycleConfig = field(default_factory=CycleConfig)
@@ -271,14 +280,15 @@ class PIPConfig:
             if unknown:
                 raise PIPValueError(f"[filter] {key}: {unknown} are not observed channels; "
                                     f"observed: {list(self.observed)}")
-        c = self.control_cross_shrinkage
-        if c not in PERSON_CROSS_RULES:
-            if not (isinstance(c, (int, float)) and math.isfinite(c) and 0.0 <= c <= 1.0):
-                raise PIPValueError(
-                    "control_cross_shrinkage: expected a value in [0, 1] or one of "
-                    f"{list(PERSON_CROSS_RULES)}, got {c!r}"
-                )
-            object.__setattr__(self, "control_cross_shrinkage", float(c))
+        for key in ("control_cross_shrinkage", "latent_cross_shrinkage"):
+            c = getattr(self, key)
+            if c in PERSON_CROSS_RULES:
+                continue
+            if not (isinstance(c, (int, float)) and not isinstance(c, bool)
+                    and math.isfinite(c) and 0.0 <= c <= 1.0):
+                raise PIPValueError(f"{key}: expected a value in [0, 1] or one of "
+                                    f"{list(PERSON_CROSS_RULES)}, got {c!r}")
+            object.__setattr__(self, key, float(c))
 
     @property
     def channel_names(self) -> tuple[str, ...]:
@@ -332,7 +342,7 @@ class PIPConfig:
             )
         model = dict(doc.get("model", {}))
         model_keys = {"n_basis", "kappa", "ridge", "lookup_shape", "control_cross_shrinkage",
-                      "cadence_prior", "cadence_covariance"}
+                      "latent_cross_shrinkage", "cadence_prior", "cadence_covariance"}
         bad = set(model) - model_keys
         if bad:
             raise PIPValueError(f"[model]: unknown keys {sorted(bad)}; known: {sorted(model_keys)}")
@@ -375,7 +385,8 @@ class PIPConfig:
             "channels": {k: list(d.pop(k))
                          for k in ("observed", "latent", "control", "phase", "phase_fallback")},
             "model": {k: d.pop(k) for k in ("n_basis", "kappa", "ridge", "lookup_shape",
-                                             "control_cross_shrinkage", "cadence_prior",
+                                             "control_cross_shrinkage",
+                                             "latent_cross_shrinkage", "cadence_prior",
                                              "cadence_covariance")},
         }
         out["model"]["lookup_shape"] = list(out["model"]["lookup_shape"])

@@ -114,6 +114,17 @@ def _control_blocks(cfg: PIPConfig, channel_names) -> list[slice]:
             for j in (channel_names.index(name) for name in cfg.control)]
 
 
+def _other_latent(cfg: PIPConfig) -> tuple[str, ...]:
+    """The latent channels that are not control channels (``latent_cross_shrinkage``'s)."""
+    return tuple(c for c in cfg.latent if c not in cfg.control)
+
+
+def _blocks_of(cfg: PIPConfig, channel_names, names) -> list[slice]:
+    """Each named channel's weights in the weight vector, in ``names`` order."""
+    return [slice(j * cfg.n_basis, (j + 1) * cfg.n_basis)
+            for j in (channel_names.index(name) for name in names)]
+
+
 def _cycle_persons(cycles: list[Cycle]) -> list:
     """The person of each cycle: its recording's group, or the recording itself."""
     return [c.source if c.group is None else c.group for c in cycles]
@@ -123,7 +134,8 @@ def _shrink_control_blocks(cfg: PIPConfig, channel_names, basis: VonMisesBasis,
                            noise_var: np.ndarray, samples_per_cycle: float,
                            samples: np.ndarray, clusters, cov: np.ndarray
                            ) -> tuple[np.ndarray, dict[str, float]]:
-    """Each control channel's cross-covariance in ``cov`` shrunk by ``control_cross_shrinkage``.
+    """Each control channel's cross-covariance in ``cov`` shrunk by ``control_cross_shrinkage``,
+    and each other latent channel's by ``latent_cross_shrinkage``.
 
     Parameters
     ----------
@@ -136,26 +148,31 @@ def _shrink_control_blocks(cfg: PIPConfig, channel_names, basis: VonMisesBasis,
     -------
     cov : ndarray, shape (n_weights, n_weights)
     intensities : dict
-        The intensity used per control channel.
+        The intensity used per control channel, then per other latent channel (those only
+        when ``latent_cross_shrinkage`` is not 0).
     """
-    rule = cfg.control_cross_shrinkage
-    blocks = _control_blocks(cfg, channel_names)
-    if rule == "auto":
-        intensities = [cluster_cross_intensity(samples, clusters, b) for b in blocks]
-    elif rule in CV_CROSS_RULES:
-        noise_w, metric = _cv_noise_and_metric(basis, noise_var, len(cfg.observed),
-                                               samples_per_cycle)
-        observed = slice(0, len(cfg.observed) * cfg.n_basis)
-        # One pass over the folds for every control channel.
-        intensities = cv_cross_intensities(samples, clusters, blocks, observed, noise_w,
-                                           metric, one_se=rule == "cv1se")
-    else:
-        intensities = [rule] * len(blocks)
+    groups = [(cfg.control, cfg.control_cross_shrinkage)]
+    if cfg.latent_cross_shrinkage != 0.0 and _other_latent(cfg):
+        groups.append((_other_latent(cfg), cfg.latent_cross_shrinkage))
     used = {}
-    for name, block, intensity in zip(cfg.control, blocks, intensities, strict=True):
-        used[name] = float(intensity)
-        if intensity > 0:
-            cov = shrink_cross_block(cov, block, intensity)
+    for names, rule in groups:
+        blocks = _blocks_of(cfg, channel_names, names)
+        if rule == "auto":
+            intensities = [cluster_cross_intensity(samples, clusters, b) for b in blocks]
+        elif rule in CV_CROSS_RULES:
+            noise_w, metric = _cv_noise_and_metric(basis, noise_var, len(cfg.observed),
+                                                   samples_per_cycle)
+            observed = slice(0, len(cfg.observed) * cfg.n_basis)
+            # One pass over the folds for every channel of the group; each channel's
+            # intensity is its own (in its own unit).
+            intensities = cv_cross_intensities(samples, clusters, blocks, observed, noise_w,
+                                               metric, one_se=rule == "cv1se")
+        else:
+            intensities = [rule] * len(blocks)
+        for name, block, intensity in zip(names, blocks, intensities, strict=True):
+            used[name] = float(intensity)
+            if intensity > 0:
+                cov = shrink_cross_block(cov, block, intensity)
     return cov, used
 
 
@@ -170,6 +187,9 @@ class TrainingReport:
     residual_rms: dict[str, float] = field(default_factory=dict)
     shrinkage: float = 0.0
     control_cross_shrinkage: dict[str, float] = field(default_factory=dict)
+    latent_cross_shrinkage: dict[str, float] = field(default_factory=dict)
+    """The other latent channels' cross-covariance shrinkage (``[model]
+    latent_cross_shrinkage``; empty when it is 0)."""
     cadence_prior: bool = False
     """Whether the prior follows the cadence (``[model] cadence_prior`` on and the training
     cycles' durations spread enough; :mod:`pip_model.cadence_prior`)."""
@@ -203,6 +223,9 @@ class TrainingReport:
                or "none")
             + (f" (over {self.persons} persons, {self.persons_source})"
                if self.persons_source else ""),
+            *(["latent cross-covariance shrinkage: "
+               + ", ".join(f"{k} {v:.3f}" for k, v in self.latent_cross_shrinkage.items())]
+              if self.latent_cross_shrinkage else []),
             f"prior mean follows the cadence: {'yes' if self.cadence_prior else 'no'}"
             + ("" if self.cadence_covariance_blend is None else
                f"; covariance {1 - self.cadence_covariance_blend:g} about the cadence line + "
@@ -364,8 +387,13 @@ class PeriodicInteractionPrimitive:
         cfg = self.config
         blocks = _control_blocks(cfg, self.channel_names)
         intensities = [cross_used[name] for name in cfg.control]
+        # Every channel the fit shrank, the other latent ones too (the blend is judged on the
+        # control channels alone, whose predictions those do not change).
+        shrunk = list(cross_used)
+        all_blocks = _blocks_of(cfg, self.channel_names, shrunk)
+        all_intensities = [cross_used[name] for name in shrunk]
         x = np.log(durations)
-        resid = cross_shrunk(residual_covariance(weights, x), blocks, intensities)
+        resid = cross_shrunk(residual_covariance(weights, x), all_blocks, all_intensities)
         if cfg.cadence_covariance == "residual":
             g = 0.0
         elif not blocks:  # nothing to predict: no evidence against the pooled covariance
@@ -380,8 +408,8 @@ class PeriodicInteractionPrimitive:
         cov = (1.0 - g) * resid + g * pooled_cov
         unknown = None
         if g < 1.0:
-            unknown = unknown_cadence_prior(cov, slope, (1.0 - g) * float(np.var(x)), blocks,
-                                            intensities)
+            unknown = unknown_cadence_prior(cov, slope, (1.0 - g) * float(np.var(x)),
+                                            all_blocks, all_intensities)
         return cov, float(g), unknown
 
     def _fit_cycles(
@@ -421,8 +449,8 @@ class PeriodicInteractionPrimitive:
         )
         noise_var = np.maximum(noise_var, 1e-12)
         mean, cov, lam = shrunk_covariance(weights)
-        rule = cfg.control_cross_shrinkage
-        if rule in PERSON_CROSS_RULES:
+        if (cfg.control_cross_shrinkage in PERSON_CROSS_RULES
+                or cfg.latent_cross_shrinkage in PERSON_CROSS_RULES):
             if persons_source == "inferred":
                 clusters = _inferred_persons(cycles, weights, len(cfg.observed) * cfg.n_basis)
                 if len(set(clusters)) == len({c.group for c in cycles}):
@@ -475,7 +503,9 @@ class PeriodicInteractionPrimitive:
                 for i, n in enumerate(self.channel_names)
             },
             shrinkage=lam,
-            control_cross_shrinkage=cross_used,
+            control_cross_shrinkage={k: v for k, v in cross_used.items() if k in cfg.control},
+            latent_cross_shrinkage={k: v for k, v in cross_used.items()
+                                    if k not in cfg.control},
             cadence_prior=cadence is not None,
             cadence_covariance_blend=blend,
             persons=cross_persons,

@@ -140,6 +140,54 @@ def test_control_cross_shrinkage_shrinks_the_command_block_of_a_fitted_model(sma
                                   plain.weight_cov_[np.ix_(rest, rest)])
 
 
+def test_latent_cross_shrinkage_shrinks_the_other_latent_channels_not_the_command(
+        small_config, small_test_recording):
+    """Each non-control latent channel's cross-covariance is shrunk by its intensity; the
+    command's prediction from the sensors is unchanged, the shrunk channel's SD grows."""
+    from dataclasses import replace
+
+    from pip_model.config import PIPConfig
+    from pip_model.errors import PIPValueError
+    from pip_model.primitive import PeriodicInteractionPrimitive
+    from pip_model.synthetic import synthetic_recording
+
+    recs = [synthetic_recording(s, n_observed_extra=2, n_latent=2) for s in range(3)]
+    plain = PeriodicInteractionPrimitive(small_config).fit(recs)
+    cfg = replace(small_config, latent_cross_shrinkage=0.5)
+    shrunk = PeriodicInteractionPrimitive(cfg).fit(recs)
+    (other,) = [c for c in small_config.latent if c not in small_config.control]
+    assert plain.report_.latent_cross_shrinkage == {}
+    assert shrunk.report_.latent_cross_shrinkage == {other: 0.5}
+    assert f"latent cross-covariance shrinkage: {other} 0.500" in shrunk.report_.format()
+    b = small_config.n_basis
+    j = small_config.channel_names.index(other)
+    blk = slice(j * b, (j + 1) * b)
+    rest = np.r_[0 : j * b, (j + 1) * b : plain.weight_cov_.shape[0]]
+    np.testing.assert_allclose(shrunk.weight_cov_[blk][:, rest],
+                               0.5 * plain.weight_cov_[blk][:, rest], rtol=1e-12)
+    np.testing.assert_array_equal(shrunk.weight_cov_[np.ix_(rest, rest)],
+                                  plain.weight_cov_[np.ix_(rest, rest)])
+
+    x = small_test_recording.select(list(small_config.observed))
+    runs = []
+    for model in (plain, shrunk):
+        est = model.start_estimator(sample_period_s=0.01)
+        runs.append(np.array([np.r_[r.mean, r.sd] for r in map(est.step, x)]))
+    n = len(small_config.channel_names)
+    k = small_config.channel_names.index(small_config.control[0])
+    np.testing.assert_allclose(runs[1][:, [k, n + k]], runs[0][:, [k, n + k]], atol=1e-9)
+    assert np.mean(runs[1][100:, n + j]) > 1.05 * np.mean(runs[0][100:, n + j])
+
+    # "cv" picks an intensity per channel, in [0, 1], over the persons given.
+    cv = PeriodicInteractionPrimitive(replace(small_config, latent_cross_shrinkage="cv"))
+    cv.fit(recs, groups=["a", "b", "c"])
+    assert 0.0 <= cv.report_.latent_cross_shrinkage[other] <= 1.0
+    assert PIPConfig.from_dict(cfg.to_dict()).latent_cross_shrinkage == 0.5
+    for bad in (-0.1, 1.5, "sometimes", True):
+        with pytest.raises(PIPValueError, match="latent_cross_shrinkage: expected"):
+            replace(small_config, latent_cross_shrinkage=bad)
+
+
 def test_cluster_intensity_counts_clusters_not_samples():
     from pip_model.errors import PIPValueError
     from pip_model.weights import cluster_cross_intensity
