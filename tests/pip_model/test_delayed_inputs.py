@@ -310,24 +310,16 @@ def test_any_phase_and_rate_stay_inside_the_table(check, phase, rate):
         assert np.isfinite(check.state[:, :-5]).all()
 
 
-def test_the_delay_check_benchmark_runs_small_and_scores_every_part(tmp_path):
+def test_the_delay_check_benchmark_runs_small_and_scores_every_part(tmp_path,
+                                                                   small_walker_model_path):
     """``benchmarks/measure_delay_check.py`` with one subject per part: fault-free walks at the
     demo's and at slow speeds, and every channel delayed, each with the check off and on."""
     import json
     import runpy
     from pathlib import Path
 
-    from pip_model.config import PIPConfig
-    from pip_model.primitive import PeriodicInteractionPrimitive
-    from plant_models.gait import SpeedProfile, simulate_walk
-    from plant_models.population import draw_subjects
-
     root = Path(__file__).resolve().parents[2]
-    recs = [simulate_walk(s, SpeedProfile.constant(v), 20.0, 100.0, seed=10 * i + j)
-            for i, s in enumerate(draw_subjects(3, 21)) for j, v in enumerate((0.7, 1.2))]
-    model = PeriodicInteractionPrimitive(PIPConfig.from_toml(root / "configs" / "pip.toml"))
-    model_path = tmp_path / "m.npz"
-    model.fit(recs).save(model_path)
+    model_path = small_walker_model_path
     out = tmp_path / "dc.json"
     bench = runpy.run_path(str(root / "benchmarks" / "measure_delay_check.py"), run_name="bench")
     bench["main"](["--model", str(model_path), "--thresholds", "0", "0.03", "--bounds", "0.06",

@@ -35,17 +35,11 @@ def test_scores_match_a_gaussian_with_the_right_sd_and_flag_a_wrong_one(bench):
     assert holes["n"] == 10
 
 
-def test_a_small_run_writes_every_score_and_the_plot(bench, tmp_path):
-    from pip_model.config import PIPConfig
+def test_a_small_run_writes_every_score_and_the_plot(bench, tmp_path, small_walker_model_path):
     from pip_model.primitive import PeriodicInteractionPrimitive
-    from plant_models.gait import SpeedProfile, simulate_walk
-    from plant_models.population import draw_subjects
 
-    recs = [simulate_walk(s, SpeedProfile.constant(v), 20.0, 100.0, seed=10 * i + j)
-            for i, s in enumerate(draw_subjects(3, 21)) for j, v in enumerate((0.7, 1.2))]
-    model = PeriodicInteractionPrimitive(PIPConfig.from_toml(ROOT / "configs" / "pip.toml"))
-    model_path = tmp_path / "m.npz"
-    model.fit(recs).save(model_path)
+    model_path = small_walker_model_path
+    model = PeriodicInteractionPrimitive.load(model_path)
     out = tmp_path / "u.json"
     assert bench["main"](["--model", str(model_path), "--subjects", "2000", "--duration", "12",
                           "--out", str(out)]) == 0
