@@ -37,6 +37,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 from scipy.stats import norm  # noqa: E402
 
+from pip_model.evaluation import stream_recording  # noqa: E402
 from pip_model.primitive import PeriodicInteractionPrimitive  # noqa: E402
 from plant_models.gait import SpeedProfile, simulate_walk  # noqa: E402
 from plant_models.population import draw_subject  # noqa: E402
@@ -48,21 +49,6 @@ LEVELS_SD = (1.0, 2.0, 3.0)
 NOMINAL_LEVELS = np.linspace(0.05, 0.99, 48)
 """Nominal central coverages of the reliability curve."""
 PHASE_BINS = 10
-
-
-def _stream(model, x: np.ndarray, latent_idx: list[int], control_idx: int,
-            lookahead_s: float) -> tuple[np.ndarray, ...]:
-    """Per sample: latent means and SDs, the control's lookahead mean and SD, the phase."""
-    est = model.start_estimator(sample_period_s=1.0 / SAMPLE_RATE_HZ, lookahead_s=lookahead_s)
-    n = len(x)
-    mean, sd = np.empty((n, len(latent_idx))), np.empty((n, len(latent_idx)))
-    ahead, ahead_sd, phase = np.empty(n), np.empty(n), np.empty(n)
-    for k, row in enumerate(x):
-        r = est.step(row)
-        mean[k], sd[k] = r.mean[latent_idx], r.sd[latent_idx]
-        ahead[k], ahead_sd[k] = r.lookahead_mean[control_idx], r.lookahead_sd[control_idx]
-        phase[k] = r.phase_pct
-    return mean, sd, ahead, ahead_sd, phase
 
 
 def _scores(err: np.ndarray, sd: np.ndarray) -> dict:
@@ -145,8 +131,11 @@ def main(argv=None) -> int:
         rec = simulate_walk(draw_subject(sid), profile, args.duration, SAMPLE_RATE_HZ,
                             seed=sid)
         truth = rec.select(latent)
-        mean, s, ahead, ahead_sd, _ = _stream(model, rec.select(obs), latent_idx,
-                                              control_idx, args.lookahead_s)
+        streamed = stream_recording(model, rec, estimator_options={"lookahead_s":
+                                                                   args.lookahead_s})
+        mean, s = streamed.mean[:, latent_idx], streamed.sd[:, latent_idx]
+        ahead = streamed.lookahead_mean[:, control_idx]
+        ahead_sd = streamed.lookahead_sd[:, control_idx]
         for j, c in enumerate(latent):
             err[c].append(truth[k0:, j] - mean[k0:, j])
             sd[c].append(s[k0:, j])

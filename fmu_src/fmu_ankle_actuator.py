@@ -12,7 +12,7 @@ import math
 import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
 
-from fmu_src.runtime import GuardedSlave, guard_state_restore, require
+from fmu_src.runtime import GuardedSlave, require
 
 _FMU = "AnkleActuator"
 _OUTPUTS = (
@@ -137,11 +137,10 @@ class AnkleActuator(GuardedSlave):
         state["_aa"] = (act, self._out.copy())
         return state
 
-    @guard_state_restore
-    def _set_fmu_state(self, state):
+    def _restore_state(self, state):
         state = dict(state)
         act, out = state.pop("_aa")
-        super()._set_fmu_state(state)
+        super()._restore_state(state)
         if act is not None and self._act is not None:
             self._act.set_state(act)
         self._out[:] = out

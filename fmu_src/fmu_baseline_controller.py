@@ -23,7 +23,6 @@ from fmu_src.runtime import (
     CONTROLLER_STATUS_BITS,
     STATUS_INPUT_MISSING,
     CommandLimitedSlave,
-    guard_state_restore,
     require,
 )
 
@@ -180,11 +179,10 @@ class BaselineController(CommandLimitedSlave):
                         self._limiter.last_deg if self._limiter is not None else None)
         return state
 
-    @guard_state_restore
-    def _set_fmu_state(self, state):
+    def _restore_state(self, state):
         state = dict(state)
         out, status, t_hs, duration, armed, last = state.pop("_bc")
-        super()._set_fmu_state(state)
+        super()._restore_state(state)
         self._out[:] = out
         self._status, self._t_hs, self._duration, self._armed = status, t_hs, duration, armed
         if last is not None and self._limiter is not None:

@@ -20,7 +20,6 @@ from pythonfmu import Boolean, DefaultExperiment, Fmi2Causality, Fmi2Variability
 from fmu_src.runtime import (
     COMMUNICATION_STEP_S,
     GuardedSlave,
-    guard_state_restore,
     require,
     substeps,
 )
@@ -195,11 +194,10 @@ class GaitSource(GuardedSlave):
         state["_gs"] = (stream, self._out.copy(), self._event)
         return state
 
-    @guard_state_restore
-    def _set_fmu_state(self, state):
+    def _restore_state(self, state):
         state = dict(state)
         stream, out, event = state.pop("_gs")
-        super()._set_fmu_state(state)
+        super()._restore_state(state)
         if stream is not None and self._stream is not None:
             self._stream.set_state(stream)
         self._out[:] = out

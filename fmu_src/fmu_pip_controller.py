@@ -24,7 +24,6 @@ from fmu_src.runtime import (
     STATUS_PHASE_SENSORS_LOST,
     CommandLimitedSlave,
     fallback_weight,
-    guard_state_restore,
     require,
     substeps,
 )
@@ -365,8 +364,7 @@ class PipController(CommandLimitedSlave):
         state["_pc_frozen"] = None if self._frozen is None else self._frozen.copy()
         return state
 
-    @guard_state_restore
-    def _set_fmu_state(self, state):
+    def _restore_state(self, state):
         state = dict(state)
         arrays = state.pop("_pc_arrays")
         est_state = state.pop("_pc_est")
@@ -376,7 +374,7 @@ class PipController(CommandLimitedSlave):
         frozen = state.pop("_pc_frozen", None)
         if frozen is not None and self._frozen is not None:
             self._frozen[:] = frozen
-        super()._set_fmu_state(state)
+        super()._restore_state(state)
         self._in[:], self._out[:] = arrays[0], arrays[3]
         self._mean_ch, self._sd_ch = arrays[1].copy(), arrays[2].copy()
         self._status = arrays[4]

@@ -6,7 +6,6 @@ script, so it may be imported by host code and tests as well).
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 
@@ -76,8 +75,9 @@ class GuardedSlave(Fmi2Slave):
 
     pythonfmu 0.7 turns a Python exception into fmi2Fatal and then double-frees the instance in
     fmi2FreeInstance (a crash of the host). Subclasses implement ``_configure()`` (validate the
-    parameters and build the model, at exitInitializationMode) and ``_step(t, h)``; a failure of
-    either is logged at fmi2Error status, and every later doStep returns fmi2Discard.
+    parameters and build the model, at exitInitializationMode) and ``_step(t, h)``, and with
+    FMU state ``_get_fmu_state()`` and ``_restore_state(state)``; a failure of any is logged at
+    fmi2Error status, and every later doStep returns fmi2Discard.
     """
 
     FMU_NAME = "FMU"
@@ -121,14 +121,32 @@ class GuardedSlave(Fmi2Slave):
 
     @staticmethod
     def _fmu_state_from_bytes(data: bytes):
-        """The state, or a refusal that :func:`guard_state_restore` reports: a Python
-        exception here would be fatal to the host."""
+        """The state, or a refusal that :meth:`_set_fmu_state` reports: a Python exception
+        here would be fatal to the host."""
         from fmu_src.state_codec import StateCodecError, state_from_bytes
 
         try:
             return state_from_bytes(data)
         except StateCodecError as exc:
             return {_INVALID_STATE: str(exc)}
+
+    def _set_fmu_state(self, state):
+        """fmi2SetFMUstate: :meth:`_restore_state`, guarded. A state the FMU cannot restore
+        (bytes :mod:`fmu_src.state_codec` refused, or another FMU's state) is logged at
+        fmi2Error status and every later doStep is refused, instead of an exception that
+        pythonfmu makes fatal."""
+        try:
+            if isinstance(state, dict) and _INVALID_STATE in state:
+                raise ValueError(state[_INVALID_STATE])
+            self._restore_state(state)
+        except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
+            self._error = f"the FMU state could not be restored: {exc!r}"
+            self.log(f"{self.FMU_NAME}: {self._error}", Fmi2Status.error)
+
+    def _restore_state(self, state) -> None:
+        """Restore a state of :meth:`_get_fmu_state` (subclasses restore their own part,
+        then call this for the registered variables)."""
+        super()._set_fmu_state(state)
 
     def _configure(self) -> None:  # pragma: no cover - every FMU overrides it
         raise NotImplementedError
@@ -139,24 +157,6 @@ class GuardedSlave(Fmi2Slave):
 
 _INVALID_STATE = "__invalid_state__"
 """Key of the state :meth:`GuardedSlave._fmu_state_from_bytes` returns for bytes it refused."""
-
-
-def guard_state_restore(set_fmu_state):
-    """Decorate an FMU's ``_set_fmu_state``: a state it cannot restore (bytes refused by
-    :mod:`fmu_src.state_codec`, or another FMU's state) is logged at fmi2Error status and
-    every later doStep is refused, instead of an exception that pythonfmu makes fatal."""
-
-    @functools.wraps(set_fmu_state)
-    def guarded(self, state):
-        try:
-            if isinstance(state, dict) and _INVALID_STATE in state:
-                raise ValueError(state[_INVALID_STATE])
-            set_fmu_state(self, state)
-        except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
-            self._error = f"the FMU state could not be restored: {exc!r}"
-            self.log(f"{self.FMU_NAME}: {self._error}", Fmi2Status.error)
-
-    return guarded
 
 
 class CommandLimitedSlave(GuardedSlave):

@@ -33,6 +33,9 @@ class StreamResult:
     status : ndarray of int, shape (n_samples,) or None
         The PIP estimator's :class:`pip_model.online.Status` bits of each step (None for
         the baseline, which has none).
+    lookahead_mean, lookahead_sd : ndarray, shape (n_samples, n_channels), or None
+        The PIP's prediction ``lookahead_s`` ahead (its ``estimator_options``; None for the
+        baseline).
     """
 
     phase_pct: np.ndarray
@@ -42,6 +45,8 @@ class StreamResult:
     truth: np.ndarray
     true_phase_pct: np.ndarray | None
     status: np.ndarray | None = None
+    lookahead_mean: np.ndarray | None = None
+    lookahead_sd: np.ndarray | None = None
 
 
 def stream_recording(
@@ -83,15 +88,17 @@ def stream_recording(
     step_ns = np.empty(n, dtype=np.int64)
     dt = 1.0 / recording.sample_rate_hz
     clock = time.perf_counter_ns
-    status = None
+    status = ahead = ahead_sd = None
     if method == "pip":
         status = np.empty(n, dtype=np.int64)
+        ahead, ahead_sd = np.empty_like(mean), np.empty_like(sd)
         est = model.start_estimator(sample_period_s=dt, **(estimator_options or {}))
         for i in range(n):
             t0 = clock()
             r = est.step(x[i])
             step_ns[i] = clock() - t0
             phase[i], mean[i], sd[i], status[i] = r.phase_pct, r.mean, r.sd, r.status
+            ahead[i], ahead_sd[i] = r.lookahead_mean, r.lookahead_sd
     else:
         base = ProMPDTWBaseline(model)
         events = recording.gait_event
@@ -101,7 +108,8 @@ def stream_recording(
             r = base.step(x[i], heel_strike=strike)
             step_ns[i] = clock() - t0
             phase[i], mean[i], sd[i] = r.phase_pct, r.mean, r.sd
-    return StreamResult(phase, mean, sd, step_ns, truth, recording.phase_pct, status)
+    return StreamResult(phase, mean, sd, step_ns, truth, recording.phase_pct, status, ahead,
+                        ahead_sd)
 
 
 def score(

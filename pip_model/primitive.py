@@ -108,21 +108,21 @@ def observed_limits(values: np.ndarray) -> np.ndarray:
     return np.vstack([np.where(seen, lo, 0.0), np.where(seen, hi, 0.0)])
 
 
-def _control_blocks(cfg: PIPConfig, channel_names) -> list[slice]:
-    """Each control channel's weights in the weight vector, in ``cfg.control`` order."""
-    return [slice(j * cfg.n_basis, (j + 1) * cfg.n_basis)
-            for j in (channel_names.index(name) for name in cfg.control)]
-
-
-def _other_latent(cfg: PIPConfig) -> tuple[str, ...]:
-    """The latent channels that are not control channels (``latent_cross_shrinkage``'s)."""
-    return tuple(c for c in cfg.latent if c not in cfg.control)
-
-
 def _blocks_of(cfg: PIPConfig, channel_names, names) -> list[slice]:
     """Each named channel's weights in the weight vector, in ``names`` order."""
     return [slice(j * cfg.n_basis, (j + 1) * cfg.n_basis)
             for j in (channel_names.index(name) for name in names)]
+
+
+def _cross_rules(cfg: PIPConfig) -> list[tuple[str, float | str]]:
+    """Each channel whose cross-covariance the fit shrinks, with its rule: the control
+    channels (``control_cross_shrinkage``), then the other latent ones
+    (``latent_cross_shrinkage``, unless it is 0)."""
+    rules = [(name, cfg.control_cross_shrinkage) for name in cfg.control]
+    if cfg.latent_cross_shrinkage != 0.0:
+        rules += [(name, cfg.latent_cross_shrinkage) for name in cfg.latent
+                  if name not in cfg.control]
+    return rules
 
 
 def _cycle_persons(cycles: list[Cycle]) -> list:
@@ -151,28 +151,33 @@ def _shrink_control_blocks(cfg: PIPConfig, channel_names, basis: VonMisesBasis,
         The intensity used per control channel, then per other latent channel (those only
         when ``latent_cross_shrinkage`` is not 0).
     """
-    groups = [(cfg.control, cfg.control_cross_shrinkage)]
-    if cfg.latent_cross_shrinkage != 0.0 and _other_latent(cfg):
-        groups.append((_other_latent(cfg), cfg.latent_cross_shrinkage))
+    rules = _cross_rules(cfg)
+    blocks = dict(zip((n for n, _ in rules), _blocks_of(cfg, channel_names,
+                                                         [n for n, _ in rules]), strict=True))
+    intensity: dict[str, float] = {}
+    cv_rules = sorted({rule for _, rule in rules if rule in CV_CROSS_RULES})
+    if cv_rules:
+        noise_w, metric = _cv_noise_and_metric(basis, noise_var, len(cfg.observed),
+                                               samples_per_cycle)
+        observed = slice(0, len(cfg.observed) * cfg.n_basis)
+    for rule in cv_rules:
+        # One pass over the folds for every channel of the rule; each channel's intensity is
+        # its own (in its own unit), whatever else the pass scores.
+        names = [n for n, r in rules if r == rule]
+        found = cv_cross_intensities(samples, clusters, [blocks[n] for n in names], observed,
+                                     noise_w, metric, one_se=rule == "cv1se")
+        intensity.update(zip(names, found, strict=True))
     used = {}
-    for names, rule in groups:
-        blocks = _blocks_of(cfg, channel_names, names)
-        if rule == "auto":
-            intensities = [cluster_cross_intensity(samples, clusters, b) for b in blocks]
-        elif rule in CV_CROSS_RULES:
-            noise_w, metric = _cv_noise_and_metric(basis, noise_var, len(cfg.observed),
-                                                   samples_per_cycle)
-            observed = slice(0, len(cfg.observed) * cfg.n_basis)
-            # One pass over the folds for every channel of the group; each channel's
-            # intensity is its own (in its own unit).
-            intensities = cv_cross_intensities(samples, clusters, blocks, observed, noise_w,
-                                               metric, one_se=rule == "cv1se")
+    for name, rule in rules:
+        if name in intensity:
+            shrinkage = intensity[name]
+        elif rule == "auto":
+            shrinkage = cluster_cross_intensity(samples, clusters, blocks[name])
         else:
-            intensities = [rule] * len(blocks)
-        for name, block, intensity in zip(names, blocks, intensities, strict=True):
-            used[name] = float(intensity)
-            if intensity > 0:
-                cov = shrink_cross_block(cov, block, intensity)
+            shrinkage = rule
+        used[name] = float(shrinkage)
+        if shrinkage > 0:
+            cov = shrink_cross_block(cov, blocks[name], shrinkage)
     return cov, used
 
 
@@ -385,7 +390,7 @@ class PeriodicInteractionPrimitive:
             cadences' spread it leaves out (all of it about the line; None when pooled).
         """
         cfg = self.config
-        blocks = _control_blocks(cfg, self.channel_names)
+        blocks = _blocks_of(cfg, self.channel_names, cfg.control)
         intensities = [cross_used[name] for name in cfg.control]
         # Every channel the fit shrank, the other latent ones too (the blend is judged on the
         # control channels alone, whose predictions those do not change).

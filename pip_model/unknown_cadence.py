@@ -86,7 +86,8 @@ def unknown_cadence_prior(cov: np.ndarray, slope: np.ndarray, uncovered_var: flo
     uncovered_var : float
         Variance of the log stride duration that ``cov`` does not cover, > 0.
     blocks : sequence of slice
-        Each control channel's weights.
+        The weights of each channel whose cross-covariance the fit shrank (the control
+        channels, and the other latent ones with ``latent_cross_shrinkage``).
     intensities : sequence of float
         Each block's cross-covariance shrinkage, as the fit applied it to ``cov``.
     """

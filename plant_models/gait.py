@@ -844,7 +844,9 @@ class GaitStream:
         until_s = float(until_s)
         if not math.isfinite(until_s):
             raise PlantValueError(f"until_s: expected a finite time (s), got {until_s!r}")
-        self.close()  # a chunk computed ahead on the thread is the next one
+        ahead, self._ahead = self._ahead, None
+        if ahead is not None:  # the next chunk, being computed on the thread: keep it
+            self._ready[ahead.chunk] = (ahead.carry, *ahead.result())
         last = int(math.floor(until_s / self.sample_period_s + 1e-9)) // self._walker.chunk_n
         n_columns = len(self._names)
         carry, chunk, done = self._carry_next, self._chunk + 1, 0
