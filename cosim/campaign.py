@@ -59,6 +59,7 @@ from __future__ import annotations
 import atexit
 import csv
 import dataclasses
+import functools
 import hashlib
 import itertools
 import json
@@ -77,6 +78,14 @@ import numpy as np
 from cosim.errors import CosimValueError
 from cosim.faults import CAN_KINDS, FAULT_KINDS
 from cosim.results import write_json_atomic
+from cosim.shipping import (
+    file_sha256,
+    forget_uploads,
+    pack_system,
+    unpack_system,
+    upload,
+    worker_directory,
+)
 from cosim.system import FaultConfig, SystemConfig, load_system
 
 if sys.version_info >= (3, 11):
@@ -474,9 +483,21 @@ def _guard_worker_exit() -> None:
         _FINALIZATION_GUARD.append(True)
 
 
-def run_scenario(sc: Mapping[str, Any]) -> dict[str, Any]:
+def run_scenario(sc: Mapping[str, Any],
+                 shipped: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, Any]:
     """Run one scenario (in a dask worker); never raises: failures come back as records with
-    ``status = "error"`` and the error message."""
+    ``status = "error"`` and the error message.
+
+    Parameters
+    ----------
+    sc : mapping
+        One scenario of :func:`expand`.
+    shipped : mapping, optional
+        ``{system path: cosim.shipping.pack_system entry}``: run the shipped system against
+        the FMUs uploaded to this worker instead of reading the client's files.
+
+    The record names every FMU the scenario ran (``fmus``: component -> path and SHA-256).
+    """
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from cosim.master import run_system
 
@@ -487,7 +508,14 @@ def run_scenario(sc: Mapping[str, Any]) -> dict[str, Any]:
                               "error": None, "metrics": {}, "host": os.uname().nodename,
                               "pid": os.getpid()}
     try:
-        system = _with_scenario(load_system(sc["system_path"]), sc)
+        if shipped is not None:
+            base = unpack_system(shipped[sc["system_path"]], worker_directory(),
+                                 sc["system_path"])
+        else:
+            base = load_system(sc["system_path"])
+        system = _with_scenario(base, sc)
+        record["fmus"] = {c.name: {"path": str(c.fmu_path), "sha256": file_sha256(c.fmu_path)}
+                          for c in system.components}
         result = run_system(system, stop_time_s=sc.get("stop_time_s"), progress=False)
         record["metrics"] = scenario_metrics(result, system)
     except Exception as exc:  # a failing scenario is recorded and the campaign continues
@@ -536,7 +564,7 @@ def _read_record(path: Path) -> dict[str, Any] | None:
 def run_campaign(spec: CampaignSpec | Path | str, out_dir: Path | str, *,
                  scheduler: str | None = None, workers: int | None = None,
                  processes: bool = True, progress: bool = True, retry_errors: bool = False,
-                 client: Any = None) -> CampaignResult:
+                 client: Any = None, ship_files: bool | None = None) -> CampaignResult:
     """Run every scenario not finished yet, then write scenarios.csv, summary.md and plots.
 
     Parameters
@@ -544,8 +572,9 @@ def run_campaign(spec: CampaignSpec | Path | str, out_dir: Path | str, *,
     spec : CampaignSpec or path of a spec file
     out_dir : path
     scheduler : str or None
-        Address of a running dask scheduler (its workers need this project and the FMU files
-        at the same paths); default: a ``LocalCluster``.
+        Address of a running dask scheduler (its workers need this project installed; the
+        system files and FMUs are shipped to them, see ``ship_files``); default: a
+        ``LocalCluster``.
     workers : int or None
         Workers of the local cluster (default 2), one thread each.
     processes : bool
@@ -554,6 +583,10 @@ def run_campaign(spec: CampaignSpec | Path | str, out_dir: Path | str, *,
         Run scenarios whose earlier result has ``status = "error"`` again.
     client : distributed.Client or None
         Use this client (neither cluster nor client is created or closed).
+    ship_files : bool or None
+        Upload the systems' FMUs to the workers and run the scenarios on those copies
+        (:mod:`cosim.shipping`), so the workers need not see the client's files. Default:
+        with a ``scheduler`` or a ``client``; a local cluster reads the files directly.
     """
     if not isinstance(spec, CampaignSpec):
         spec = load_campaign(spec)
@@ -574,6 +607,13 @@ def run_campaign(spec: CampaignSpec | Path | str, out_dir: Path | str, *,
         raise CosimValueError(f"campaign workers: expected >= 1, got {workers!r}")
     t_cluster = 0.0
     t_run = 0.0
+    ship = bool(scheduler or client is not None) if ship_files is None else bool(ship_files)
+    if todo and ship:  # packed before any cluster starts: a bad file fails at once
+        shipped: dict[str, dict[str, Any]] = {}
+        uploads: dict[str, Path] = {}
+        for system_path in sorted({sc["system_path"] for sc in todo}):
+            shipped[system_path], files = pack_system(system_path)
+            uploads.update(files)
     if todo:
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
         from distributed import Client, LocalCluster, as_completed
@@ -592,9 +632,14 @@ def run_campaign(spec: CampaignSpec | Path | str, out_dir: Path | str, *,
                                        silence_logs=logging.ERROR)
                 client = Client(cluster)
         t_cluster = time.perf_counter() - t0
+        plugins: list[str] = []
         try:
+            task = run_scenario
+            if ship:
+                plugins = upload(client, uploads)
+                task = functools.partial(run_scenario, shipped=shipped)
             t1 = time.perf_counter()
-            futures = client.map(run_scenario, todo, pure=False)
+            futures = client.map(task, todo, pure=False)
             by_future = {f.key: sc for f, sc in zip(futures, todo, strict=True)}
             bar = None
             if progress:
@@ -618,6 +663,7 @@ def run_campaign(spec: CampaignSpec | Path | str, out_dir: Path | str, *,
                 bar.close()
             t_run = time.perf_counter() - t1
         finally:
+            forget_uploads(client, plugins)
             if own_client:
                 client.close()
                 if cluster is not None:

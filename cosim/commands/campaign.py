@@ -11,7 +11,11 @@ DESCRIPTION = """\
 Expand a campaign spec (base system file, [grid] subjects, speeds_mps, controllers, faults,
 severities, parameters; see cosim/campaign.py) into scenarios with stable ids and run them on
 a local dask cluster (--workers processes, one thread each) or on a running scheduler
-(--scheduler ADDRESS; its workers need this project and the FMU files at the same paths).
+(--scheduler ADDRESS). A scheduler's workers need this project installed in the same Python
+version; the system files and their FMUs are uploaded to them (each FMU checked by its SHA-256
+on the worker), so they need not see this machine's files (--no-ship: they read the paths as
+written, on a shared file system). Each scenario's result names the FMUs it ran, with their
+hashes.
 Each scenario is written as OUT/scenarios/<id>.json when it finishes; a re-run skips finished
 scenarios. Failing scenarios are recorded with status "error" and the campaign continues.
 Writes OUT/scenarios.csv, OUT/summary.md, OUT/plots/degradation_<kind>.png, OUT/campaign.json.
@@ -24,6 +28,9 @@ def add_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, type=Path, help="output directory")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="address of a running dask scheduler (default: a local cluster)")
+    parser.add_argument("--no-ship", action="store_true",
+                        help="with --scheduler: do not upload the FMUs; the workers read the "
+                             "system files and FMUs at the paths given (a shared file system)")
     parser.add_argument("--workers", type=int, default=2, metavar="N",
                         help="worker processes of the local cluster (default 2)")
     parser.add_argument("--retry-errors", action="store_true",
@@ -45,7 +52,8 @@ def run(args: argparse.Namespace) -> int:
                   f"x{sc['severity']:g}")
         return 0
     res = run_campaign(spec, args.out, scheduler=args.scheduler, workers=args.workers,
-                       progress=not args.quiet, retry_errors=args.retry_errors)
+                       progress=not args.quiet, retry_errors=args.retry_errors,
+                       ship_files=False if args.no_ship else None)
     n = len(res.records)
     rate = res.n_executed / res.wall_time_s * 60 if res.wall_time_s else float("nan")
     print(f"{n} scenarios: {res.n_executed} run ({rate:.1f} per minute), {res.n_skipped} "
