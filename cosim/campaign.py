@@ -79,9 +79,11 @@ from cosim.errors import CosimValueError
 from cosim.faults import CAN_KINDS, FAULT_KINDS
 from cosim.results import write_json_atomic
 from cosim.shipping import (
+    check_project,
     file_sha256,
     forget_uploads,
     pack_system,
+    project_fingerprint,
     unpack_system,
     upload,
     worker_directory,
@@ -484,7 +486,8 @@ def _guard_worker_exit() -> None:
 
 
 def run_scenario(sc: Mapping[str, Any],
-                 shipped: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, Any]:
+                 shipped: Mapping[str, Mapping[str, Any]] | None = None,
+                 project: str | None = None) -> dict[str, Any]:
     """Run one scenario (in a dask worker); never raises: failures come back as records with
     ``status = "error"`` and the error message.
 
@@ -495,8 +498,12 @@ def run_scenario(sc: Mapping[str, Any],
     shipped : mapping, optional
         ``{system path: cosim.shipping.pack_system entry}``: run the shipped system against
         the FMUs uploaded to this worker instead of reading the client's files.
+    project : str, optional
+        The client's :func:`cosim.shipping.project_fingerprint`: the scenario fails, saying
+        so, on a worker that runs other project sources.
 
-    The record names every FMU the scenario ran (``fmus``: component -> path and SHA-256).
+    The record names every FMU the scenario ran (``fmus``: component -> path and SHA-256) and
+    the project sources that ran them (``project``, the fingerprint's first 16 hex digits).
     """
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from cosim.master import run_system
@@ -508,6 +515,8 @@ def run_scenario(sc: Mapping[str, Any],
                               "error": None, "metrics": {}, "host": os.uname().nodename,
                               "pid": os.getpid()}
     try:
+        record["project"] = project_fingerprint()[:16]
+        check_project(project)
         if shipped is not None:
             base = unpack_system(shipped[sc["system_path"]], worker_directory(),
                                  sc["system_path"])
@@ -573,7 +582,8 @@ def run_campaign(spec: CampaignSpec | Path | str, out_dir: Path | str, *,
     out_dir : path
     scheduler : str or None
         Address of a running dask scheduler (its workers need this project installed; the
-        system files and FMUs are shipped to them, see ``ship_files``); default: a
+        system files and FMUs are shipped to them, see ``ship_files``; a scenario fails,
+        saying so, on a worker whose project sources differ from this process's); default: a
         ``LocalCluster``.
     workers : int or None
         Workers of the local cluster (default 2), one thread each.
@@ -607,7 +617,8 @@ def run_campaign(spec: CampaignSpec | Path | str, out_dir: Path | str, *,
         raise CosimValueError(f"campaign workers: expected >= 1, got {workers!r}")
     t_cluster = 0.0
     t_run = 0.0
-    ship = bool(scheduler or client is not None) if ship_files is None else bool(ship_files)
+    remote = bool(scheduler or client is not None)  # workers that may run other sources
+    ship = remote if ship_files is None else bool(ship_files)
     if todo and ship:  # packed before any cluster starts: a bad file fails at once
         shipped: dict[str, dict[str, Any]] = {}
         uploads: dict[str, Path] = {}
@@ -635,9 +646,11 @@ def run_campaign(spec: CampaignSpec | Path | str, out_dir: Path | str, *,
         plugins: list[str] = []
         try:
             task = run_scenario
-            if ship:
-                plugins = upload(client, uploads)
-                task = functools.partial(run_scenario, shipped=shipped)
+            if ship or remote:
+                if ship:
+                    plugins = upload(client, uploads)
+                task = functools.partial(run_scenario, shipped=shipped if ship else None,
+                                         project=project_fingerprint() if remote else None)
             t1 = time.perf_counter()
             futures = client.map(task, todo, pure=False)
             by_future = {f.key: sc for f, sc in zip(futures, todo, strict=True)}

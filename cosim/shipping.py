@@ -14,6 +14,7 @@ from files.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import tempfile
@@ -28,6 +29,8 @@ PLUGIN_PREFIX = "pipcosim-file-"
 """Name prefix of the worker plugins that carry the shipped files."""
 
 _HASH_CHUNK_BYTES = 1 << 20
+PROJECT_PACKAGES = ("cosim", "fmu_src", "pip_model", "plant_models")
+"""The packages the FMUs and the master import at run time."""
 
 
 def file_sha256(path: Path | str) -> str:
@@ -37,6 +40,34 @@ def file_sha256(path: Path | str) -> str:
         for block in iter(lambda: fh.read(_HASH_CHUNK_BYTES), b""):
             h.update(block)
     return h.hexdigest()
+
+
+@functools.lru_cache(maxsize=1)
+def project_fingerprint() -> str:
+    """SHA-256 (hex) of this project's Python sources, as first seen by this process.
+
+    Cached for the process's life: a worker started before the project was updated keeps the
+    modules it imported, and keeps reporting the sources it saw then (compared with the
+    client's by :func:`check_project`).
+    """
+    import importlib
+
+    h = hashlib.sha256()
+    for package in PROJECT_PACKAGES:
+        root = Path(importlib.import_module(package).__file__).parent
+        for path in sorted(root.rglob("*.py")):
+            h.update(path.relative_to(root.parent).as_posix().encode() + b"\0")
+            h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def check_project(expected: str | None) -> None:
+    """Raise if this process's project sources are not the client's (``expected``)."""
+    mine = project_fingerprint()
+    if expected is not None and mine != expected:
+        raise CosimRuntimeError(
+            f"this worker runs other project sources (fingerprint {mine[:12]}) than the "
+            f"client ({expected[:12]}): install the same version and restart the worker")
 
 
 def shipped_name(path: Path | str, sha256: str) -> str:

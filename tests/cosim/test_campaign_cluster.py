@@ -11,9 +11,15 @@ import time
 
 import pytest
 
-from cosim.campaign import run_campaign
+from cosim.campaign import expand, load_campaign, run_campaign, run_scenario
 from cosim.errors import CosimRuntimeError
-from cosim.shipping import file_sha256, pack_system, shipped_name, unpack_system
+from cosim.shipping import (
+    file_sha256,
+    pack_system,
+    project_fingerprint,
+    shipped_name,
+    unpack_system,
+)
 
 pytestmark = pytest.mark.fmu
 
@@ -156,3 +162,12 @@ def test_unpack_checks_the_shipped_files(client_files, tmp_path):
     (worker / first).write_bytes((worker / first).read_bytes() + b"x")
     with pytest.raises(CosimRuntimeError, match="SHA-256"):
         unpack_system(entry, worker)
+
+
+def test_a_worker_running_other_project_sources_fails_its_scenarios(client_files):
+    sc = expand(load_campaign(client_files / "campaign.toml"))[0]
+    ok = run_scenario(sc, project=project_fingerprint())
+    assert ok["status"] == "ok" and ok["project"] == project_fingerprint()[:16]
+    other = run_scenario(sc, project="0" * 64)
+    assert other["status"] == "error" and "other project sources" in other["error"]
+    assert other["metrics"] == {}
