@@ -733,6 +733,36 @@ def _primary_metric(columns: Sequence[str]) -> str | None:
     return "est_mae_deg" if "est_mae_deg" in columns else None
 
 
+def versions(records: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, int]]:
+    """Which FMUs and project sources the records ran, and how many records each.
+
+    Returns
+    -------
+    dict
+        ``{"<component>: <FMU file name>": {sha256[:16]: n}, "project": {fingerprint: n}}``
+        over the records that name them (a record of a version before they were recorded
+        names none). More than one entry under a key means a resumed campaign mixes results
+        of different FMUs (or sources).
+    """
+    out: dict[str, dict[str, int]] = {}
+    for rec in records:
+        for comp, fmu in (rec.get("fmus") or {}).items():
+            name = Path(fmu["path"]).name
+            prefix = fmu["sha256"][:16] + "-"
+            key = f"{comp}: {name.removeprefix(prefix)}"
+            by_hash = out.setdefault(key, {})
+            by_hash[fmu["sha256"][:16]] = by_hash.get(fmu["sha256"][:16], 0) + 1
+        if rec.get("project"):
+            by_fp = out.setdefault("project", {})
+            by_fp[rec["project"]] = by_fp.get(rec["project"], 0) + 1
+    return out
+
+
+def mixed_versions(records: Sequence[Mapping[str, Any]]) -> list[str]:
+    """The keys of :func:`versions` with more than one version among the records."""
+    return sorted(k for k, v in versions(records).items() if len(v) > 1)
+
+
 def write_reports(spec: CampaignSpec, result: CampaignResult) -> dict[str, Path]:
     """scenarios.csv, summary.md, campaign.json and the degradation plots."""
     out = result.out_dir
@@ -753,7 +783,8 @@ def write_reports(spec: CampaignSpec, result: CampaignResult) -> dict[str, Path]
         "n_executed": result.n_executed, "n_skipped": result.n_skipped,
         "n_error": result.n_error, "wall_time_s": result.wall_time_s,
         "cluster_start_s": result.cluster_start_s, "primary_metric": metric,
-        "plots": [str(p) for p in plots]})
+        "plots": [str(p) for p in plots], "versions": versions(result.records),
+        "mixed_versions": mixed_versions(result.records)})
     return {"csv": out / "scenarios.csv", "summary": out / "summary.md"}
 
 
@@ -823,6 +854,12 @@ def _summary_md(spec, result, table, metric, plots) -> str:
              f"- run time: {result.wall_time_s:.1f} s (cluster start "
              f"{result.cluster_start_s:.1f} s)",
              f"- primary metric: `{metric}`", ""]
+    mixed = mixed_versions(result.records)
+    if mixed:
+        lines += [f"**Mixed versions**: the results come from more than one version of "
+                  f"{', '.join(mixed)} (a campaign resumed after a rebuild or an update; "
+                  f"`campaign.json` lists them; re-run into a new directory to compare like "
+                  f"with like).", ""]
     if metric:
         nominal, groups = _grouped(table, metric)
         if nominal:

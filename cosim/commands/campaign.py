@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 NAME = "campaign"
@@ -54,6 +55,13 @@ def run(args: argparse.Namespace) -> int:
     res = run_campaign(spec, args.out, scheduler=args.scheduler, workers=args.workers,
                        progress=not args.quiet, retry_errors=args.retry_errors,
                        ship_files=False if args.no_ship else None)
+    from cosim.campaign import mixed_versions
+
+    mixed = mixed_versions(res.records)
+    if mixed:
+        print(f"warning: the results in {args.out} come from more than one version of "
+              f"{', '.join(mixed)} (resumed after a rebuild or an update); see campaign.json",
+              file=sys.stderr)
     n = len(res.records)
     rate = res.n_executed / res.wall_time_s * 60 if res.wall_time_s else float("nan")
     print(f"{n} scenarios: {res.n_executed} run ({rate:.1f} per minute), {res.n_skipped} "

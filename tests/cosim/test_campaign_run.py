@@ -226,3 +226,25 @@ def test_group_fault_errors(tmp_path, fault, match):
     p.write_text(f'system = "s.toml"\n[grid]\nfaults = [ {fault} ]\n')
     with pytest.raises(CosimValueError, match=match):
         load_campaign(p)
+
+
+def test_a_resumed_campaign_that_mixes_fmu_versions_says_so(write_system, tmp_path):
+    spec = _spec(write_system, tmp_path)
+    out = tmp_path / "out_mixed"
+    first = run_campaign(spec, out, workers=1, processes=False, progress=False)
+    report = json.loads((out / "campaign.json").read_text())
+    assert report["mixed_versions"] == []
+    assert report["versions"]["src: CosimtestStepSource.fmu"] == {
+        first.records[0]["fmus"]["src"]["sha256"][:16]: 6}
+    assert sum(report["versions"]["project"].values()) == 6
+    # One result as an FMU rebuilt since would have left it (another hash), then resumed.
+    path = out / "scenarios" / f"{first.records[0]['id']}.json"
+    rec = json.loads(path.read_text())
+    rec["fmus"]["src"]["sha256"] = "f" * 64
+    path.write_text(json.dumps(rec))
+    again = run_campaign(spec, out, workers=1, processes=False, progress=False)
+    assert again.n_skipped == 6
+    report = json.loads((out / "campaign.json").read_text())
+    assert report["mixed_versions"] == ["src: CosimtestStepSource.fmu"]
+    assert report["versions"]["src: CosimtestStepSource.fmu"]["f" * 16] == 1
+    assert "**Mixed versions**" in (out / "summary.md").read_text()
