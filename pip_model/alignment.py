@@ -7,14 +7,21 @@ DTW itself is dtaidistance's C implementation.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from dtaidistance import dtw_ndim
 
 from pip_model.basis import PHASE_PERIOD_PCT, VonMisesBasis
+from pip_model.checks import check_bool, check_integer, check_number, is_number
 from pip_model.errors import PIPValueError
 from pip_model.weights import fit_weights
+
+MAX_N_REFERENCE = 10_000
+"""Largest ``n_reference`` (and ``smoothing_samples``): DTW's cost grows with it."""
+MAX_N_ITERATIONS = 100
+"""Largest ``n_iterations``: each aligns every cycle again."""
 
 
 @dataclass(frozen=True)
@@ -36,6 +43,12 @@ class AlignmentConfig:
         aligned cycles and everything is aligned again (a DBA-style iteration).
     feature_weights : tuple of float
         Relative weight of angle, velocity and acceleration in the DTW distance.
+    penalty : float
+        DTW's penalty for a step off the diagonal (>= 0).
+    normalise_per_cycle : bool
+        Standardise each cycle's features before aligning.
+    smoothing_samples : int
+        Half-width of the moving average applied to each warp (0 or 1: none).
     """
 
     method: str = "linear"
@@ -48,20 +61,22 @@ class AlignmentConfig:
     smoothing_samples: int = 0
 
     def __post_init__(self) -> None:
-        if self.method not in ("dtw", "linear"):
+        if not isinstance(self.method, str) or self.method not in ("dtw", "linear"):
             raise PIPValueError(f"method: expected 'dtw' or 'linear', got {self.method!r}")
-        if self.n_reference < 10:
-            raise PIPValueError(f"n_reference: expected >= 10, got {self.n_reference!r}")
-        if not 0 < self.window_fraction <= 1:
+        check_integer("n_reference", self.n_reference, 10, MAX_N_REFERENCE)
+        check_number("window_fraction", self.window_fraction, 0.0, 1.0, low_open=True)
+        check_integer("n_iterations", self.n_iterations, 0, MAX_N_ITERATIONS)
+        weights = self.feature_weights
+        if not (isinstance(weights, (list, tuple)) and len(weights) == 3
+                and all(is_number(w) and math.isfinite(w) and w >= 0 for w in weights)):
             raise PIPValueError(
-                f"window_fraction: expected a value in (0, 1], got {self.window_fraction!r}"
+                f"feature_weights: expected 3 finite non-negative values, got {weights!r}"
             )
-        if self.n_iterations < 0:
-            raise PIPValueError(f"n_iterations: expected >= 0, got {self.n_iterations!r}")
-        if len(self.feature_weights) != 3 or min(self.feature_weights) < 0:
-            raise PIPValueError(
-                f"feature_weights: expected 3 non-negative values, got {self.feature_weights!r}"
-            )
+        object.__setattr__(self, "feature_weights", tuple(weights))
+        check_number("penalty", self.penalty, 0.0)
+        check_bool("normalise_per_cycle", self.normalise_per_cycle)
+        check_integer("smoothing_samples", self.smoothing_samples, 0, MAX_N_REFERENCE,
+                      note="0 = off")
 
 
 def cycle_features(

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from pip_model.alignment import AlignmentConfig
+from pip_model.checks import check_integer, check_number, is_integer
 from pip_model.cycles import CycleConfig
 from pip_model.delayed_inputs import MAX_LAG_S
 from pip_model.errors import PIPFileError, PIPValueError
@@ -26,6 +27,12 @@ PERSON_CROSS_RULES = (*CV_CROSS_RULES, "auto")
 """``control_cross_shrinkage`` rules that need the person of each recording."""
 CADENCE_COVARIANCES = ("pooled", "residual", "cv")
 """Values of ``[model] cadence_covariance`` (see :class:`PIPConfig`)."""
+MAX_N_BASIS = 100
+"""Largest ``[model] n_basis``: the weight covariance has ``(n_channels * n_basis)**2``
+entries (the paper uses 10-15; 20 fits the walker's push-off better)."""
+MAX_LOOKUP_SIZE = 300
+"""Largest size of each ``[model] lookup_shape`` axis: the fit queries 128 neighbours for every
+cell, so its memory grows as E x F x 128 (about 0.5 GB at 300 x 300; the default is 100 x 100)."""
 
 
 def _channel_table(value, key: str, what: str, valid, expected: str
@@ -119,26 +126,16 @@ class FilterConfig:
         object.__setattr__(self, "delayed_input_bound_s", _channel_table(
             self.delayed_input_bound_s, "delayed_input_bound_s", "bound (s)",
             lambda v: math.isfinite(v) and 0 < v <= MAX_LAG_S, f"a value in (0, {MAX_LAG_S:g}] s"))
-        for name in ("forgetting_tau_s", "distance_inflation", "gate_sigma"):
-            if getattr(self, name) < 0:
-                raise PIPValueError(f"{name}: expected >= 0, got {getattr(self, name)!r}")
-        if not (math.isfinite(self.noise_scale) and self.noise_scale > 0):
-            raise PIPValueError(f"noise_scale: expected a finite value > 0, got "
-                                f"{self.noise_scale!r}")
-        if not (math.isfinite(self.frozen_input_s) and self.frozen_input_s >= 0):
-            raise PIPValueError(f"frozen_input_s: expected a finite value >= 0 s (0 = off), got "
-                                f"{self.frozen_input_s!r}")
-        if not (math.isfinite(self.delayed_input_s) and 0 <= self.delayed_input_s <= MAX_LAG_S):
-            raise PIPValueError(f"delayed_input_s: expected a finite value in [0, {MAX_LAG_S:g}] "
-                                f"s (0 = off; the lags tried end there), got "
-                                f"{self.delayed_input_s!r}")
-        if not (math.isfinite(self.acquisition_noise_scale) and self.acquisition_noise_scale >= 1):
-            raise PIPValueError(f"acquisition_noise_scale: expected a finite value >= 1, got "
-                                f"{self.acquisition_noise_scale!r}")
-        if self.forgetting_interval_s <= 0:
-            raise PIPValueError(
-                f"forgetting_interval_s: expected > 0, got {self.forgetting_interval_s!r}"
-            )
+        check_number("forgetting_tau_s", self.forgetting_tau_s, 0.0, unit="s", note="0 = off")
+        check_number("forgetting_interval_s", self.forgetting_interval_s, 0.0, low_open=True,
+                     unit="s")
+        check_number("distance_inflation", self.distance_inflation, 0.0)
+        check_number("gate_sigma", self.gate_sigma, 0.0, note="0 = off")
+        check_number("noise_scale", self.noise_scale, 0.0, low_open=True)
+        check_number("frozen_input_s", self.frozen_input_s, 0.0, unit="s", note="0 = off")
+        check_number("delayed_input_s", self.delayed_input_s, 0.0, MAX_LAG_S, unit="s",
+                     note="0 = off; the lags tried end there")
+        check_number("acquisition_noise_scale", self.acquisition_noise_scale, 1.0)
 
 
 @dataclass(frozen=True)
@@ -152,9 +149,11 @@ class PIPConfig:
     latent : tuple of str
         Channels never observed at run time (biomechanics); inferred.
     control : tuple of str
-        Channels (among ``latent``) that become the prosthesis command.
+        The one channel (among ``latent``) that becomes the prosthesis command (exactly one:
+        the controller FMU plays back one command).
     phase : tuple of str
-        Two observed channels, an angle and its angular velocity, that drive the phase lookup.
+        Two different observed channels, an angle and its angular velocity, that drive the
+        phase lookup.
     phase_fallback : tuple of str
         Two other observed channels (an angle and its angular velocity; empty = none) with a
         phase lookup of their own, which the tracker uses while the ``phase`` pair is missing,
@@ -162,14 +161,16 @@ class PIPConfig:
         the phase would otherwise run on at its last rate (or, with the pair dead at power-up,
         never start).
     n_basis : int
-        Von Mises functions per channel (paper: 10-15; 20 fits the walker's ankle push-off
-        better but costs 2x per step).
+        Von Mises functions per channel, in [2, :data:`MAX_N_BASIS`] (paper: 10-15; 20 fits
+        the walker's ankle push-off better but costs 2x per step).
     kappa : float or None
-        Basis concentration; None gives the documented default of :mod:`pip_model.basis`.
+        Basis concentration (finite, > 0); None gives the documented default of
+        :mod:`pip_model.basis`.
     ridge : float
-        Ridge penalty of the per-cycle weight fit (relative to the Gram diagonal).
+        Ridge penalty of the per-cycle weight fit (relative to the Gram diagonal; finite,
+        >= 0).
     lookup_shape : tuple of int
-        The E x F phase lookup grid.
+        The E x F phase lookup grid, each an integer in [2, :data:`MAX_LOOKUP_SIZE`].
     control_cross_shrinkage : float or {"cv", "cv1se", "auto"}
         In [0, 1]: further shrinks the covariance between each control channel's weights and
         every other channel's weights toward zero, by this fraction (a convex combination with
@@ -240,26 +241,35 @@ class PIPConfig:
             names = getattr(self, group)
             if len(set(names)) != len(names):
                 raise PIPValueError(f"channels.{group}: duplicate names in {names}")
-        missing = [c for c in self.control if c not in self.latent]
-        if missing:
+        # The controller FMU plays back one command (fmu_src: control_names[0]).
+        if len(self.control) != 1 or self.control[0] not in self.latent:
             raise PIPValueError(
-                f"channels.control: {missing} must be latent channels; latent is {self.latent}"
+                f"channels.control: expected exactly one latent channel (the prosthesis "
+                f"command), got {list(self.control)}; latent is {list(self.latent)}"
             )
-        if len(self.phase) != 2 or any(p not in self.observed for p in self.phase):
+        if (len(self.phase) != 2 or any(p not in self.observed for p in self.phase)
+                or self.phase[0] == self.phase[1]):
             raise PIPValueError(
-                f"channels.phase: expected two observed channels (angle, angular velocity), "
-                f"got {self.phase}"
+                f"channels.phase: expected two different observed channels (angle, angular "
+                f"velocity), got {self.phase}"
             )
         fallback = self.phase_fallback
         if fallback and (len(fallback) != 2 or any(p not in self.observed for p in fallback)
-                         or set(fallback) & set(self.phase)):
+                         or set(fallback) & set(self.phase) or fallback[0] == fallback[1]):
             raise PIPValueError(
-                f"channels.phase_fallback: expected two observed channels (angle, angular "
-                f"velocity) other than channels.phase, or none, got {list(fallback)}"
+                f"channels.phase_fallback: expected two different observed channels (angle, "
+                f"angular velocity) other than channels.phase, or none, got {list(fallback)}"
             )
-        if len(self.lookup_shape) != 2 or min(self.lookup_shape) < 2:
-            raise PIPValueError(f"lookup_shape: expected two sizes >= 2, got {self.lookup_shape}")
-        object.__setattr__(self, "lookup_shape", tuple(int(s) for s in self.lookup_shape))
+        check_integer("n_basis", self.n_basis, 2, MAX_N_BASIS)
+        if self.kappa is not None:
+            check_number("kappa", self.kappa, 0.0, low_open=True, note="or unset for the default")
+        check_number("ridge", self.ridge, 0.0)
+        shape = self.lookup_shape
+        if not (isinstance(shape, (list, tuple)) and len(shape) == 2
+                and all(is_integer(s) and 2 <= s <= MAX_LOOKUP_SIZE for s in shape)):
+            raise PIPValueError(f"lookup_shape: expected two integers in [2, {MAX_LOOKUP_SIZE}], "
+                                f"got {shape!r}")
+        object.__setattr__(self, "lookup_shape", tuple(int(s) for s in shape))
         if not isinstance(self.cadence_prior, bool):
             raise PIPValueError(
                 f"cadence_prior: expected true or false, got {self.cadence_prior!r}"
@@ -273,8 +283,6 @@ class PIPConfig:
             raise PIPValueError(
                 f"cadence_covariance = {self.cadence_covariance!r} needs cadence_prior = true"
             )
-        if self.ridge < 0:
-            raise PIPValueError(f"ridge: expected >= 0, got {self.ridge!r}")
         for key in ("channel_noise_scale", "delayed_input_bound_s"):
             unknown = [k for k, _ in getattr(self.filter, key) if k not in self.observed]
             if unknown:
@@ -340,6 +348,9 @@ class PIPConfig:
             raise PIPValueError(
                 f"[channels]: unknown keys {sorted(bad)}; known: {sorted(channel_keys)}"
             )
+        for section in known - {"channels"}:
+            if not isinstance(doc.get(section, {}), dict):
+                raise PIPValueError(f"[{section}]: expected a table, got {doc[section]!r}")
         model = dict(doc.get("model", {}))
         model_keys = {"n_basis", "kappa", "ridge", "lookup_shape", "control_cross_shrinkage",
                       "latent_cross_shrinkage", "cadence_prior", "cadence_covariance"}
@@ -360,12 +371,11 @@ class PIPConfig:
                 raise PIPValueError(
                     f"[{section}]: unknown keys {sorted(bad)}; known: {sorted(names)}"
                 )
-            if "feature_weights" in values:
-                values["feature_weights"] = tuple(values["feature_weights"])
-            sub[section] = klass(**values)
-        if "lookup_shape" in model:
-            model["lookup_shape"] = tuple(model["lookup_shape"])
-        return cls(
+            try:
+                sub[section] = klass(**values)
+            except PIPValueError as exc:
+                raise PIPValueError(f"[{section}] {exc}") from None
+        config = cls(
             # As given: a bare string must fail validation, not become a tuple of letters.
             observed=ch["observed"],
             latent=ch.get("latent", ()),
@@ -375,6 +385,23 @@ class PIPConfig:
             **model,
             **sub,
         )
+        config._check_named_channels()
+        return config
+
+    def _check_named_channels(self) -> None:
+        """A ``[cycles] event_channel`` or ``[tracker] toe_off_channel`` changed from its
+        default must name a channel of the config (a misspelling would silently turn heel
+        strikes or toe-off off); the defaults may be absent (the feature is then off)."""
+        for section, key, names in (
+            ("cycles", "event_channel", self.channel_names),
+            ("tracker", "toe_off_channel", self.observed),
+        ):
+            value = getattr(getattr(self, section), key)
+            default = next(f.default for f in fields(getattr(self, section)) if f.name == key)
+            if value != default and value not in names:
+                kind = "an observed" if names is self.observed else "a"
+                raise PIPValueError(f"[{section}] {key}: expected {kind} channel of the config, "
+                                    f"got {value!r}; channels: {list(names)}")
 
     def to_dict(self) -> dict:
         """JSON/TOML-ready representation (the inverse of :meth:`from_dict`)."""

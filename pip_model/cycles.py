@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pip_model.checks import check_name, check_number
 from pip_model.errors import PIPValueError
 from pip_model.io import Recording
 
@@ -19,7 +20,9 @@ class CycleConfig:
     ----------
     event_channel : str
         Channel used to detect heel strikes when a recording has no ``gait_event`` column
-        (a rising crossing of ``event_threshold_fraction`` of its range).
+        (a rising crossing of ``event_threshold_fraction`` of its range); when observed, the
+        phase tracker's heel strikes too. Set to anything but the default, it must be a
+        channel of the config.
     event_threshold_fraction : float
         Threshold between the channel's 5th and 95th percentile, in (0, 1).
     min_duration_s, max_duration_s : float
@@ -38,23 +41,19 @@ class CycleConfig:
     max_gap_factor: float = 3.0
 
     def __post_init__(self) -> None:
-        if not 0 < self.event_threshold_fraction < 1:
-            raise PIPValueError(
-                f"event_threshold_fraction: expected a value in (0, 1), "
-                f"got {self.event_threshold_fraction!r}"
-            )
-        if not 0 < self.min_duration_s < self.max_duration_s:
+        check_name("event_channel", self.event_channel)
+        check_number("event_threshold_fraction", self.event_threshold_fraction, 0.0, 1.0,
+                     low_open=True, high_open=True)
+        check_number("min_duration_s", self.min_duration_s, 0.0, low_open=True, unit="s")
+        check_number("max_duration_s", self.max_duration_s, 0.0, low_open=True, unit="s")
+        if not self.min_duration_s < self.max_duration_s:
             raise PIPValueError(
                 f"min_duration_s/max_duration_s: expected 0 < min < max, got "
                 f"{self.min_duration_s!r}, {self.max_duration_s!r}"
             )
-        if not 0 <= self.max_missing_fraction < 1:
-            raise PIPValueError(
-                "max_missing_fraction: expected a value in [0, 1), "
-                f"got {self.max_missing_fraction!r}"
-            )
-        if self.max_gap_factor <= 1:
-            raise PIPValueError(f"max_gap_factor: expected > 1, got {self.max_gap_factor!r}")
+        check_number("max_missing_fraction", self.max_missing_fraction, 0.0, 1.0,
+                     high_open=True)
+        check_number("max_gap_factor", self.max_gap_factor, 1.0, low_open=True)
 
 
 @dataclass(frozen=True)

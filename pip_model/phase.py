@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from pip_model.basis import PHASE_PERIOD_PCT
+from pip_model.checks import check_bool, check_name, check_number
 from pip_model.errors import NotFittedError, PIPValueError
 
 SPREAD_NEIGHBOURS = 128
@@ -154,11 +154,6 @@ def cell_trust(spread_pct: float, spread_scale_pct: float) -> float:
     return 1.0 / (1.0 + (spread_pct / spread_scale_pct) ** 2)
 
 
-def _finite_number(value) -> bool:
-    """An int or float (not a bool), finite."""
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-
-
 @dataclass(frozen=True)
 class PhaseTrackerConfig:
     """Alpha-beta tracking of phase and phase rate on top of the lookup.
@@ -205,7 +200,8 @@ class PhaseTrackerConfig:
         lookup confuses.
     toe_off_channel : str
         Observed channel whose fall at the end of stance marks toe-off (the toe insole
-        bladder); unused when it is not observed.
+        bladder); unused when it is not observed (the default only: set to anything else, it
+        must be an observed channel of the config).
     acquisition_rate_gain : float
         ``rate_gain`` at the start, decaying to ``rate_gain`` with the time constant
         ``acquisition_rate_tau_s``, while no stride between two heel strikes has measured the
@@ -238,32 +234,18 @@ class PhaseTrackerConfig:
     acquisition_rate_tau_s: float = 3.0
 
     def __post_init__(self) -> None:
-        if not 0 < self.phase_gain <= 1:
-            raise PIPValueError(f"phase_gain: expected a value in (0, 1], got {self.phase_gain!r}")
-        anchored = self.anchored_phase_gain
-        if anchored is not None and not 0 < anchored <= 1:
-            raise PIPValueError(
-                f"anchored_phase_gain: expected a value in (0, 1], got {anchored!r}"
-            )
-        for name in ("rate_gain", "acquisition_rate_gain", "acquisition_rate_tau_s"):
-            v = getattr(self, name)
-            zero_ok = name != "acquisition_rate_tau_s"
-            if not (_finite_number(v) and (v >= 0 if zero_ok else v > 0)):
-                raise PIPValueError(f"{name}: expected a finite number "
-                                    f"{'>= 0' if zero_ok else '> 0'}, got {v!r}")
+        check_number("phase_gain", self.phase_gain, 0.0, 1.0, low_open=True)
+        if self.anchored_phase_gain is not None:
+            check_number("anchored_phase_gain", self.anchored_phase_gain, 0.0, 1.0,
+                         low_open=True, note="or unset for phase_gain")
+        check_number("rate_gain", self.rate_gain, 0.0)
+        check_number("acquisition_rate_gain", self.acquisition_rate_gain, 0.0, note="0 = off")
+        check_number("acquisition_rate_tau_s", self.acquisition_rate_tau_s, 0.0, low_open=True,
+                     unit="s")
         for name in ("heel_strike_gain", "cadence_gain", "acquisition_phase_gain"):
-            if not 0 <= getattr(self, name) <= 1:
-                raise PIPValueError(
-                    f"{name}: expected a value in [0, 1], got {getattr(self, name)!r}"
-                )
-        if not isinstance(self.toe_off_channel, str):
-            raise PIPValueError(
-                f"toe_off_channel: expected a channel name, got {self.toe_off_channel!r}"
-            )
+            check_number(name, getattr(self, name), 0.0, 1.0)
+        check_number("max_distance", self.max_distance, 0.0, low_open=True, note="training SDs")
+        check_number("spread_scale_pct", self.spread_scale_pct, 0.0, unit="%", note="0 = off")
+        check_name("toe_off_channel", self.toe_off_channel)
         for name in ("unload_cadence", "start_match", "toe_off_cadence"):
-            if not isinstance(getattr(self, name), bool):
-                raise PIPValueError(
-                    f"{name}: expected true or false, got {getattr(self, name)!r}"
-                )
-        if self.max_distance <= 0:
-            raise PIPValueError(f"max_distance: expected > 0, got {self.max_distance!r}")
+            check_bool(name, getattr(self, name))

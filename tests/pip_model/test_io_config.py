@@ -66,13 +66,14 @@ def test_config_needs_only_channels_and_validates(tmp_path):
     assert cfg.phase_fallback == ()
     assert PIPConfig.from_dict(cfg.to_dict()) == cfg
     with_fallback = PIPConfig.from_dict(
-        {"channels": {"observed": ["a", "v", "p", "q"], "phase": ["a", "v"],
-                      "phase_fallback": ["p", "q"]}})
+        {"channels": {"observed": ["a", "v", "p", "q"], "latent": ["k"], "control": ["k"],
+                      "phase": ["a", "v"], "phase_fallback": ["p", "q"]}})
     assert with_fallback.phase_fallback == ("p", "q")
     assert PIPConfig.from_dict(with_fallback.to_dict()) == with_fallback
     for text, match in [
         ('[channels]\nobserved = ["a"]\nphase = ["a", "b"]\n', "channels.phase"),
-        ('[channels]\nobserved = ["a", "b"]\nphase = ["a", "b"]\ncontrol = ["z"]\n', "control"),
+        ('[channels]\nobserved = ["a", "b"]\nphase = ["a", "b"]\nlatent = ["k"]\n'
+         'control = ["z"]\n', "control"),
         (
             '[channels]\nobserved = ["a", "b"]\nphase = ["a", "b"]\n[model]\nn_basiss = 3\n',
             "unknown keys",
@@ -81,7 +82,7 @@ def test_config_needs_only_channels_and_validates(tmp_path):
         ('[channels]\nobserved = ["a", "b"]\nphase = ["a", "b"]\nphases = ["a", "b"]\n',
          r"\[channels\]: unknown keys \['phases'\]"),
         ('[channels]\nobserved = ["a", "b", "c"]\nphase = ["a", "b"]\nphase_fallback = ["c"]\n',
-         "channels.phase_fallback: expected two observed channels"),
+         "channels.phase_fallback: expected two different observed channels"),
         ('[channels]\nobserved = ["a", "b", "c"]\nphase = ["a", "b"]\n'
          'phase_fallback = ["b", "c"]\n', "other than channels.phase"),
         ('[channels]\nobserved = ["a", "b", "c"]\nphase = ["a", "b"]\n'
@@ -111,13 +112,16 @@ def test_config_needs_only_channels_and_validates(tmp_path):
             "control_cross_shrinkage: expected a value in",
         ),
     ]:
+        if "control =" not in text:  # each case is about another key
+            text = text.replace("[channels]\n", '[channels]\nlatent = ["k"]\ncontrol = ["k"]\n')
         path.write_text(text)
         with pytest.raises((PIPValueError, PIPFileError), match=match):
             PIPConfig.from_toml(path)
 
 
 def test_delayed_input_bounds_are_validated_and_round_trip():
-    doc = {"channels": {"observed": ["a", "v", "p"], "phase": ["a", "v"]},
+    doc = {"channels": {"observed": ["a", "v", "p"], "latent": ["k"], "control": ["k"],
+                        "phase": ["a", "v"]},
            "filter": {"delayed_input_bound_s": {"p": 0.07}}}
     cfg = PIPConfig.from_dict(doc)
     assert cfg.delayed_input_bounds().tolist() == [np.inf, np.inf, 0.07]
