@@ -448,7 +448,9 @@ class PeriodicInteractionPrimitive:
             res_sum += r
             res_count += np.isfinite(cyc.values).sum(axis=0)
         all_values = np.vstack([c.values for c in cycles])
-        channel_var = np.nanvar(all_values, axis=0)
+        # Non-finite samples (NaN, +-inf) are missing data, here as in the cycle checks, the
+        # weight fit, the lookup and the observed limits.
+        channel_var = np.nanvar(np.where(np.isfinite(all_values), all_values, np.nan), axis=0)
         noise_var = np.maximum(
             res_sum / np.maximum(res_count, 1), NOISE_FLOOR_FRACTION * channel_var
         )
