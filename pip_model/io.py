@@ -1,5 +1,6 @@
 """Recordings: CSV (``time_s``, one column per channel, optional ``gait_event``) and OpenSim
-``.mot`` / ``.sto``. Missing samples are empty cells or NaN.
+``.mot`` / ``.sto``, UTF-8 (a byte-order mark is skipped), at least 2 samples. Missing samples
+are empty cells or NaN (the fit treats +-inf as missing too).
 
 Model files live in :mod:`pip_model.model_file`.
 """
@@ -35,7 +36,8 @@ class Recording:
     channel_names : tuple of str, length n_channels
         Names of the columns of ``data`` (units in the names).
     gait_event : ndarray of int8, shape (n_samples,), optional
-        1 on the sample of each heel strike, else 0.
+        1 on the sample of each heel strike, else 0 (other values are refused; in a file an
+        empty cell is 0).
     phase_pct : ndarray, shape (n_samples,), optional
         Ground-truth gait phase in percent of the cycle, when known.
     source : str
@@ -77,9 +79,12 @@ class Recording:
             value = getattr(self, attr)
             if value is None:
                 continue
-            arr = np.asarray(value, dtype=np.int8 if attr == "gait_event" else float)
+            arr = np.asarray(value)
             if arr.shape != time_s.shape:
                 raise PIPValueError(f"{attr}: expected shape {time_s.shape}, got {arr.shape}")
+            if attr == "gait_event":
+                _check_events(arr, self.source)
+            arr = np.asarray(arr, dtype=np.int8 if attr == "gait_event" else float)
             object.__setattr__(self, attr, arr)
 
     @property
@@ -111,6 +116,19 @@ class Recording:
     def select(self, names: Sequence[str]) -> np.ndarray:
         """Return the given channels as a new array, shape (n_samples, len(names))."""
         return self.data[:, [self.index(n) for n in names]].copy()
+
+
+def _check_events(events: np.ndarray, source: str) -> None:
+    """``gait_event`` values must be 0 or 1 (checked before the int8 cast, which turns 257
+    into a heel strike and 0.5 into none)."""
+    if events.dtype.kind not in "biuf":
+        raise PIPValueError(f"{EVENT_COLUMN}: expected 0 or 1 in {source or 'recording'}, got "
+                            f"dtype {events.dtype}")
+    bad = (events != 0) & (events != 1)
+    if np.any(bad):
+        i = int(np.flatnonzero(bad)[0])
+        raise PIPValueError(f"{EVENT_COLUMN}: expected 0 or 1 in {source or 'recording'}, got "
+                            f"{events[i].item()!r} at sample {i}")
 
 
 def write_recording(path: str | Path, recording: Recording, float_format: str = "%.6g") -> Path:
@@ -167,6 +185,8 @@ def _recording_from_table(header: list[str], table: np.ndarray, source: str) -> 
         raise PIPFileError(f"{source}: no {TIME_COLUMN!r} column; header is {header}")
     if table.shape[0] == 0:
         raise PIPFileError(f"{source}: no data rows")
+    if table.shape[0] < 2:
+        raise PIPFileError(f"{source}: one data row; a recording needs at least 2 samples")
     t_idx = lower.index(time_name)
     gait_event = phase = None
     keep = []
@@ -175,9 +195,12 @@ def _recording_from_table(header: list[str], table: np.ndarray, source: str) -> 
             continue
         if name == EVENT_COLUMN:
             ev = table[:, j]
-            gait_event = np.where(np.isfinite(ev), ev, 0).astype(np.int8)
-            if np.any((gait_event != 0) & (gait_event != 1)):
-                raise PIPFileError(f"{source}: {EVENT_COLUMN} must be 0 or 1")
+            bad = ~np.isnan(ev) & (ev != 0) & (ev != 1)
+            if np.any(bad):
+                i = int(np.flatnonzero(bad)[0])
+                raise PIPFileError(f"{source}: data row {i + 1}: {EVENT_COLUMN} must be 0 or 1 "
+                                   f"(empty: 0), got {ev[i]:g}")
+            gait_event = np.where(np.isnan(ev), 0, ev).astype(np.int8)
         elif name == PHASE_COLUMN:
             phase = table[:, j]
         else:
@@ -196,15 +219,21 @@ def _recording_from_table(header: list[str], table: np.ndarray, source: str) -> 
         raise PIPFileError(f"{source}: {exc}") from None
 
 
+def _read_text(path: Path, kind: str) -> str:
+    """A recording's text: UTF-8, a byte-order mark (as spreadsheets write) skipped."""
+    try:
+        return path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise PIPFileError(f"{path}: not a UTF-8 text ({kind}) file: byte {exc.start} is "
+                           f"{exc.object[exc.start:exc.start + 1]!r}") from None
+
+
 def read_csv_recording(path: str | Path) -> Recording:
     """Read a CSV recording; raises :class:`PIPFileError` naming the problem."""
     path = Path(path)
     if not path.is_file():
         raise PIPFileError(f"recording not found: {path}")
-    try:
-        text = path.read_text()
-    except UnicodeDecodeError:
-        raise PIPFileError(f"{path}: not a text (CSV) file") from None
+    text = _read_text(path, "CSV")
     reader = csv.reader(_io.StringIO(text))
     try:
         header = next(reader)
@@ -220,7 +249,7 @@ def read_opensim_recording(path: str | Path) -> Recording:
     path = Path(path)
     if not path.is_file():
         raise PIPFileError(f"recording not found: {path}")
-    lines = path.read_text().splitlines()
+    lines = _read_text(path, "OpenSim .mot/.sto").splitlines()
     try:
         end = next(i for i, line in enumerate(lines) if line.strip().lower() == "endheader")
     except StopIteration:

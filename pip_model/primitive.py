@@ -13,7 +13,7 @@ from pip_model.basis import PHASE_PERIOD_PCT, VonMisesBasis
 from pip_model.cadence_covariance import cross_shrunk, cv_blend, residual_covariance
 from pip_model.cadence_prior import fit_cadence_regression
 from pip_model.config import CV_CROSS_RULES, PERSON_CROSS_RULES, PIPConfig
-from pip_model.cycles import Cycle, CycleSet, segment_recordings
+from pip_model.cycles import Cycle, CycleSet, segment_recording
 from pip_model.errors import NotFittedError, PIPValueError
 from pip_model.io import Recording
 from pip_model.online import OnlineEstimator, Status
@@ -32,6 +32,25 @@ __all__ = ["PeriodicInteractionPrimitive", "TrainingReport", "Status"]
 
 NOISE_FLOOR_FRACTION = 1e-4
 """Observation noise variance floor, as a fraction of the channel's variance over the data."""
+SAMPLE_RATE_TOLERANCE = 0.05
+"""How far (relative) the median sample periods of the recordings a model learns from may
+differ: the model has one online update period (``sample_period_s_``)."""
+
+
+def check_sample_rates(recordings: list[Recording]) -> None:
+    """Refuse recordings of different sample rates: the model has one online update period.
+
+    The median sample periods may differ by :data:`SAMPLE_RATE_TOLERANCE` (relative);
+    raises :class:`PIPValueError` naming each file's rate otherwise.
+    """
+    periods = [float(np.median(np.diff(r.time_s))) for r in recordings]
+    if periods and max(periods) > (1.0 + SAMPLE_RATE_TOLERANCE) * min(periods):
+        rates = ", ".join(f"{r.source or '?'} {1.0 / p:.4g} Hz"
+                          for r, p in zip(recordings, periods, strict=True))
+        raise PIPValueError(
+            f"fit: the recordings whose cycles are used have different sample rates ({rates}); "
+            f"resample them to one rate (and check that each time column is in seconds)"
+        )
 
 
 def recording_groups(recordings: list[Recording]) -> list | None:
@@ -273,7 +292,8 @@ class PeriodicInteractionPrimitive:
     mean_cycle_duration_s_ : float
     phase_rate_range_pct_per_s_ : ndarray, shape (2,)
     sample_period_s_ : float
-        Median sample period of the training recordings.
+        Median sample period of the training recordings whose cycles are used (``fit``
+        refuses recordings of different rates), or of the cycles (``fit_cycles``).
     report_ : TrainingReport
     """
 
@@ -361,12 +381,18 @@ class PeriodicInteractionPrimitive:
             )
         if groups is None:  # each cycle carries its recording's index, to be grouped later
             groups, source = list(range(len(recordings))), "inferred"
-        cycle_set = segment_recordings(
-            list(recordings), cfg.channel_names, cfg.cycles, list(groups)
-        )
-        periods = np.concatenate([np.diff(r.time_s) for r in recordings if r.n_samples > 1])
+        cycle_set, used = CycleSet(), []
+        for rec, group in zip(recordings, groups, strict=True):
+            n_before = len(cycle_set.cycles)
+            segment_recording(rec, cfg.channel_names, cfg.cycles, cycle_set, group)
+            if len(cycle_set.cycles) > n_before and rec.n_samples > 1:
+                used.append(rec)
+        check_sample_rates(used)
         self._fit_cycles(cycle_set, t0, n_recordings=len(recordings), persons_source=source)
-        self.sample_period_s_ = float(np.median(periods)) if periods.size else 0.01
+        # The online update period: from the recordings whose cycles the model learnt (one
+        # whose cycles were all rejected, its time in ms say, must not set it).
+        periods = np.concatenate([np.diff(r.time_s) for r in used])
+        self.sample_period_s_ = float(np.median(periods))
         return self
 
     def fit_cycles(self, cycle_set: CycleSet) -> PeriodicInteractionPrimitive:
