@@ -70,6 +70,19 @@ def main(argv: list[str] | None = None) -> int:
         # Every package's errors subclass these built-ins: show the message, not a traceback.
         print(f"pipcosim {args.command}: error: {exc}", file=sys.stderr)
         return 2 if isinstance(exc, (ValueError, FileNotFoundError)) else 1
+    except OSError as exc:
+        # The file system refused (a path that is a file, no permission, disk full) or a
+        # connection failed (a dask scheduler): the user's setting, not a bug of ours.
+        print(f"pipcosim {args.command}: error: {os_error_message(exc)}", file=sys.stderr)
+        return 2
+
+
+def os_error_message(exc: OSError) -> str:
+    """One line for an OSError: ``file: reason`` when it names a file, else its message."""
+    if exc.filename is not None and exc.strerror:
+        other = f" -> {exc.filename2}" if exc.filename2 is not None else ""
+        return f"{exc.filename}{other}: {exc.strerror}"
+    return str(exc) or type(exc).__name__
 
 
 if __name__ == "__main__":

@@ -58,14 +58,17 @@ def _run_script(path: Path, argv: list[str]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the chosen benchmarks."""
+    from cosim.outpaths import check_output_dir
+
+    check_output_dir(args.out)
+    if "fmu" in args.only and args.model is None:
+        raise ValueError("bench fmu: --model MODEL.npz is required")
     args.out.mkdir(parents=True, exist_ok=True)
     for name in args.only:
         print(f"== {name}")
         if name == "inference":
             _run_script(_script("inference"), ["--out", str(args.out / "inference.json")])
         elif name == "fmu":
-            if args.model is None:
-                raise ValueError("bench fmu: --model MODEL.npz is required")
             _run_script(_script("fmu_step"), ["--model", str(args.model), "--out", str(args.out)])
         elif name == "cosim":
             argv = ["--out", str(args.out / "cosim.json")]

@@ -51,7 +51,9 @@ def add_parser(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the demo; returns 0."""
     from cosim.demo import run_demo
+    from cosim.outpaths import check_output_dir
 
+    check_output_dir(args.out)
     summary = run_demo(args.out, duration_s=args.train_duration_s, seed=args.seed,
                        progress=not args.quiet, walk_duration_s=args.walk_duration_s,
                        n_subjects=args.subjects, n_train_subjects=args.train_subjects)

@@ -38,7 +38,9 @@ def add_parser(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the experiment; prints a JSON summary; returns 0."""
     from cosim.experiment import run_paper_experiment
+    from cosim.outpaths import check_output_dir
 
+    check_output_dir(args.out)
     res = run_paper_experiment(args.out, seed=args.seed, quick=args.quick,
                                progress=not args.quiet, duration_s=args.duration_s)
     ia = "ankle_angle_deg"

@@ -88,7 +88,9 @@ def format_summary(metrics: dict) -> str:
 def run(args: argparse.Namespace) -> int:
     """Run the system; returns 0 on success (errors propagate to the dispatcher)."""
     from cosim.master import run_system
+    from cosim.outpaths import check_output_dir
 
+    check_output_dir(args.out)
     result = run_system(args.system, out_dir=args.out, stop_time_s=args.stop_time,
                         progress=not args.quiet, algorithm=args.algorithm,
                         real_time_factor=args.real_time)

@@ -101,10 +101,12 @@ def run(args: argparse.Namespace) -> int:
     """Train and save."""
     from tqdm import tqdm
 
+    from cosim.outpaths import check_output_file
     from pip_model.config import PERSON_CROSS_RULES, PIPConfig
     from pip_model.io import read_recording
     from pip_model.primitive import PeriodicInteractionPrimitive
 
+    check_output_file(args.out)
     config = PIPConfig.from_toml(args.config)
     if args.group_pattern is not None:
         groups, source = groups_from_names(args.recordings, args.group_pattern), "--group-pattern"
