@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +23,13 @@ examples:
   pipcosim data --out test/ --subjects 3 --seed 7          unseen subjects (other seed)
   pipcosim data --out ramp/ --speed-profile ramp:0.6:1.3   one ramp recording per subject
   pipcosim data --out data/ --plot                         also DIR/overview.png
+
+A folder that already holds recordings (*.csv, *.mot, *.sto) or a manifest.json is refused:
+the new manifest would not list the old files, so they would lose who walked them. With
+--overwrite the old manifest.json and the recordings it lists are deleted first.
 """
+
+RECORDING_SUFFIXES = (".csv", ".mot", ".sto")
 
 
 def add_parser(parser: argparse.ArgumentParser) -> None:
@@ -45,16 +53,62 @@ def add_parser(parser: argparse.ArgumentParser) -> None:
         help="write DIR/overview.png: population curves vs normative band at one speed",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--overwrite", action="store_true",
+        help="write into a folder that already has recordings or a manifest.json: the old "
+             "manifest and the recordings it lists are deleted first",
+    )
 
 
 def _speed_tag(v: float) -> str:
     return f"{v:.2f}".rstrip("0").rstrip(".") if v != int(v) else f"{v:.1f}"
 
 
+def speed_tags(speeds: list[float]) -> list[str]:
+    """The file name tag of each speed; ValueError for a speed that is not a finite number
+    > 0 m/s or two speeds with the same tag (one file, two manifest entries)."""
+    tags: dict[str, float] = {}
+    for v in speeds:
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"--speeds: expected finite speeds > 0 m/s, got {v!r}")
+        tag = _speed_tag(v)
+        if tag in tags:
+            raise ValueError(f"--speeds: {tags[tag]!r} and {v!r} m/s give the same file name "
+                             f"tag 'speed{tag}'; give each speed once (at most 2 decimals)")
+        tags[tag] = v
+    return list(tags)
+
+
+def existing_recordings(out: Path) -> list[Path]:
+    """The manifest.json and recordings already in ``out`` (empty if it does not exist)."""
+    if not out.is_dir():
+        return []
+    return sorted(p for p in out.iterdir() if p.is_file() and (
+        p.name == "manifest.json" or p.suffix.lower() in RECORDING_SUFFIXES))
+
+
+def remove_old_set(out: Path) -> list[Path]:
+    """Delete ``out/manifest.json`` and the recordings it lists; returns the recordings
+    left (not listed in the old manifest), which the new manifest will not list either."""
+    manifest = out / "manifest.json"
+    if manifest.is_file():
+        try:
+            listed = [str(f["file"]) for f in json.loads(manifest.read_text())["files"]]
+        except (ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"--overwrite: {manifest} is not a recordings manifest ({exc!r}); "
+                             "remove it yourself") from None
+        for name in listed:
+            if Path(name).name == name:  # only files of this folder
+                (out / name).unlink(missing_ok=True)
+        manifest.unlink()
+    return [p for p in existing_recordings(out) if p.name != "manifest.json"]
+
+
 def run(args: argparse.Namespace) -> int:
     """Generate the recordings; returns 0."""
     from tqdm import tqdm
 
+    from cosim.outpaths import check_output_dir
     from pip_model.io import write_recording
     from plant_models.errors import PlantValueError
     from plant_models.gait import SpeedProfile, simulate_walk
@@ -63,16 +117,36 @@ def run(args: argparse.Namespace) -> int:
 
     if args.subjects < 1:
         raise PlantValueError(f"--subjects: expected >= 1, got {args.subjects}")
-    if not (args.duration_s > 0):
-        raise PlantValueError(f"--duration-s: expected > 0 s, got {args.duration_s}")
+    if not (math.isfinite(args.duration_s) and args.duration_s > 0):
+        raise PlantValueError(f"--duration-s: expected a finite duration > 0 s, got "
+                              f"{args.duration_s}")
+    if not (math.isfinite(args.sample_rate_hz) and args.sample_rate_hz > 0):
+        raise PlantValueError(f"--sample-rate-hz: expected a finite rate > 0 Hz, got "
+                              f"{args.sample_rate_hz}")
     if args.speed_profile:
         profiles = [(args.speed_profile.replace(":", "-").replace(",", "-"),
                      SpeedProfile.parse(args.speed_profile, args.duration_s))]
     else:
-        profiles = [(_speed_tag(v), SpeedProfile.constant(v)) for v in args.speeds]
+        profiles = [(tag, SpeedProfile.constant(v))
+                    for tag, v in zip(speed_tags(args.speeds), args.speeds, strict=True)]
+    out: Path = args.out
+    check_output_dir(out)
+    old = existing_recordings(out)
+    if old and not args.overwrite:
+        names = ", ".join(p.name for p in old[:3]) + (", ..." if len(old) > 3 else "")
+        raise PlantValueError(f"--out {out}: the folder already has recordings or a manifest "
+                              f"({names}); writing there would overwrite them and leave the "
+                              "old files out of the new manifest: give another folder, or "
+                              "--overwrite to replace the old set")
     subjects = draw_subjects(args.subjects, args.seed)
     sensors = SensorConfig.ideal() if args.ideal_sensors else SensorConfig()
-    out: Path = args.out
+    if old:
+        new = {f"subject{s.subject_id}_speed{tag}.csv" for s in subjects for tag, _ in profiles}
+        left = [p for p in remove_old_set(out) if p.name not in new]
+        if left:
+            print(f"warning: {out} keeps {len(left)} recordings the old manifest did not list "
+                  f"({', '.join(p.name for p in left[:3])}{', ...' if len(left) > 3 else ''}); "
+                  "the new manifest does not list them either", file=sys.stderr)
     out.mkdir(parents=True, exist_ok=True)
     files = []
     jobs = [(s, tag, p) for s in subjects for tag, p in profiles]
