@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 NAME = "evaluate"
@@ -39,17 +40,55 @@ def add_parser(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def check_times(args: argparse.Namespace) -> None:
+    """Refuse a warm-up or baseline length that is not a finite number in range (ValueError):
+    ``--warmup-s >= 0``; ``--baseline-seconds`` longer than the warm-up (else the baseline
+    has no scored sample)."""
+    w = args.warmup_s
+    if not (math.isfinite(w) and w >= 0):
+        raise ValueError(f"--warmup-s: expected a finite number of seconds >= 0, got {w!r}")
+    b = args.baseline_seconds
+    if b is not None and not (math.isfinite(b) and b > w):
+        raise ValueError(f"--baseline-seconds: expected a finite number of seconds longer than "
+                         f"the warm-up (--warmup-s {w:g}), got {b!r}")
+
+
+def check_durations(recordings, paths, warmup_s: float, rate_hz: float,
+                    baseline_s: float | None = None) -> None:
+    """Refuse a warm-up that leaves no sample of a recording (or of its baseline part) to
+    score (ValueError).
+
+    The warm-up is counted in samples at the first recording's rate, as
+    :func:`pip_model.evaluation.score` does.
+    """
+    skip = int(round(warmup_s * rate_hz))
+    for rec, path in zip(recordings, paths, strict=True):
+        n = len(rec.time_s)
+        if skip >= n:
+            raise ValueError(f"--warmup-s {warmup_s:g}: not shorter than {path} "
+                             f"({n} samples, {n / rate_hz:g} s at {rate_hz:g} Hz): nothing "
+                             "would be scored")
+        if baseline_s is not None and int(baseline_s * rec.sample_rate_hz) <= skip:
+            raise ValueError(f"--baseline-seconds {baseline_s:g}: leaves no sample of {path} "
+                             f"after the warm-up (--warmup-s {warmup_s:g})")
+
+
 def run(args: argparse.Namespace) -> int:
     """Evaluate and write JSON."""
     from tqdm import tqdm
 
+    from cosim.outpaths import check_output_file
     from pip_model.evaluation import score, stream_recording
     from pip_model.io import Recording, read_recording
     from pip_model.primitive import PeriodicInteractionPrimitive
 
+    check_times(args)
+    check_output_file(args.json, "--json")
     model = PeriodicInteractionPrimitive.load(args.model)
     recordings = [read_recording(p) for p in args.recordings]
     rate = recordings[0].sample_rate_hz
+    check_durations(recordings, args.recordings, args.warmup_s, rate,
+                    args.baseline_seconds if args.baseline else None)
     methods = ["pip"] + ([args.baseline] if args.baseline else [])
     out: dict = {"model": str(args.model), "recordings": [str(p) for p in args.recordings]}
     for method in methods:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import warnings
 
@@ -31,10 +32,32 @@ def add_parser(parser: argparse.ArgumentParser) -> None:
                         help="walking simulation per latency (s; first 1 s excluded)")
 
 
+#: the walking sweep leaves out its first second (plant_models.actuator_report.walking_tracking)
+WALK_WARMUP_S = 1.0
+
+
+def _check_numbers(args: argparse.Namespace) -> None:
+    """Refuse latencies, stiffness and walk duration the analysis cannot use (ValueError)."""
+    for lat in args.latency_ms:
+        if not (math.isfinite(lat) and lat >= 0):
+            raise ValueError(f"--latency-ms: expected finite latencies >= 0 ms, got {lat!r}")
+    k = args.stiffness
+    if k is not None and not (math.isfinite(k) and k > 0):
+        raise ValueError(f"--stiffness: expected a finite stiffness > 0 N.m/rad, got {k!r}")
+    w = args.walk_duration
+    if not (math.isfinite(w) and w > WALK_WARMUP_S):
+        raise ValueError(f"--walk-duration: expected a finite duration > {WALK_WARMUP_S:g} s "
+                         f"(the first {WALK_WARMUP_S:g} s are left out), got {w!r}")
+
+
 def run(args: argparse.Namespace) -> int:
     """Build the report; prints the headline figures as JSON."""
+    from cosim.outpaths import check_output_dir
     from plant_models.actuator_params import ActuatorParameters
     from plant_models.actuator_report import build_report
+
+    check_output_dir(args.report, "--report")
+    _check_numbers(args)
 
     params = ActuatorParameters() if args.stiffness is None else ActuatorParameters(
         spring_stiffness_Nm_per_rad=args.stiffness)
