@@ -66,14 +66,16 @@ import scipy.linalg  # noqa: E402, F401, I001
 from cosim import pacing
 from cosim.errors import CosimRuntimeError, CosimValueError
 from cosim.metrics import configured_metrics, timing_stats_us
+from cosim.outpaths import check_output_dir
 from cosim.results import write_json_atomic, write_results_csv
 from cosim.stale import warn_if_stale
-from cosim.system import SystemConfig, load_system
+from cosim.system import SystemConfig, empty_metrics, load_system
 
 Transform = Callable[[int, float, float], float]
 TYPES = ("Real", "Integer", "Boolean")
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 _N_LOG = 10
+INT32_MIN, INT32_MAX = -(2**31), 2**31 - 1
 
 
 # --------------------------------------------------------------------------- descriptions
@@ -104,12 +106,32 @@ class FmuInfo:
         return [v.name for v in self.variables.values() if v.causality == "output"]
 
 
-def read_fmu_info(path: Path) -> FmuInfo:
-    """Read an FMU's model description (no validation: pythonfmu 0.7 FMUs fail it)."""
-    import fmpy
+_INFO_CACHE: dict[tuple[str, int, int], FmuInfo] = {}
+_INFO_LOCK = threading.Lock()
 
+
+def read_fmu_info(path: Path) -> FmuInfo:
+    """Read an FMU's model description (no validation: pythonfmu 0.7 FMUs fail it).
+
+    Parsed once per file: a file of the same path, size and modification time gives the
+    cached description (a campaign checks each of its scenarios against it).
+    """
     if not Path(path).is_file():
         raise FileNotFoundError(f"FMU not found: {path}")
+    st = Path(path).stat()
+    key = (str(Path(path).resolve()), st.st_size, st.st_mtime_ns)
+    with _INFO_LOCK:
+        info = _INFO_CACHE.get(key)
+    if info is None:
+        info = _read_fmu_info(Path(path))
+        with _INFO_LOCK:
+            _INFO_CACHE[key] = info
+    return info if info.path == Path(path) else replace(info, path=Path(path))
+
+
+def _read_fmu_info(path: Path) -> FmuInfo:
+    import fmpy
+
     try:
         md = fmpy.read_model_description(str(path), validate=False)
     except Exception as exc:  # fmpy raises plain Exception subclasses of many kinds
@@ -162,6 +184,9 @@ def _coerce_start(value: Any, v: VariableInfo, what: str) -> Any:
         if isinstance(value, bool) or not (isinstance(value, int) or
                                            (isinstance(value, float) and value.is_integer())):
             raise CosimValueError(f"{what}: Integer variable expects an integer, got {value!r}")
+        if not INT32_MIN <= value <= INT32_MAX:  # fmi2Integer is a C int: it would wrap
+            raise CosimValueError(f"{what}: Integer variable (FMI 2.0: 32 bits) expects an "
+                                  f"integer in [{INT32_MIN}, {INT32_MAX}], got {value!r}")
         return int(value)
     if v.type == "Boolean":
         if not isinstance(value, bool):
@@ -288,6 +313,11 @@ def check_system(system: SystemConfig, infos: Mapping[str, FmuInfo],
                 f"connection {c.source} -> {c.target}: types differ or unsupported "
                 f"({src.type} -> {dst.type}); Real, Integer and Boolean must match"
             )
+
+    for m in system.metrics:  # named as the metric's setting, before they join the record
+        keys = ("actual", "reference") if hasattr(m, "reference") else ("input", "output")
+        for key, s in zip(keys, m.signals, strict=True):
+            _lookup(infos, s, f"metrics.{m.name}.{key}")
 
     if system.record.signals is None:
         signals = [f"{c.name}.{v}" for c in system.components for v in infos[c.name].outputs()]
@@ -617,9 +647,16 @@ def run_system(system: SystemConfig | Path | str, out_dir: Path | str | None = N
         system = system.with_algorithm(algorithm)
     if real_time_factor is not None:
         system = system.with_real_time_factor(real_time_factor)
+    if out_dir is not None:
+        check_output_dir(out_dir, "out_dir")
     infos = {c.name: read_fmu_info(c.fmu_path) for c in system.components}
     fault_transforms, overrides = _fault_plan(system)
     plan = check_system(system, infos, overrides)
+    empty = empty_metrics(system)  # a shorter stop time than the file's: warned, not refused
+    for note in empty:
+        print(f"warning: {note}", file=sys.stderr)
+    if empty:
+        plan = replace(plan, notes=plan.notes + tuple(empty))
     # This project's FMUs built from older FMU scripts: warned and noted in metrics.json.
     stale = warn_if_stale(c.fmu_path for c in system.components)
     if stale:

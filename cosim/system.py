@@ -239,6 +239,13 @@ class RecordConfig:
             )
 
 
+def _check_metric_start(name: str, start_s: Any) -> None:
+    if (isinstance(start_s, bool) or not isinstance(start_s, (int, float))
+            or not math.isfinite(start_s) or start_s < 0):
+        raise CosimValueError(f"metrics.{name}.start_s: expected a finite number of seconds "
+                              f">= 0, got {start_s!r}")
+
+
 @dataclass(frozen=True)
 class TrackingMetric:
     """``kind = "tracking"``: RMSE, MAE and max |actual - reference| from ``start_s`` on."""
@@ -251,9 +258,7 @@ class TrackingMetric:
     def __post_init__(self) -> None:
         split_signal(self.actual, f"metrics.{self.name}.actual")
         split_signal(self.reference, f"metrics.{self.name}.reference")
-        if not (isinstance(self.start_s, (int, float)) and self.start_s >= 0):
-            raise CosimValueError(f"metrics.{self.name}.start_s: expected >= 0, got "
-                                  f"{self.start_s!r}")
+        _check_metric_start(self.name, self.start_s)
 
     @property
     def signals(self) -> tuple[str, ...]:
@@ -277,9 +282,7 @@ class LatencyMetric:
         if not (isinstance(self.threshold, (int, float)) and self.threshold > 0):
             raise CosimValueError(f"metrics.{self.name}.threshold: expected > 0, got "
                                   f"{self.threshold!r}")
-        if not (isinstance(self.start_s, (int, float)) and self.start_s >= 0):
-            raise CosimValueError(f"metrics.{self.name}.start_s: expected >= 0, got "
-                                  f"{self.start_s!r}")
+        _check_metric_start(self.name, self.start_s)
 
     @property
     def signals(self) -> tuple[str, ...]:
@@ -287,6 +290,20 @@ class LatencyMetric:
 
 
 MetricConfig = TrackingMetric | LatencyMetric
+
+
+def empty_metrics(system: SystemConfig) -> list[str]:
+    """Messages for the metrics that start at or after the stop time (so have no samples).
+
+    A system file with such a metric is refused (:func:`parse_system`); a shorter stop time
+    given later (``pipcosim run --stop-time``, :meth:`SystemConfig.with_stop_time`) can make
+    a metric empty, which the master reports as a note and a warning instead: the run itself
+    is fine, only that metric's values are null.
+    """
+    stop = system.simulation.stop_time_s
+    return [f"metrics.{m.name}: start_s = {m.start_s:g} s is at or after the stop time "
+            f"{stop:g} s, so the metric has no samples (its values are null)"
+            for m in system.metrics if m.start_s >= stop]
 
 
 @dataclass(frozen=True)
@@ -560,8 +577,24 @@ def parse_system(data: Mapping[str, Any], base_dir: Path | str = ".",
         faults.append(FaultConfig(signal=signal, kind=kind, start_s=start_s, end_s=end_s,
                                   settings=f))
 
-    return SystemConfig(simulation=sim, components=tuple(comps), connections=tuple(conns),
-                        record=record, metrics=tuple(metrics), faults=tuple(faults), path=path)
+    system = SystemConfig(simulation=sim, components=tuple(comps), connections=tuple(conns),
+                          record=record, metrics=tuple(metrics), faults=tuple(faults),
+                          path=path)
+    empty = empty_metrics(system)
+    if empty:  # in the file itself: a mistake (a shorter --stop-time later is only warned)
+        raise CosimValueError(f"{empty[0]}; give a start_s before simulation.stop_time_s")
+    return system
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """Parse a TOML file; CosimValueError naming the file if it is not UTF-8 or not TOML."""
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise CosimValueError(f"{path}: not UTF-8 text (TOML files are UTF-8): byte "
+                              f"{exc.object[exc.start]:#04x} at position {exc.start}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise CosimValueError(f"{path}: not valid TOML: {exc}") from exc
 
 
 def load_system(path: Path | str) -> SystemConfig:
@@ -577,10 +610,7 @@ def load_system(path: Path | str) -> SystemConfig:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"system file not found: {path}")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise CosimValueError(f"{path}: not valid TOML: {exc}") from exc
+    data = read_toml(path)
     try:
         return parse_system(data, base_dir=path.resolve().parent, path=path.resolve())
     except CosimValueError as exc:
