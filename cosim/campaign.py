@@ -77,6 +77,7 @@ import numpy as np
 
 from cosim.errors import CosimValueError
 from cosim.faults import CAN_KINDS, FAULT_KINDS
+from cosim.outpaths import check_output_dir
 from cosim.results import write_json_atomic
 from cosim.shipping import (
     check_project,
@@ -88,12 +89,7 @@ from cosim.shipping import (
     upload,
     worker_directory,
 )
-from cosim.system import FaultConfig, SystemConfig, load_system
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from cosim.system import FaultConfig, SystemConfig, load_system, read_toml
 
 EST_SIGNAL = "controller.ankle_angle_deg_est"
 TRUTH_SIGNAL = "gait.ankle_angle_deg"
@@ -152,21 +148,40 @@ class CampaignSpec:
         if not self.controllers:
             raise CosimValueError("campaign: no system: give 'system' or [grid] controllers")
         for s in self.severities:
-            if isinstance(s, bool) or not isinstance(s, (int, float)) or not s >= 0:
-                raise CosimValueError(f"campaign grid.severities: expected numbers >= 0, got "
-                                      f"{s!r}")
+            if (isinstance(s, bool) or not isinstance(s, (int, float)) or not math.isfinite(s)
+                    or not s >= 0):
+                raise CosimValueError(f"campaign grid.severities: expected finite numbers >= "
+                                      f"0, got {s!r}")
         if not self.faults and not self.include_nominal:
             raise CosimValueError("campaign: no faults and include_nominal = false: nothing "
                                   "to run")
-        if self.stop_time_s is not None and not (
-                isinstance(self.stop_time_s, (int, float)) and self.stop_time_s > 0):
-            raise CosimValueError(f"campaign stop_time_s: expected > 0, got "
-                                  f"{self.stop_time_s!r}")
+        stop = self.stop_time_s
+        if stop is not None and (isinstance(stop, bool) or not isinstance(stop, (int, float))
+                                 or not math.isfinite(stop) or not stop > 0):
+            raise CosimValueError(f"campaign stop_time_s: expected a finite number of seconds "
+                                  f"> 0, got {stop!r}")
+        for v in self.speeds_mps:
+            if (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
+                    or not v > 0):
+                raise CosimValueError(f"campaign grid.speeds_mps: expected finite walking "
+                                      f"speeds > 0 m/s, got {v!r}")
+        if not isinstance(self.include_nominal, bool):
+            raise CosimValueError(f"campaign include_nominal: expected true or false, got "
+                                  f"{self.include_nominal!r}")
+        if not isinstance(self.gait_component, str) or not self.gait_component:
+            raise CosimValueError(f"campaign gait_component: expected a component name, got "
+                                  f"{self.gait_component!r}")
 
 
 def _list(value: Any, what: str) -> tuple[Any, ...]:
+    """A non-empty list as a tuple (an empty axis would drop the whole grid, or silently
+    mean "none": the key is left out for that)."""
     if not isinstance(value, list):
         raise CosimValueError(f"campaign {what}: expected a list, got {value!r}")
+    if not value:
+        raise CosimValueError(f"campaign {what}: expected a non-empty list, got [] (an empty "
+                              "axis leaves no scenarios or is ignored; leave the key out "
+                              "instead)")
     return tuple(value)
 
 
@@ -223,7 +238,8 @@ def parse_campaign(data: Mapping[str, Any], base_dir: Path | str = ".",
         parameters.append((key, _list(values, f"grid.parameters.{key}")))
 
     faults: list[dict[str, Any]] = []
-    for i, f in enumerate(_list(grid.get("faults", []), "grid.faults")):
+    raw_faults = _list(grid["faults"], "grid.faults") if "faults" in grid else ()
+    for i, f in enumerate(raw_faults):
         if not isinstance(f, dict):
             raise CosimValueError(f"campaign grid.faults[{i}]: expected a table, got {f!r}")
         if "kind" not in f:
@@ -250,14 +266,16 @@ def parse_campaign(data: Mapping[str, Any], base_dir: Path | str = ".",
     stop = data.get("stop_time_s", grid.get("stop_time_s"))
     return CampaignSpec(
         controllers=tuple(controllers),
-        subjects=_list(grid.get("subjects", []), "grid.subjects"),
-        speeds_mps=_list(grid.get("speeds_mps", []), "grid.speeds_mps"),
+        subjects=_list(grid["subjects"], "grid.subjects") if "subjects" in grid else (),
+        speeds_mps=_list(grid["speeds_mps"], "grid.speeds_mps") if "speeds_mps" in grid
+        else (),
         parameters=tuple(parameters),
         faults=tuple(faults),
-        severities=_list(grid.get("severities", [1.0]), "grid.severities"),
+        severities=_list(grid["severities"], "grid.severities") if "severities" in grid
+        else (1.0,),
         stop_time_s=stop,
-        gait_component=str(data.get("gait_component", "gait")),
-        include_nominal=bool(data.get("include_nominal", True)),
+        gait_component=data.get("gait_component", "gait"),
+        include_nominal=data.get("include_nominal", True),
         path=path,
     )
 
@@ -289,10 +307,7 @@ def load_campaign(path: Path | str) -> CampaignSpec:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"campaign spec not found: {path}")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise CosimValueError(f"{path}: not valid TOML: {exc}") from exc
+    data = read_toml(path)
     try:
         return parse_campaign(data, base_dir=path.resolve().parent, path=path.resolve())
     except CosimValueError as exc:
@@ -419,6 +434,73 @@ def _with_scenario(system: SystemConfig, sc: Mapping[str, Any]) -> SystemConfig:
         faults = (*faults, *(FaultConfig(signal=signal, kind=kind, start_s=start_s,
                                          end_s=end_s, settings=dict(f)) for signal in signals))
     return dataclasses.replace(system, components=comps, faults=faults)
+
+
+def _describe(sc: Mapping[str, Any]) -> str:
+    parts = [sc["controller"]]
+    if sc.get("subject") is not None:
+        parts.append(f"subject={sc['subject']!r}")
+    if sc.get("speed_mps") is not None:
+        parts.append(f"speed={sc['speed_mps']!r}")
+    parts += [f"{k}={v!r}" for k, v in sc.get("parameters", {}).items()]
+    if sc.get("fault"):
+        parts.append(f"{sc['fault_kind']} on {sc['fault_signal']} x{sc['severity']:g}")
+    return ", ".join(parts)
+
+
+def check_scenarios(scenarios: Sequence[Mapping[str, Any]], spec: CampaignSpec | None = None,
+                    missing_fmus_ok: bool = False) -> None:
+    """Check every scenario as the master checks a system before its run, on this machine.
+
+    Each scenario's system (its start values, fault and stop time applied) goes through the
+    fault validation (:mod:`cosim.faults`) and :func:`cosim.master.check_system` against the
+    FMUs' model descriptions (each parsed once); a metric that would start at or after the
+    campaign's stop time is refused too (its column would be empty in every scenario).
+
+    Parameters
+    ----------
+    scenarios : sequence of mapping
+        Of :func:`expand`.
+    spec : CampaignSpec, optional
+        Names its file in the message.
+    missing_fmus_ok : bool
+        Skip the FMU checks of a system whose FMUs are not on this machine (a scheduler's
+        workers that read their own files).
+
+    Raises
+    ------
+    CosimValueError
+        The first scenario that would fail, named by id and parameters.
+    FileNotFoundError
+        An FMU is missing (unless ``missing_fmus_ok``).
+    """
+    from cosim.master import _fault_plan, check_system, read_fmu_info
+    from cosim.system import empty_metrics
+
+    systems: dict[str, SystemConfig] = {}
+    where = f"{spec.path}: " if spec is not None and spec.path else ""
+    for sc in scenarios:
+        path = sc["system_path"]
+        if path not in systems:
+            systems[path] = load_system(path)
+        try:
+            system = _with_scenario(systems[path], sc)
+            if sc.get("stop_time_s") is not None:
+                system = system.with_stop_time(sc["stop_time_s"])
+            empty = empty_metrics(system)
+            if empty:
+                raise CosimValueError(f"campaign stop_time_s: {empty[0]}")
+            try:
+                infos = {c.name: read_fmu_info(c.fmu_path) for c in system.components}
+            except FileNotFoundError:
+                if missing_fmus_ok:
+                    continue
+                raise
+            _, overrides = _fault_plan(system)
+            check_system(system, infos, overrides)
+        except CosimValueError as exc:
+            raise CosimValueError(f"{where}scenario {sc['id']} ({_describe(sc)}): {exc}"
+                                  ) from None
 
 
 def scenario_metrics(result: Any, system: SystemConfig) -> dict[str, Any]:
@@ -598,11 +680,20 @@ def run_campaign(spec: CampaignSpec | Path | str, out_dir: Path | str, *,
         (:mod:`cosim.shipping`), so the workers need not see the client's files. Default:
         with a ``scheduler`` or a ``client``; a local cluster reads the files directly.
     """
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 1):
+        raise CosimValueError(f"campaign workers: expected an integer >= 1, got {workers!r}")
     if not isinstance(spec, CampaignSpec):
         spec = load_campaign(spec)
-    out = Path(out_dir)
-    (out / "scenarios").mkdir(parents=True, exist_ok=True)
+    out = check_output_dir(out_dir, "campaign out_dir")
     scenarios = expand(spec)
+    remote = bool(scheduler or client is not None)  # workers that may run other sources
+    ship = remote if ship_files is None else bool(ship_files)
+    # every scenario checked as the master would before its run: a bad spec fails here, at
+    # once, not on every worker; without shipping, a scheduler's workers may see FMUs that
+    # this machine does not
+    check_scenarios(scenarios, spec, missing_fmus_ok=remote and not ship)
+    (out / "scenarios").mkdir(parents=True, exist_ok=True)
     done: dict[str, dict[str, Any]] = {}
     todo = []
     for sc in scenarios:
@@ -612,13 +703,9 @@ def run_campaign(spec: CampaignSpec | Path | str, out_dir: Path | str, *,
         else:
             todo.append(sc)
 
-    n_workers = int(workers) if workers else 2
-    if n_workers < 1:
-        raise CosimValueError(f"campaign workers: expected >= 1, got {workers!r}")
+    n_workers = 2 if workers is None else workers
     t_cluster = 0.0
     t_run = 0.0
-    remote = bool(scheduler or client is not None)  # workers that may run other sources
-    ship = remote if ship_files is None else bool(ship_files)
     if todo and ship:  # packed before any cluster starts: a bad file fails at once
         shipped: dict[str, dict[str, Any]] = {}
         uploads: dict[str, Path] = {}
@@ -634,7 +721,11 @@ def run_campaign(spec: CampaignSpec | Path | str, out_dir: Path | str, *,
         own_client = client is None
         if client is None:
             if scheduler:
-                client = Client(scheduler)
+                try:
+                    client = Client(scheduler)
+                except OSError as exc:  # distributed: "Timed out trying to connect to ..."
+                    raise OSError(f"campaign: cannot connect to the dask scheduler at "
+                                  f"{scheduler!r}: {exc}") from exc
             else:
                 import logging
 

@@ -17,6 +17,9 @@ version; the system files and their FMUs are uploaded to them (each FMU checked 
 on the worker), so they need not see this machine's files (--no-ship: they read the paths as
 written, on a shared file system). Each scenario's result names the FMUs it ran, with their
 hashes.
+Before anything runs (and with --list), every scenario is checked on this machine as the
+master checks a system before its run (variable names and types, start values, faults, stop
+time), so a mistake in the spec is reported at once.
 Each scenario is written as OUT/scenarios/<id>.json when it finishes; a re-run skips finished
 scenarios. Failing scenarios are recorded with status "error" and the campaign continues.
 Writes OUT/scenarios.csv, OUT/summary.md, OUT/plots/degradation_<kind>.png, OUT/campaign.json.
@@ -43,11 +46,19 @@ def add_parser(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the campaign; 0 if every scenario succeeded, 1 if some failed."""
-    from cosim.campaign import expand, load_campaign, run_campaign
+    from cosim.campaign import check_scenarios, expand, load_campaign, run_campaign
 
+    if args.workers < 1:
+        raise ValueError(f"--workers: expected >= 1 worker processes, got {args.workers}")
+    if not args.list:
+        from cosim.outpaths import check_output_dir
+
+        check_output_dir(args.out)
     spec = load_campaign(args.spec)
     if args.list:
-        for sc in expand(spec):
+        scenarios = expand(spec)
+        check_scenarios(scenarios, spec, missing_fmus_ok=bool(args.scheduler) and args.no_ship)
+        for sc in scenarios:
             print(f"{sc['id']}  {sc['controller']:<10} subject={sc['subject']} "
                   f"speed={sc['speed_mps']} {sc['fault_kind']} {sc['fault_signal']} "
                   f"x{sc['severity']:g}")

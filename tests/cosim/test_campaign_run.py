@@ -83,16 +83,22 @@ def test_severity_mapping():
 
 
 def test_campaign_results_errors_and_rerun(write_system, tmp_path):
-    spec = _spec(write_system, tmp_path, bad="true")  # a Boolean for a Real parameter
+    spec = _spec(write_system, tmp_path)
+    # a component whose doStep fails at 0.05 s in half the scenarios: a failure only the run
+    # finds (a spec mistake is refused before any scenario runs)
+    write_system(SYS.replace("[[connections]]", '[components.cnt]\nfmu = "{counter}"\n'
+                             "[[connections]]", 1))
+    spec.write_text(spec.read_text().replace('"src.amplitude" = [1.0, 3.0]',
+                                             '"cnt.fail_at_s" = [-1.0, 0.05]'))
     out = tmp_path / "out"
     res = run_campaign(spec, out, workers=1, processes=False, progress=False)
     assert res.n_executed == 6 and res.n_skipped == 0 and res.n_error == 3
     rows = _csv(out / "scenarios.csv")
     assert len(rows) == 6
-    bad = [r for r in rows if r["src.amplitude"] == "True"]
-    good = [r for r in rows if r["src.amplitude"] == "1.0"]
+    bad = [r for r in rows if r["cnt.fail_at_s"] == "0.05"]
+    good = [r for r in rows if r["cnt.fail_at_s"] == "-1.0"]
     assert [r["status"] for r in bad] == ["error"] * 3
-    assert all("Real variable expects a number" in r["error"] for r in bad)
+    assert all("component 'cnt': fmi2DoStep failed" in r["error"] for r in bad)
     assert [r["status"] for r in good] == ["ok"] * 3
     # delay_steps = 0 and Gauss-Seidel: dly.y == src.y exactly unless the bias is on; the bias
     # is on from t = 0.2 s to the stop time 0.5 s, rows 0.1..0.5 s count (41 rows, 30 biased)
