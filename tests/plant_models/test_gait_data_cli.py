@@ -40,7 +40,7 @@ def test_data_command_ramp_and_bad_input(tmp_path, capsys):
     assert main(["data", "--out", str(tmp_path), "--duration-s", "0", "--quiet"]) == 2
     assert "duration" in capsys.readouterr().err
     assert main(["data", "--out", str(tmp_path), "--speeds", "-1", "--quiet"]) == 2
-    assert "speed_mps" in capsys.readouterr().err
+    assert "--speeds: expected finite speeds > 0 m/s" in capsys.readouterr().err
 
 
 def test_vendored_copy_equals_shared_source():
