@@ -74,6 +74,7 @@ from cosim.system import SystemConfig, empty_metrics, load_system
 Transform = Callable[[int, float, float], float]
 TYPES = ("Real", "Integer", "Boolean")
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
+FMI2_FATAL = 4
 _N_LOG = 10
 INT32_MIN, INT32_MAX = -(2**31), 2**31 - 1
 
@@ -435,6 +436,7 @@ class _Instance:
         self.fmu = None
         self.instantiated = False
         self.initialized = False
+        self.fatal = False  # a call returned fmi2Fatal: no further call is allowed
         self.unzip_dir = unzip_dir
         # filled by _prepare_io: per type (vr array, value array, n, raw function)
         self.get_io: list[tuple[Any, Any, int, Any, str]] = []
@@ -449,7 +451,11 @@ class _Instance:
         self.n_set = 0
 
     # FMI calls -----------------------------------------------------------------
-    def fail(self, function: str, t_s: float | None, detail: str = "") -> CosimRuntimeError:
+    def fail(self, function: str, t_s: float | None, detail: str = "",
+             status: int | None = None) -> CosimRuntimeError:
+        """The error for a failed call; ``status`` fmi2Fatal marks the instance unusable."""
+        if status == FMI2_FATAL:
+            self.fatal = True
         when = f" at t={t_s!r} s" if t_s is not None else ""
         logs = self.logs.last(self.name)
         log_txt = ("; last FMU log messages: " + " | ".join(logs)) if logs else ""
@@ -463,7 +469,7 @@ class _Instance:
         except CosimRuntimeError:
             raise
         except Exception as exc:
-            raise self.fail(function, t_s, f" ({exc})") from exc
+            raise self.fail(function, t_s, f" ({exc})", getattr(exc, "status", None)) from exc
 
     def load(self, start_time_s: float, stop_time_s: float, callbacks: Any) -> None:
         from fmpy import extract
@@ -495,6 +501,15 @@ class _Instance:
         """Terminate (if initialised) and free; returns problems instead of raising."""
         problems = []
         if self.fmu is None:
+            return problems
+        if self.fatal:
+            # FMI 2.0: after fmi2Fatal "it is not possible to call any other function for any
+            # of the FMU instances". Terminating and freeing such a pythonfmu FMU anyway crashed
+            # the process (segmentation fault) in 5 of 6 runs; the instance and its library
+            # are left as they are (a leak, until the process exits).
+            problems.append(f"{self.name}: returned fmi2Fatal, so it was neither terminated "
+                            f"nor freed (FMI 2.0 allows no further call)")
+            self.fmu = None
             return problems
         if self.instantiated:
             if self.initialized:
@@ -849,7 +864,7 @@ def _set_all(inst: _Instance, t_s: float) -> None:
         inst.set_ns += time.perf_counter_ns() - t0
         inst.n_set += 1
         if status > 1:
-            raise inst.fail(fname, t_s, f" with status {status} ({_STATUS[min(status, 5)]})")
+            raise _status_error(inst, fname, t_s, status)
 
 
 def _get_all(inst: _Instance, t_s: float) -> None:
@@ -860,7 +875,7 @@ def _get_all(inst: _Instance, t_s: float) -> None:
         inst.get_ns += time.perf_counter_ns() - t0
         inst.n_get += 1
         if status > 1:
-            raise inst.fail(fname, t_s, f" with status {status} ({_STATUS[min(status, 5)]})")
+            raise _status_error(inst, fname, t_s, status)
 
 
 def _slot(inst: _Instance, copies) -> tuple:
@@ -877,7 +892,8 @@ def _slot(inst: _Instance, copies) -> tuple:
 
 def _status_error(inst: _Instance, fname: str, t_s: float, status: int,
                   detail: str = "") -> CosimRuntimeError:
-    return inst.fail(fname, t_s, f"{detail} with status {status} ({_STATUS[min(status, 5)]})")
+    return inst.fail(fname, t_s, f"{detail} with status {status} ({_STATUS[min(status, 5)]})",
+                     status)
 
 
 def _loop_gauss_seidel(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs):

@@ -13,12 +13,14 @@ FMU_SCRIPTS = {
     "delay": "cosimtest_delay.py",
     "counter": "cosimtest_counter.py",
     "lapack": "cosimtest_lapack.py",
+    "fatal": "cosimtest_fatal.py",
 }
 FMU_FILES = {
     "source": "CosimtestStepSource.fmu",
     "delay": "CosimtestDelay.fmu",
     "counter": "CosimtestCounter.fmu",
     "lapack": "CosimtestLapack.fmu",
+    "fatal": "CosimtestFatal.fmu",
 }
 
 
@@ -36,7 +38,7 @@ def _build(script: Path, out_dir: Path) -> None:
 
 @pytest.fixture(scope="session")
 def cosim_fmus(tmp_path_factory) -> dict[str, Path]:
-    """Paths of the built test FMUs: ``{"source", "delay", "counter", "lapack"}``."""
+    """Paths of the built test FMUs: ``{"source", "delay", "counter", "lapack", "fatal"}``."""
     out = tmp_path_factory.mktemp("cosim_fmus")
     here = Path(__file__).parent / "fmus"
     for script in FMU_SCRIPTS.values():

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -120,3 +123,56 @@ def test_missing_fmu_file(write_system):
     with pytest.raises(FileNotFoundError, match="FMU not found"):
         run_system(write_system(SYS.replace("{counter}", "/nonexistent/X.fmu")),
                    progress=False)
+
+
+FATAL_SYS = """
+[simulation]
+step_size_s = 0.01
+stop_time_s = 1.0
+[components.src]
+fmu = "{source}"
+[components.bad]
+fmu = "{fatal}"
+[record]
+signals = ["src.y", "bad.y"]
+"""
+
+
+def test_an_fmu_that_returned_fatal_is_not_called_again(write_system, monkeypatch):
+    """FMI 2.0: after fmi2Fatal no other function may be called; the others are freed."""
+    calls: list[tuple[str, str]] = []
+    original = master._Instance.close
+
+    def close(self):
+        fmu = self.fmu
+        for fn in ("terminate", "freeInstance", "freeLibrary"):
+            orig = getattr(fmu, fn)
+            monkeypatch.setattr(fmu, fn, lambda orig=orig, fn=fn: (
+                calls.append((self.name, fn)), orig())[1])
+        return original(self)
+
+    monkeypatch.setattr(master._Instance, "close", close)
+    with pytest.raises(CosimRuntimeError, match=r"(?s)component 'bad': "
+                       r"fmi2ExitInitializationMode failed.*status 4 \(fatal\)"
+                       r".*broken on purpose"):
+        run_system(write_system(FATAL_SYS), progress=False)
+    assert [c for c in calls if c[0] == "bad"] == []
+    assert ("src", "freeInstance") in calls
+
+
+def test_a_process_whose_fmu_returned_fatal_exits_cleanly(write_system, tmp_path):
+    """Terminating and freeing the pythonfmu FMU after its fmi2Fatal made the process crash
+    (segmentation fault) in 5 of 6 runs."""
+    path = write_system(FATAL_SYS)
+    script = tmp_path / "run.py"
+    script.write_text(
+        "import gc\nfrom cosim.errors import CosimRuntimeError\n"
+        "from cosim.master import run_system\n"
+        f"try:\n    run_system({str(path)!r}, progress=False)\n"
+        "except CosimRuntimeError as exc:\n    print('refused:', 'fatal' in str(exc))\n"
+        "gc.collect()\n", encoding="utf-8")
+    for _ in range(2):
+        proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                              timeout=120)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        assert "refused: True" in proc.stdout
