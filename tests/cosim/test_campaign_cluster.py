@@ -10,6 +10,7 @@ import sys
 import time
 
 import pytest
+from campaign_texts import BIAS_SPEC, SOURCE_DELAY_SYSTEM
 
 from cosim.campaign import expand, load_campaign, run_campaign, run_scenario
 from cosim.errors import CosimRuntimeError
@@ -23,36 +24,9 @@ from cosim.shipping import (
 
 pytestmark = pytest.mark.fmu
 
-SYS = """
-[simulation]
-step_size_s = 0.01
-stop_time_s = 1.0
-[components.src]
-fmu = "fmus/CosimtestStepSource.fmu"
-start = { amplitude = 2.0, step_time_s = 0.0, ramp_per_s = 1.0 }
-[components.dly]
-fmu = "fmus/CosimtestDelay.fmu"
-[[connections]]
-from = "src.y"
-to = "dly.u"
-[record]
-signals = ["src.y", "dly.y"]
-[metrics.tracking]
-kind = "tracking"
-actual = "dly.y"
-reference = "src.y"
-start_s = 0.1
-"""
-
-SPEC = """
-system = "system.toml"
-stop_time_s = 0.5
-[grid]
-severities = [1.0, 2.0]
-faults = [ { signal = "src.y", kind = "bias", offset = 0.5, start_s = 0.2 } ]
-[grid.parameters]
-"src.amplitude" = [1.0, 3.0]
-"""
+SYS = SOURCE_DELAY_SYSTEM.replace("{source}", "fmus/CosimtestStepSource.fmu").replace(
+    "{delay}", "fmus/CosimtestDelay.fmu")
+SPEC = BIAS_SPEC.replace("AMPLITUDE", "3.0")
 
 
 @pytest.fixture

@@ -8,6 +8,7 @@ from __future__ import annotations
 import re
 
 import pytest
+from campaign_texts import SOURCE_DELAY_SYSTEM
 
 from cosim.campaign import load_campaign, run_campaign
 from cosim.cli import main
@@ -15,26 +16,7 @@ from cosim.errors import CosimValueError
 
 pytestmark = pytest.mark.fmu
 
-SYS = """
-[simulation]
-step_size_s = 0.01
-stop_time_s = 1.0
-[components.src]
-fmu = "{source}"
-start = { amplitude = 2.0, step_time_s = 0.0, ramp_per_s = 1.0 }
-[components.dly]
-fmu = "{delay}"
-[[connections]]
-from = "src.y"
-to = "dly.u"
-[record]
-signals = ["src.y", "dly.y"]
-[metrics.tracking]
-kind = "tracking"
-actual = "dly.y"
-reference = "src.y"
-start_s = 0.1
-"""
+SYS = SOURCE_DELAY_SYSTEM
 
 HEAD = 'system = "system.toml"\nstop_time_s = 0.5\n'
 FAULT = '{ signal = "src.y", kind = "bias", offset = 0.5, start_s = 0.2 }'

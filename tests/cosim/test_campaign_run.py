@@ -6,48 +6,20 @@ import csv
 import json
 
 import pytest
+from campaign_texts import BIAS_SPEC, SOURCE_DELAY_SYSTEM
 
 from cosim.campaign import expand, load_campaign, run_campaign, scale_fault, scenario_id
 from cosim.errors import CosimValueError
 
 pytestmark = pytest.mark.fmu
 
-SYS = """
-[simulation]
-step_size_s = 0.01
-stop_time_s = 1.0
-[components.src]
-fmu = "{source}"
-start = { amplitude = 2.0, step_time_s = 0.0, ramp_per_s = 1.0 }
-[components.dly]
-fmu = "{delay}"
-[[connections]]
-from = "src.y"
-to = "dly.u"
-[record]
-signals = ["src.y", "dly.y"]
-[metrics.tracking]
-kind = "tracking"
-actual = "dly.y"
-reference = "src.y"
-start_s = 0.1
-"""
-
-SPEC = """
-system = "system.toml"
-stop_time_s = 0.5
-[grid]
-severities = [1.0, 2.0]
-faults = [ { signal = "src.y", kind = "bias", offset = 0.5, start_s = 0.2 } ]
-[grid.parameters]
-"src.amplitude" = [1.0, BAD]
-"""
+SYS = SOURCE_DELAY_SYSTEM
 
 
 def _spec(write_system, tmp_path, bad="3.0"):
     write_system(SYS)
     p = tmp_path / "campaign.toml"
-    p.write_text(SPEC.replace("BAD", bad), encoding="utf-8")
+    p.write_text(BIAS_SPEC.replace("AMPLITUDE", bad), encoding="utf-8")
     return p
 
 
