@@ -13,6 +13,9 @@ builder on a staged copy of the script, then rewrites ``modelDescription.xml`` i
   needs ``FMU_STATE_SERIALIZABLE`` (the project's base class, which writes such a state as
   tagged JSON, no pickle: :mod:`fmu_src.state_codec`).
 
+The Linux binary pythonfmu ships loses one finalizer that frees its interpreter state a second
+time when a host exits with the library loaded (:mod:`fmu_src.exit_patch`).
+
 The result is validated with :func:`fmpy.validation.validate_fmu`; problems raise
 :class:`FmuBuildError`.
 """
@@ -23,12 +26,14 @@ import importlib.util
 import shutil
 import sys
 import tempfile
+import warnings
 import xml.etree.ElementTree as ET
 import zipfile
 from collections.abc import Iterable
 from pathlib import Path
 
 from fmu_src.errors import FmuBuildError
+from fmu_src.exit_patch import drop_unload_finalizer
 from fmu_src.units import UnitSpec, unit_for_name
 
 _XSD_SPECIAL = {"nan": "NaN", "inf": "INF", "-inf": "-INF"}
@@ -205,12 +210,22 @@ def patch_model_description(xml_bytes: bytes, fmu_state_supported: bool,
 
 
 def _rewrite_zip(fmu_path: Path, new_xml: bytes) -> None:
+    """Write the new model description into the FMU, and its Linux binary without the
+    finalizer that frees pythonfmu's interpreter state a second time at exit
+    (:mod:`fmu_src.exit_patch`)."""
     tmp = fmu_path.with_suffix(".fmu.tmp")
     with zipfile.ZipFile(fmu_path) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
         for item in src.infolist():
             if item.filename == "modelDescription.xml":
                 continue
-            dst.writestr(item, src.read(item.filename))
+            data = src.read(item.filename)
+            if item.filename.startswith("binaries/linux64/") and item.filename.endswith(".so"):
+                data, reason = drop_unload_finalizer(data)
+                if reason is not None:
+                    warnings.warn(f"{fmu_path.name}: {item.filename} left as built: {reason}; "
+                                  "a host that exits with it still loaded may abort",
+                                  stacklevel=3)
+            dst.writestr(item, data)
         dst.writestr("modelDescription.xml", new_xml)
     tmp.replace(fmu_path)
 
