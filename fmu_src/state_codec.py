@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import base64
 import json
+import math
+import re
 from typing import Any
 
 import numpy as np
@@ -22,6 +24,19 @@ FORMAT = "pipcosim-fmu-state/1"
 _ARRAY, _TUPLE, _DICT = "__ndarray__", "__tuple__", "__dict__"
 _DTYPE_KINDS = "biuf"
 """Array dtypes a state may hold: bool, signed and unsigned integers, floats."""
+
+
+MAX_DEPTH = 64
+"""Deepest nesting of JSON arrays / objects a state may have (the project's states nest 5
+deep); checked before the JSON is parsed, so neither the parser nor the decoder can recurse
+without bound."""
+MAX_NDIM = 32
+"""Most dimensions a state's array may have (numpy's own limit is 64)."""
+
+_JSON_STRING = re.compile(rb'"[^"\\]*(?:\\.[^"\\]*)*"?', re.DOTALL)
+"""A JSON string literal, the closing quote optional: the match never fails once it has
+started, so removing every literal takes linear time whatever the bytes."""
+_NOT_BRACKETS = bytes(b for b in range(256) if b not in b"[]{}")
 
 
 class StateCodecError(ValueError):
@@ -49,13 +64,58 @@ def state_from_bytes(data: bytes) -> Any:
         If ``data`` is not such a state (not JSON, another format, a malformed array).
     """
     try:
-        doc = json.loads(bytes(data).decode("utf-8"))
-    except (UnicodeDecodeError, ValueError) as exc:
+        raw = bytes(data)
+        _check_depth(raw)
+        doc = json.loads(raw.decode("utf-8"))
+    except StateCodecError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - any parse failure is a refused state
         raise StateCodecError(f"FMU state: not a serialized state ({exc})") from None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT or "state" not in doc:
         got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
-        raise StateCodecError(f"FMU state: expected format {FORMAT!r}, got {got!r}")
-    return _decode(doc["state"], "state")
+        raise StateCodecError(f"FMU state: expected format {FORMAT!r}, got {got!r:.80}")
+    try:
+        return _decode(doc["state"], "state")
+    except StateCodecError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - e.g. MemoryError: refused, never raised on
+        raise StateCodecError(f"FMU state: cannot decode ({exc!r:.200})") from None
+
+
+def nesting_depth(data: bytes) -> int:
+    """Deepest nesting of JSON arrays and objects in ``data``, without parsing it.
+
+    String literals are removed first, read as the JSON parser reads them (a bracket in a
+    string is text); every remaining ``[`` or ``{`` opens a level and every ``]`` or ``}``
+    closes one. On the valid prefix of the text, the only part the parser reads before it
+    stops, this is exactly the parser's nesting, so text whose depth is within
+    :data:`MAX_DEPTH` cannot make the parser (or the decoder) recurse deeper. Linear time, no
+    recursion.
+
+    Parameters
+    ----------
+    data : bytes
+        UTF-8 JSON text.
+
+    Returns
+    -------
+    int
+        The maximum depth (0 for a scalar).
+    """
+    brackets = _JSON_STRING.sub(b"", data).translate(None, _NOT_BRACKETS)
+    if not brackets:
+        return 0
+    codes = np.frombuffer(brackets, dtype=np.uint8)
+    opens = (codes == ord("[")) | (codes == ord("{"))
+    depth = np.cumsum(np.where(opens, 1, -1).astype(np.int32), dtype=np.int64)
+    return int(depth.max(initial=0))
+
+
+def _check_depth(data: bytes) -> None:
+    depth = nesting_depth(data)
+    if depth > MAX_DEPTH:
+        raise StateCodecError(f"FMU state: nested {depth} levels deep, expected at most "
+                              f"{MAX_DEPTH}")
 
 
 def _encode(value: Any) -> Any:
@@ -98,17 +158,31 @@ def _decode(value: Any, where: str) -> Any:
 
 
 def _decode_array(body: Any, where: str) -> np.ndarray:
+    """An array from ``[dtype, shape, base64 data]``; its declared size (Python ints, no
+    overflow) must match the data's before the array is made (the decoded data is never
+    larger than the bytes the host gave)."""
+    if not (isinstance(body, list) and len(body) == 3 and isinstance(body[0], str)
+            and isinstance(body[1], list) and isinstance(body[2], str)):
+        raise StateCodecError(f"FMU state: {where}: malformed array, expected [dtype string, "
+                              f"shape list, base64 string], got {body!r:.80}")
+    dtype_str, shape, data = body
+    if len(shape) > MAX_NDIM or not all(
+            type(n) is int and n >= 0 for n in shape):
+        raise StateCodecError(f"FMU state: {where}: array shape {shape!r:.80} is not allowed "
+                              f"(at most {MAX_NDIM} integers >= 0)")
     try:
-        dtype_str, shape, data = body
         dtype = np.dtype(dtype_str)
-        shape = tuple(int(n) for n in shape)
+    except Exception as exc:  # noqa: BLE001 - numpy raises TypeError or ValueError
+        raise StateCodecError(f"FMU state: {where}: malformed array dtype ({exc})") from None
+    if dtype.kind not in _DTYPE_KINDS or dtype.itemsize == 0:
+        raise StateCodecError(f"FMU state: {where}: array of dtype {dtype} and shape "
+                              f"{tuple(shape)} is not allowed")
+    n_bytes = dtype.itemsize * math.prod(shape)  # Python ints: no overflow
+    try:
         raw = base64.b64decode(data, validate=True)
-    except (TypeError, ValueError) as exc:
-        raise StateCodecError(f"FMU state: {where}: malformed array ({exc})") from None
-    if dtype.kind not in _DTYPE_KINDS or any(n < 0 for n in shape):
-        raise StateCodecError(f"FMU state: {where}: array of dtype {dtype} and shape {shape}"
-                              " is not allowed")
-    if len(raw) != dtype.itemsize * int(np.prod(shape, dtype=np.int64)):
+    except ValueError as exc:
+        raise StateCodecError(f"FMU state: {where}: malformed array data ({exc})") from None
+    if len(raw) != n_bytes:
         raise StateCodecError(f"FMU state: {where}: {len(raw)} bytes do not make an array of "
-                              f"dtype {dtype} and shape {shape}")
+                              f"dtype {dtype} and shape {tuple(shape)}")
     return np.frombuffer(raw, dtype=dtype).reshape(shape).copy()

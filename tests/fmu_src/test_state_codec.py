@@ -70,3 +70,33 @@ def test_bytes_that_are_not_a_state_are_refused(data, match):
 def test_a_state_the_format_cannot_carry_is_refused(state, match):
     with pytest.raises(StateCodecError, match=match):
         state_to_bytes(state)
+
+
+@pytest.mark.parametrize("data", [
+    b"[" * 100000 + b"]" * 100000,
+    b"[" * 100000,
+    ('{"format":"' + FORMAT + '","state":' + "[" * 65 + "]" * 65 + "}").encode(),
+])
+def test_deep_nesting_is_refused_before_parsing(data):
+    with pytest.raises(StateCodecError, match="levels deep"):
+        state_from_bytes(data)
+
+
+def test_brackets_in_strings_are_text_and_depth_is_counted_exactly():
+    from fmu_src.state_codec import nesting_depth
+
+    assert nesting_depth(b'[[1, "[[[\\"[[", {"a": []}]]') == 4
+    assert nesting_depth(b"1") == 0
+    state = {"name": "[[[[" * 100, "x": [[[1]]]}
+    assert state_from_bytes(state_to_bytes(state)) == state
+
+
+@pytest.mark.parametrize(("shape", "data"), [
+    ([1e400], ""), ([2**32, 2**32], ""), ([10**30], ""), ([-1], ""), ([True], "AAAAAAAAAAA="),
+    ([1] * 40, "AAAAAAAAAAA="), ("abc", ""),
+])
+def test_malformed_array_shapes_are_refused_before_allocation(shape, data):
+    body = '{"__dict__":{"a":{"__ndarray__":["<f8",' + (
+        json.dumps(shape) if shape != [1e400] else "[1e400]") + f',"{data}"]}}}}'
+    with pytest.raises(StateCodecError):
+        state_from_bytes(f'{{"format":"{FORMAT}","state":{body}}}'.encode())
