@@ -12,9 +12,20 @@ import math
 import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
 
-from fmu_src.runtime import GuardedSlave, require
+from fmu_src.runtime import MAX_SAMPLES_PER_STEP, FmuParameterError, GuardedSlave, require
 
 _FMU = "AnkleActuator"
+MAX_SPRING_STIFFNESS_NM_PER_RAD = 1e5
+"""Stiffest series spring (N.m/rad): with the default 0.01 kg.m^2 foot its natural frequency
+``sqrt(k / J_f)`` is 503 Hz (3.2 krad/s), a fifth of the Nyquist frequency of the default
+0.2 ms internal step, where the trapezoidal update (and the explicit hard-stop and friction
+terms beside it) still resolve the spring; 170 x the default 600 N.m/rad."""
+INTERNAL_STEP_RANGE_S = (1e-6, 1e-2)
+"""Range of ``internal_step_s`` (s), the plant's own."""
+MAX_CAN_DELAY_S = 10.0
+"""Largest ``can_latency_s`` and ``can_jitter_s`` (s), the CAN link's own."""
+MAX_CAN_BURST_S = 1e6
+"""Longest ``can_burst_s`` (s), the CAN link's own."""
 _OUTPUTS = (
     ("ankle_angle_deg", "Ankle joint angle (deg), positive dorsiflexion"),
     ("spring_torque_Nm", "Series-spring torque at the ankle (N.m), positive dorsiflexion"),
@@ -56,21 +67,23 @@ class AnkleActuator(GuardedSlave):
             "NaN/Inf = 0"))
         par = dict(causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed)
         self.register_variable(Real(
-            "can_latency_s", description="CAN command latency (s), >= 0", **par))
+            "can_latency_s", description="CAN command latency (s), in [0, 10]", **par))
         self.register_variable(Real(
-            "can_jitter_s", description="CAN latency jitter (s), >= 0", **par))
+            "can_jitter_s", description="CAN latency jitter (s), in [0, 10]", **par))
         self.register_variable(Real(
             "can_loss_probability", description="Probability that a CAN command frame is "
             "lost, in [0, 1)", **par))
         self.register_variable(Real(
-            "can_burst_s", description="Duration of a loss burst (s), >= 0; 0 = independent "
-            "frame losses", **par))
+            "can_burst_s", description="Duration of a loss burst (s), in [0, 1e6]; 0 = "
+            "independent frame losses", **par))
         self.register_variable(Real(
             "spring_stiffness_Nm_per_rad", description="Series spring stiffness (N.m/rad), "
-            "> 0", **par))
+            "in (0, 1e5]: at most 170 x the default, a spring-foot natural frequency of 503 Hz "
+            "with the default foot, a fifth of the default internal step's Nyquist frequency, "
+            "which the integration still resolves", **par))
         self.register_variable(Real(
-            "internal_step_s", description="Internal integration step (s), > 0 and <= the "
-            "communication step", **par))
+            "internal_step_s", description="Internal integration step (s), in [1e-6, 1e-2] and "
+            "<= the communication step (of at most 3.6e6 internal steps)", **par))
         self.register_variable(Integer(
             "seed", description="Seed of the CAN jitter / loss randomness (>= 0)", **par))
         for i, (name, what) in enumerate(_OUTPUTS):
@@ -82,19 +95,20 @@ class AnkleActuator(GuardedSlave):
         from plant_models.actuator import AnkleActuator as Plant
         from plant_models.actuator_params import ActuatorParameters
 
-        require(math.isfinite(self.can_latency_s) and self.can_latency_s >= 0, _FMU,
-                "can_latency_s", "finite and >= 0 s", self.can_latency_s)
-        require(math.isfinite(self.can_jitter_s) and self.can_jitter_s >= 0, _FMU,
-                "can_jitter_s", "finite and >= 0 s", self.can_jitter_s)
+        lo_h, hi_h = INTERNAL_STEP_RANGE_S
+        k_max = MAX_SPRING_STIFFNESS_NM_PER_RAD
+        for name, low, high, expected in (
+            ("can_latency_s", 0.0, MAX_CAN_DELAY_S, f"in [0, {MAX_CAN_DELAY_S:g}] s"),
+            ("can_jitter_s", 0.0, MAX_CAN_DELAY_S, f"in [0, {MAX_CAN_DELAY_S:g}] s"),
+            ("can_burst_s", 0.0, MAX_CAN_BURST_S, f"in [0, {MAX_CAN_BURST_S:g}] s"),
+            ("spring_stiffness_Nm_per_rad", 5e-324, k_max, f"in (0, {k_max:g}] N.m/rad"),
+            ("internal_step_s", lo_h, hi_h, f"in [{lo_h:g}, {hi_h:g}] s"),
+        ):
+            value = getattr(self, name)
+            require(isinstance(value, (int, float)) and low <= value <= high, _FMU, name,
+                    f"finite and {expected}", value)
         require(0.0 <= self.can_loss_probability < 1.0, _FMU, "can_loss_probability",
                 "in [0, 1)", self.can_loss_probability)
-        require(math.isfinite(self.can_burst_s) and self.can_burst_s >= 0, _FMU,
-                "can_burst_s", "finite and >= 0 s", self.can_burst_s)
-        require(math.isfinite(self.spring_stiffness_Nm_per_rad)
-                and self.spring_stiffness_Nm_per_rad > 0, _FMU, "spring_stiffness_Nm_per_rad",
-                "finite and > 0 N.m/rad", self.spring_stiffness_Nm_per_rad)
-        require(math.isfinite(self.internal_step_s) and self.internal_step_s > 0, _FMU,
-                "internal_step_s", "finite and > 0 s", self.internal_step_s)
         require(int(self.seed) >= 0, _FMU, "seed", ">= 0", self.seed)
         try:
             params = ActuatorParameters(
@@ -119,6 +133,11 @@ class AnkleActuator(GuardedSlave):
         if step_size < self.internal_step_s * (1.0 - 1e-9):
             raise ValueError(f"{_FMU}: communication step {step_size!r} s is shorter than "
                              f"internal_step_s={self.internal_step_s!r} s")
+        if not step_size / self.internal_step_s <= MAX_SAMPLES_PER_STEP + 0.5:
+            raise FmuParameterError(
+                f"{_FMU}: communication step must be finite and at most "
+                f"{MAX_SAMPLES_PER_STEP} internal steps of internal_step_s="
+                f"{self.internal_step_s!r} s, got {step_size!r} s")
         # (the plant checks that the step is a whole multiple of internal_step_s)
         cmd = self.ankle_angle_cmd_deg
         load = self.load_torque_Nm

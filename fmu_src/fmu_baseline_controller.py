@@ -23,11 +23,19 @@ from fmu_src.runtime import (
     CONTROLLER_STATUS_BITS,
     STATUS_INPUT_MISSING,
     CommandLimitedSlave,
+    FmuParameterError,
     require,
 )
 
 TRAJECTORY_RESOURCE = "baseline_trajectory.npz"
 _FMU = "BaselineController"
+STRIDE_DURATION_RANGE_S = (0.2, 10.0)
+"""Range of ``stride_duration_s`` (s)."""
+MAX_MIN_STRIDE_S = 10.0
+"""Longest ``min_stride_s`` (s)."""
+MAX_PRESSURE_MBAR = 1e5
+"""Largest magnitude of a plausible heel pressure, and of the pressure thresholds (mbar): a
+heel pressure beyond it is missing data (the baseline has no training range)."""
 STATUS_WAITING_FOR_HEEL_STRIKE = 1 << 21
 """No heel strike seen yet: the command holds the trajectory's start (heel-strike posture)."""
 STATUS_PLAYBACK_ENDED = 1 << 22
@@ -84,23 +92,24 @@ class BaselineController(CommandLimitedSlave):
 
         par = dict(causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed)
         self.register_variable(Real(
-            "stride_duration_s", description="Nominal stride duration (s), > 0; default: the "
-            "training mean", **par))
+            "stride_duration_s", description="Nominal stride duration (s), in [0.2, 10]; "
+            "default: the training mean", **par))
         self.register_variable(Boolean(
             "adapt_stride_duration", description="Use the previous measured stride duration "
             "(clamped to 0.5..2 x nominal)", **par))
         self.register_variable(Real(
             "heel_strike_threshold_mbar", description="Heel pressure rising through this "
-            "(mbar) is a heel strike", **par))
+            "(mbar) is a heel strike; finite, |x| <= 1e5", **par))
         self.register_variable(Real(
             "heel_strike_hysteresis_mbar", description="Re-arm below threshold minus this "
-            "(mbar), >= 0", **par))
+            "(mbar), in [0, 1e5]", **par))
         self.register_variable(Real(
-            "min_stride_s", description="Refractory time between heel strikes (s), > 0", **par))
+            "min_stride_s", description="Refractory time between heel strikes (s), in (0, 10]",
+            **par))
         self._register_command_limits(par)
         self.register_variable(Real(
             "heel_pressure_mbar", causality=Fmi2Causality.input,
-            description="Heel insole pressure (mbar); NaN/Inf = missing"))
+            description="Heel insole pressure (mbar); NaN/Inf or |x| > 1e5 = missing"))
         out = dict(causality=Fmi2Causality.output)
         self.register_variable(Real(
             "ankle_angle_cmd_deg", description="Ankle-angle command (deg), finite and within "
@@ -118,16 +127,24 @@ class BaselineController(CommandLimitedSlave):
             variability=Fmi2Variability.discrete, getter=lambda: self._status, **out))
 
 
+    def _check_parameters(self) -> None:
+        """Refuse a parameter outside its documented range (at initialization and for a
+        restored state), naming it, its range and its value."""
+        lo, hi = STRIDE_DURATION_RANGE_S
+        p_max = MAX_PRESSURE_MBAR
+        for name, low, high, unit, above_low in (
+            ("stride_duration_s", lo, hi, "s", False),
+            ("heel_strike_threshold_mbar", -p_max, p_max, "mbar", False),
+            ("heel_strike_hysteresis_mbar", 0.0, p_max, "mbar", False),
+            ("min_stride_s", 0.0, MAX_MIN_STRIDE_S, "s", True),
+        ):
+            value = getattr(self, name)
+            ok = isinstance(value, (int, float)) and low <= value <= high
+            require(ok and not (above_low and value == low), _FMU, name,
+                    f"finite and in {'(' if above_low else '['}{low:g}, {high:g}] {unit}", value)
+
     def _configure(self):
-        require(math.isfinite(self.stride_duration_s) and self.stride_duration_s > 0, _FMU,
-                "stride_duration_s", "finite and > 0 s", self.stride_duration_s)
-        require(math.isfinite(self.heel_strike_threshold_mbar), _FMU,
-                "heel_strike_threshold_mbar", "finite", self.heel_strike_threshold_mbar)
-        require(math.isfinite(self.heel_strike_hysteresis_mbar)
-                and self.heel_strike_hysteresis_mbar >= 0, _FMU, "heel_strike_hysteresis_mbar",
-                "finite and >= 0 mbar", self.heel_strike_hysteresis_mbar)
-        require(math.isfinite(self.min_stride_s) and self.min_stride_s > 0, _FMU,
-                "min_stride_s", "finite and > 0 s", self.min_stride_s)
+        self._check_parameters()
         self._duration = float(self.stride_duration_s)
         self._limiter = self._command_limiter(self._at(0.0))
         self._out[0] = self._limiter.last_deg
@@ -143,9 +160,12 @@ class BaselineController(CommandLimitedSlave):
         return float(traj[i] + frac * (traj[(i + 1) % n] - traj[i]))
 
     def _step(self, current_time, step_size):
+        if not (0.0 < step_size < math.inf and math.isfinite(current_time)):
+            raise FmuParameterError(f"{_FMU}: communication step must be finite and > 0 s at "
+                                    f"a finite time, got {step_size!r} s at t={current_time!r} s")
         p = self.heel_pressure_mbar
         status = 0
-        if not math.isfinite(p):
+        if not abs(p) <= MAX_PRESSURE_MBAR:  # NaN, Inf or implausible: missing
             status |= STATUS_INPUT_MISSING
         else:
             if p < self.heel_strike_threshold_mbar - self.heel_strike_hysteresis_mbar:
@@ -185,5 +205,9 @@ class BaselineController(CommandLimitedSlave):
         super()._restore_state(state)
         self._out[:] = out
         self._status, self._t_hs, self._duration, self._armed = status, t_hs, duration, armed
-        if last is not None and self._limiter is not None:
-            self._limiter.last_deg = last
+        self._check_parameters()
+        require(isinstance(duration, (int, float)) and 0.0 < duration < math.inf, _FMU,
+                "state's stride duration", "finite and > 0 s", duration)
+        limiter = self._restored_limiter(last, self._out[0])
+        if self._limiter is not None:
+            self._limiter = limiter

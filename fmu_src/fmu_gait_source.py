@@ -27,6 +27,14 @@ from plant_models.channels import LATENT_CHANNELS, OBSERVED_CHANNELS
 
 _FMU = "GaitSource"
 _REAL_OUT = (*OBSERVED_CHANNELS, *LATENT_CHANNELS, "phase_pct", "load_torque_Nm")
+SPEED_RANGE_MPS = (0.2, 2.5)
+"""Walking speeds the gait model covers (m/s; plant_models.gait MIN/MAX_SPEED_MPS)."""
+SAMPLE_PERIOD_RANGE_S = (1e-5, 0.05)
+"""Range of ``sample_period_s`` (s), the gait model's own."""
+MAX_NOISE_SCALE = 100.0
+"""Largest ``sensor_noise_scale``."""
+MAX_RAMP_TIME_S = 1e6
+"""Latest ``ramp_start_s`` / ``ramp_end_s`` (s)."""
 PRECOMPUTE_MAX_S = 3600.0
 """Most walk ``precompute_s`` may compute at initialization, s (an hour: 490 MB at 1 kHz)."""
 
@@ -65,25 +73,27 @@ class GaitSource(GuardedSlave):
         self.register_variable(Integer(
             "subject_seed", description="Seed of the synthetic subject (>= 0)", **par))
         self.register_variable(Real(
-            "speed_mps", description="Constant walking speed (m/s), > 0 (used unless a ramp "
-            "is given)", **par))
+            "speed_mps", description="Constant walking speed (m/s), in [0.2, 2.5] (used unless "
+            "a ramp is given)", **par))
         self.register_variable(Real(
-            "speed_start_mps", description="Ramp start speed (m/s); a ramp is used when "
-            "speed_end_mps != speed_start_mps", **par))
-        self.register_variable(Real("speed_end_mps", description="Ramp end speed (m/s)",
-                                    **par))
-        self.register_variable(Real("ramp_start_s", description="Ramp start time (s), >= 0",
-                                    **par))
+            "speed_start_mps", description="Ramp start speed (m/s), in [0.2, 2.5]; a ramp is "
+            "used when speed_end_mps != speed_start_mps", **par))
         self.register_variable(Real(
-            "ramp_end_s", description="Ramp end time (s), > ramp_start_s when ramping", **par))
+            "speed_end_mps", description="Ramp end speed (m/s), in [0.2, 2.5]", **par))
+        self.register_variable(Real(
+            "ramp_start_s", description="Ramp start time (s), in [0, 1e6]", **par))
+        self.register_variable(Real(
+            "ramp_end_s", description="Ramp end time (s), > ramp_start_s and <= 1e6 when "
+            "ramping", **par))
         self.register_variable(Real(
             "sensor_noise_scale", description="Multiplier of the default sensor noise and "
-            "bias SDs (dimensionless), >= 0; 0 = noiseless", **par))
+            "bias SDs (dimensionless), in [0, 100]; 0 = noiseless", **par))
         self.register_variable(Integer(
             "noise_seed", description="Seed of the sensor noise (>= 0)", **par))
         self.register_variable(Real(
-            "sample_period_s", description="Internal sample period (s); the communication "
-            "step must be an integer multiple of it", **par))
+            "sample_period_s", description="Internal sample period (s), in [1e-5, 0.05]; the "
+            "communication step must be an integer multiple of it (of at most 3.6e6 samples)",
+            **par))
         self.register_variable(Boolean(
             "compute_ahead", description="Compute the walk's next 1 s chunk on a background "
             "thread (for runs paced to the wall clock: no step then waits for a whole chunk, "
@@ -120,25 +130,32 @@ class GaitSource(GuardedSlave):
 
         require(int(self.subject_seed) >= 0, _FMU, "subject_seed", ">= 0", self.subject_seed)
         require(int(self.noise_seed) >= 0, _FMU, "noise_seed", ">= 0", self.noise_seed)
-        require(math.isfinite(self.sensor_noise_scale) and self.sensor_noise_scale >= 0, _FMU,
-                "sensor_noise_scale", "finite and >= 0", self.sensor_noise_scale)
-        require(math.isfinite(self.sample_period_s) and self.sample_period_s > 0, _FMU,
-                "sample_period_s", "finite and > 0 s", self.sample_period_s)
+        require(isinstance(self.sensor_noise_scale, (int, float))
+                and 0.0 <= self.sensor_noise_scale <= MAX_NOISE_SCALE, _FMU,
+                "sensor_noise_scale", f"finite and in [0, {MAX_NOISE_SCALE:g}]",
+                self.sensor_noise_scale)
+        lo_dt, hi_dt = SAMPLE_PERIOD_RANGE_S
+        require(isinstance(self.sample_period_s, (int, float))
+                and lo_dt <= self.sample_period_s <= hi_dt, _FMU, "sample_period_s",
+                f"finite and in [{lo_dt:g}, {hi_dt:g}] s", self.sample_period_s)
         ramp = self.speed_end_mps != self.speed_start_mps
+        lo_v, hi_v = SPEED_RANGE_MPS
+        speeds = ("speed_start_mps", "speed_end_mps") if ramp else ("speed_mps",)
+        for name in speeds:
+            v = getattr(self, name)
+            require(isinstance(v, (int, float)) and lo_v <= v <= hi_v, _FMU, name,
+                    f"finite and in [{lo_v:g}, {hi_v:g}] m/s", v)
         if ramp:
-            for name in ("speed_start_mps", "speed_end_mps"):
-                v = getattr(self, name)
-                require(math.isfinite(v) and v > 0, _FMU, name, "finite and > 0 m/s", v)
-            require(math.isfinite(self.ramp_start_s) and self.ramp_start_s >= 0, _FMU,
-                    "ramp_start_s", "finite and >= 0 s", self.ramp_start_s)
-            require(math.isfinite(self.ramp_end_s) and self.ramp_end_s > self.ramp_start_s,
-                    _FMU, "ramp_end_s", f"> ramp_start_s={self.ramp_start_s!r} s",
-                    self.ramp_end_s)
+            require(isinstance(self.ramp_start_s, (int, float))
+                    and 0.0 <= self.ramp_start_s <= MAX_RAMP_TIME_S, _FMU, "ramp_start_s",
+                    f"finite and in [0, {MAX_RAMP_TIME_S:g}] s", self.ramp_start_s)
+            require(isinstance(self.ramp_end_s, (int, float))
+                    and self.ramp_start_s < self.ramp_end_s <= MAX_RAMP_TIME_S, _FMU,
+                    "ramp_end_s", f"finite, > ramp_start_s={self.ramp_start_s!r} s and <= "
+                    f"{MAX_RAMP_TIME_S:g} s", self.ramp_end_s)
             profile = SpeedProfile.ramp(float(self.speed_start_mps), float(self.speed_end_mps),
                                         float(self.ramp_start_s), float(self.ramp_end_s))
         else:
-            require(math.isfinite(self.speed_mps) and self.speed_mps > 0, _FMU, "speed_mps",
-                    "finite and > 0 m/s", self.speed_mps)
             profile = SpeedProfile.constant(float(self.speed_mps))
         sensors = _scaled_sensor_config(SensorConfig(), float(self.sensor_noise_scale))
         try:

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
 
 from fmu_src.runtime import (
     COMMUNICATION_STEP_S,
@@ -36,6 +37,53 @@ _PHASE_FALLBACK = 256  # pip_model.online.Status.PHASE_FALLBACK
 # The estimator reports phase extrapolation only on its update samples (every training sample
 # period); PHASE_SENSORS_LOST is held this long after the last report so it does not flicker.
 _PHASE_LOST_HOLD_S = 0.025
+SAMPLE_PERIOD_RANGE_S = (1e-5, 0.05)
+"""Range of ``sample_period_s`` (s), as the GaitSource's."""
+MAX_LOOKAHEAD_S = 1.0
+"""Longest ``lookahead_s`` (s): about a stride."""
+NOISE_SCALE_RANGE = (1e-3, 1e3)
+"""Range of ``noise_scale``."""
+MAX_FROZEN_INPUT_S = 10.0
+"""Longest ``frozen_input_s`` (s)."""
+MAX_SMOOTHING_S = 1.0
+"""Longest ``cmd_smoothing_s`` (s)."""
+MAX_GATE_SIGMA = 1e3
+"""Largest ``gate_sigma`` (innovation SDs)."""
+MAX_FALLBACK_SD_DEG = 180.0
+"""Largest ``fallback_sd_deg`` (deg)."""
+MAX_FORGETTING_TAU_S = 1e6
+"""Longest ``forgetting_tau_s`` (s)."""
+PLAUSIBLE_SPAN_FACTOR = 2.0
+"""An input further than this many training spans outside the channel's training range is
+implausible (missing data), whatever ``gate_sigma``."""
+
+
+def plausible_bounds(limits) -> tuple[np.ndarray, np.ndarray] | None:
+    """Per-channel bounds of plausible inputs from the model's training range.
+
+    Parameters
+    ----------
+    limits : ndarray or None, shape (2, n_observed)
+        The model's ``observed_limits_`` (lowest and highest training value per channel);
+        None for a model file without them.
+
+    Returns
+    -------
+    (ndarray, ndarray) or None
+        Centre and half width, each shape (n_observed,), of ``[lo - 2 (hi - lo), hi + 2 (hi -
+        lo)]`` (a channel with non-finite limits is never implausible: infinite half width);
+        None without limits.
+    """
+    if limits is None:
+        return None
+    lim = np.asarray(limits, dtype=float)
+    lo, hi = lim[0], lim[1]
+    span = hi - lo
+    low, high = lo - PLAUSIBLE_SPAN_FACTOR * span, hi + PLAUSIBLE_SPAN_FACTOR * span
+    ok = np.isfinite(low) & np.isfinite(high) & (span >= 0.0)
+    centre = np.where(ok, 0.5 * (low + high), 0.0)
+    half = np.where(ok, 0.5 * (high - low), np.inf)
+    return centre, half
 
 
 def _load_model(resources: str | None):
@@ -134,34 +182,39 @@ class PipController(CommandLimitedSlave):
         self._frozen_out = np.empty(len(self._obs_names))
         self._estimator = None
         self._limiter = None
+        self._plausible = None  # (centre, half width) of plausible inputs; None = no check
+        self._range_buf = np.empty(len(self._obs_names))
+        self._range_out = np.empty(len(self._obs_names))
+        self._estimator_failures = 0
 
         par = dict(causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed)
         self.register_variable(Real(
-            "lookahead_s", description="Prediction horizon of the command (s), >= 0; "
+            "lookahead_s", description="Prediction horizon of the command (s), in [0, 1]; "
             "compensates bus and actuator delay", **par))
         self.register_variable(Real(
             "noise_scale", description="Scale of the observation noise on top of the model's own "
-            "[filter] noise_scale (dimensionless), > 0",
+            "[filter] noise_scale (dimensionless), in [1e-3, 1e3]",
             **par))
         self._register_command_limits(par)
         self.register_variable(Real(
             "cmd_smoothing_s", description="Time constant of a first-order low-pass on the "
-            "command (s), >= 0; its delay is compensated by predicting this much further "
+            "command (s), in [0, 1]; its delay is compensated by predicting this much further "
             "ahead (the estimator's horizon is lookahead_s + cmd_smoothing_s); smooths the "
             "small command steps at each posterior update, which cost motor current and heat; "
             "0 = off", **par))
         self.register_variable(Real(
-            "sample_period_s", description="Estimator sample period (s); the communication "
-            "step must be an integer multiple of it", **par))
+            "sample_period_s", description="Estimator sample period (s), in [1e-5, 0.05]; the "
+            "communication step must be an integer multiple of it (of at most 3.6e6 samples)",
+            **par))
         self.register_variable(Real(
-            "forgetting_tau_s", description="Memory of the weight posterior (s), >= 0: it "
+            "forgetting_tau_s", description="Memory of the weight posterior (s), in [0, 1e6]: it "
             "relaxes toward the population prior with this time constant (the start value is "
             "the model's own); 0 = no forgetting", **par))
         self.register_variable(Real(
             "frozen_input_s", description="A sensor value that stays bit-identical for longer "
             "than this (s) is treated as missing until it changes (a stuck sensor or bus "
             "frame), unless it is at or beyond the channel's training range (a clip level); "
-            ">= 0, 0 = off; longer than the slowest sensor's sample period (the start value "
+            "in [0, 10], 0 = off; longer than the slowest sensor's sample period (the start value "
             "is the model's own)", **par))
         self.register_variable(Real(
             "delayed_input_s", description="A sensor whose timing, relative to the other "
@@ -169,19 +222,22 @@ class PipController(CommandLimitedSlave):
             "missing until it recovers (a late sensor or link); in [0, 0.15], 0 = off (the "
             "start value is the model's own)", **par))
         self.register_variable(Real(
-            "gate_sigma", description="Innovation gate (in innovation SDs), >= 0; a sensor "
-            "value further than this from the prediction is treated as missing; 0 = no gating",
+            "gate_sigma", description="Innovation gate (in innovation SDs), in [0, 1e3]; a sensor "
+            "value further than this from the prediction is treated as missing; 0 = no gating "
+            "(a value beyond the channel's training range widened by twice its span on each "
+            "side is missing whatever the gate)",
             **par))
         self.register_variable(Real(
-            "fallback_sd_deg", description="SD-based fallback threshold (deg), >= 0: when the "
-            "predicted SD of the command exceeds it, the command is blended smoothly toward the "
-            "prior mean at the current phase (fully at twice the threshold); 0 = no fallback",
+            "fallback_sd_deg", description="SD-based fallback threshold (deg), in [0, 180]: when "
+            "the predicted SD of the command exceeds it, the command is blended smoothly toward "
+            "the prior mean at the current phase (fully at twice the threshold); 0 = no fallback",
             **par))
 
         for i, name in enumerate(self._obs_names):
             self.register_variable(Real(
                 name, causality=Fmi2Causality.input, start=math.nan,
-                description=f"Sensor {name} (unit in the name); NaN/Inf = missing",
+                description=f"Sensor {name} (unit in the name); NaN/Inf, or beyond the "
+                "training range widened by twice its span on each side = missing",
                 getter=lambda i=i: self._in[i],
                 setter=lambda v, i=i: self._in.__setitem__(i, v)))
 
@@ -207,30 +263,30 @@ class PipController(CommandLimitedSlave):
 
     # -- lifecycle ---------------------------------------------------------------------------
 
-    def _configure(self):
-        require(math.isfinite(self.lookahead_s) and self.lookahead_s >= 0.0, _FMU,
-                "lookahead_s", "finite and >= 0 s", self.lookahead_s)
-        require(math.isfinite(self.noise_scale) and self.noise_scale > 0.0, _FMU,
-                "noise_scale", "finite and > 0", self.noise_scale)
-        require(math.isfinite(self.sample_period_s) and self.sample_period_s > 0.0, _FMU,
-                "sample_period_s", "finite and > 0 s", self.sample_period_s)
-        require(math.isfinite(self.gate_sigma) and self.gate_sigma >= 0.0, _FMU,
-                "gate_sigma", "finite and >= 0 (0 = no gating)", self.gate_sigma)
-        require(math.isfinite(self.fallback_sd_deg) and self.fallback_sd_deg >= 0.0, _FMU,
-                "fallback_sd_deg", "finite and >= 0 deg (0 = no fallback)",
-                self.fallback_sd_deg)
-        require(math.isfinite(self.cmd_smoothing_s) and self.cmd_smoothing_s >= 0.0, _FMU,
-                "cmd_smoothing_s", "finite and >= 0 s (0 = off)", self.cmd_smoothing_s)
-        require(math.isfinite(self.forgetting_tau_s) and self.forgetting_tau_s >= 0.0, _FMU,
-                "forgetting_tau_s", "finite and >= 0 s (0 = no forgetting)",
-                self.forgetting_tau_s)
-        require(math.isfinite(self.frozen_input_s) and self.frozen_input_s >= 0.0, _FMU,
-                "frozen_input_s", "finite and >= 0 s (0 = off)", self.frozen_input_s)
+    def _check_parameters(self) -> None:
+        """Refuse a parameter outside its documented range (at initialization and for a
+        restored state), naming it, its range and its value."""
         from pip_model.delayed_inputs import MAX_LAG_S
 
-        require(math.isfinite(self.delayed_input_s) and 0.0 <= self.delayed_input_s <= MAX_LAG_S,
-                _FMU, "delayed_input_s", f"finite and in [0, {MAX_LAG_S:g}] s (0 = off)",
-                self.delayed_input_s)
+        lo_dt, hi_dt = SAMPLE_PERIOD_RANGE_S
+        lo_ns, hi_ns = NOISE_SCALE_RANGE
+        for name, low, high, unit in (
+            ("lookahead_s", 0.0, MAX_LOOKAHEAD_S, " s"),
+            ("noise_scale", lo_ns, hi_ns, ""),
+            ("sample_period_s", lo_dt, hi_dt, " s"),
+            ("gate_sigma", 0.0, MAX_GATE_SIGMA, " (0 = no gating)"),
+            ("fallback_sd_deg", 0.0, MAX_FALLBACK_SD_DEG, " deg (0 = no fallback)"),
+            ("cmd_smoothing_s", 0.0, MAX_SMOOTHING_S, " s (0 = off)"),
+            ("forgetting_tau_s", 0.0, MAX_FORGETTING_TAU_S, " s (0 = no forgetting)"),
+            ("frozen_input_s", 0.0, MAX_FROZEN_INPUT_S, " s (0 = off)"),
+            ("delayed_input_s", 0.0, MAX_LAG_S, " s (0 = off)"),
+        ):
+            value = getattr(self, name)
+            require(isinstance(value, (int, float)) and low <= value <= high, _FMU, name,
+                    f"finite and in [{low:g}, {high:g}]{unit}", value)
+
+    def _configure(self):
+        self._check_parameters()
         self._estimator = self._pip.start_estimator(
             sample_period_s=float(self.sample_period_s),
             lookahead_s=float(self.lookahead_s) + float(self.cmd_smoothing_s),
@@ -254,6 +310,7 @@ class PipController(CommandLimitedSlave):
                         if self.frozen_input_s > 0.0 and limits is not None else None)
         self._fallback_sd = float(self.fallback_sd_deg)
         self._smooth_deg = math.nan
+        self._plausible = plausible_bounds(limits)
         self._prior = self._prior_trajectory()
         start = self._prior_at(0.0)
         self._limiter = self._command_limiter(start)
@@ -299,6 +356,8 @@ class PipController(CommandLimitedSlave):
         ):
             x = self._frozen_out
             status = _FROZEN_INPUT
+        if self._plausible is not None:
+            x = self._drop_implausible(x)
         all_finite = math.isfinite(float(x.sum())) or bool(np.isfinite(x).all())
         if not all_finite:
             status |= STATUS_INPUT_MISSING
@@ -313,7 +372,7 @@ class PipController(CommandLimitedSlave):
             self._mean_ch = res.mean
             self._sd_ch = res.sd
         except Exception as exc:  # keep the command safe whatever the estimator does
-            self.log(f"{_FMU}: estimator failed at t={current_time!r} s: {exc!r}")
+            self._estimator_failed(current_time, exc)
             raw = math.nan
             raw_sd = math.nan
             phase = self._out[1]
@@ -349,6 +408,45 @@ class PipController(CommandLimitedSlave):
         self._status = status
         return True
 
+    def _drop_implausible(self, x: np.ndarray) -> np.ndarray:
+        """``x`` with the values outside the plausible bounds as NaN (missing data).
+
+        Parameters
+        ----------
+        x : ndarray, shape (n_observed,)
+            This step's inputs; never modified.
+
+        Returns
+        -------
+        ndarray
+            ``x`` itself when every value is plausible (or NaN), else a copy with the
+            implausible values replaced by NaN.
+        """
+        centre, half = self._plausible
+        dev = np.abs(np.subtract(x, centre, out=self._range_buf), out=self._range_buf)
+        bad = np.greater(dev, half)
+        if not bad.any():
+            return x
+        out = self._range_out
+        np.copyto(out, x)
+        out[bad] = math.nan
+        return out
+
+    def _estimator_failed(self, current_time: float, exc: Exception) -> None:
+        """Log the estimator's first failure at fmi2Error status; count the later ones (logged
+        at terminate)."""
+        self._estimator_failures += 1
+        if self._estimator_failures == 1:
+            self.log(f"{_FMU}: estimator failed at t={current_time!r} s: {exc!r}; the command "
+                     "is held (later failures are counted, status bit ESTIMATOR_ERROR)",
+                     Fmi2Status.error)
+
+    def terminate(self):
+        if self._estimator_failures > 1:
+            self.log(f"{_FMU}: the estimator failed in {self._estimator_failures} steps in "
+                     "total", Fmi2Status.error)
+        super().terminate()
+
     # -- FMU state ---------------------------------------------------------------------------
     def _get_fmu_state(self):
         state = super()._get_fmu_state()
@@ -380,5 +478,8 @@ class PipController(CommandLimitedSlave):
         self._status = arrays[4]
         if est_state is not None and self._estimator is not None:
             self._estimator.set_state({k: np.array(v, copy=True) for k, v in est_state.items()})
-        if last_cmd is not None and self._limiter is not None:
-            self._limiter.last_deg = last_cmd
+        self._check_parameters()
+        limiter = self._restored_limiter(last_cmd, self._out[0])
+        if self._limiter is not None:
+            self._limiter = limiter
+        self._step_size_s = math.nan  # per-step-size values again, from the restored values

@@ -9,8 +9,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from pythonfmu import DefaultExperiment, Fmi2Slave, Real
-from pythonfmu.enums import Fmi2Status
+import numpy as np
+from pythonfmu import Boolean, DefaultExperiment, Fmi2Slave, Integer, Real, String
+from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
+
+MAX_SAMPLES_PER_STEP = 3_600_000
+"""Most internal samples one doStep may compute (an hour at 1 kHz); a longer step is refused
+instead of running for hours (or forever)."""
 
 COMMUNICATION_STEP_S = 0.001
 """The communication step the FMUs are made for (the sensors' and controllers' 1 kHz sample
@@ -88,18 +93,38 @@ class GuardedSlave(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._error = None  # why initialization (or a step) failed; then doStep is refused
+        self._initialized = False  # exitInitializationMode was called
+        self._terminated = False
+        self._access = None  # value-reference tables (_access_tables), built on first use
+
+    def _fail(self, reason: str) -> None:
+        """Log ``reason`` at fmi2Error status and refuse every later doStep (fmi2Discard).
+
+        Parameters
+        ----------
+        reason : str
+            What failed, in words that complete "cannot step, ..." (the first failure is the
+            one reported by later doSteps).
+        """
+        self.log(f"{self.FMU_NAME}: {reason}", Fmi2Status.error)
+        if self._error is None:
+            self._error = reason
 
     def exit_initialization_mode(self):
+        self._initialized = True
         try:
             self._configure()
         except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
-            self._error = str(exc)
-            self.log(self._error, Fmi2Status.error)
+            self._error = f"initialization failed: {exc}"
+            self.log(str(exc), Fmi2Status.error)
+
+    def terminate(self):
+        self._terminated = True
 
     def do_step(self, current_time, step_size):
-        if self._error is not None:
-            self.log(f"{self.FMU_NAME}: cannot step, initialization failed: {self._error}",
-                     Fmi2Status.error)
+        if self._error is not None or self._terminated:
+            why = self._error if self._error is not None else "the instance was terminated"
+            self.log(f"{self.FMU_NAME}: cannot step, {why}", Fmi2Status.error)
             return False
         try:
             return self._step(current_time, step_size)
@@ -107,6 +132,106 @@ class GuardedSlave(Fmi2Slave):
             self._error = f"step at t={current_time!r} s failed: {exc!r}"
             self.log(f"{self.FMU_NAME}: {self._error}", Fmi2Status.error)
             return False
+
+    # fmi2Get/Set{Real,Integer,Boolean,String}: pythonfmu's own raise on a host error (a value
+    # reference that does not exist, another type, an output), which is fatal. These check the
+    # call against precomputed tables; an invalid call is logged, not applied, and fails the
+    # instance (fmi2Discard from the next doStep).
+    def get_real(self, vrs):
+        return self._get(Real, vrs, float, math.nan)
+
+    def get_integer(self, vrs):
+        return self._get(Integer, vrs, int, 0)
+
+    def get_boolean(self, vrs):
+        return self._get(Boolean, vrs, bool, False)
+
+    def get_string(self, vrs):
+        return self._get(String, vrs, str, "")
+
+    def set_real(self, vrs, values):
+        self._set(Real, vrs, values)
+
+    def set_integer(self, vrs, values):
+        self._set(Integer, vrs, values)
+
+    def set_boolean(self, vrs, values):
+        self._set(Boolean, vrs, values)
+
+    def set_string(self, vrs, values):
+        self._set(String, vrs, values)
+
+    def _access_tables(self) -> dict:
+        """Getters and setters by type and value reference, built once all variables exist.
+
+        Returns
+        -------
+        dict
+            ``{(type, "get"): {vr: getter}, (type, "init"): {vr: setter},
+            (type, "run"): {vr: setter}}``: what may be read, and what may be set before
+            and after exitInitializationMode (inputs and parameters; after it, inputs and
+            tunable parameters only).
+        """
+        if self._access is not None and self._access[0] == len(self.vars):
+            return self._access[1]
+        tables = {}
+        settable = (Fmi2Causality.input, Fmi2Causality.parameter)
+        for kind in (Real, Integer, Boolean, String):
+            vs = {vr: v for vr, v in self.vars.items() if isinstance(v, kind)}
+            tables[kind, "get"] = {vr: v.getter for vr, v in vs.items()}
+            init = {vr: v.setter for vr, v in vs.items()
+                    if v.causality in settable and v.setter is not None
+                    and v.variability != Fmi2Variability.constant}
+            tables[kind, "init"] = init
+            tables[kind, "run"] = {vr: f for vr, f in init.items()
+                                   if self.vars[vr].variability != Fmi2Variability.fixed}
+        self._access = (len(self.vars), tables)
+        return tables
+
+    def _get(self, kind, vrs, convert, missing):
+        getters = self._access_tables()[kind, "get"]
+        try:
+            if getters.keys() >= set(vrs):
+                return [convert(getters[vr]()) for vr in vrs]
+            why = self._access_error(kind, vrs, getters, "get")
+        except Exception as exc:  # noqa: BLE001 - a getter's failure: reported, not raised
+            why = f"get{kind.__name__} failed: {exc!r}"
+        self._fail(why)
+        return [missing] * len(vrs)
+
+    def _set(self, kind, vrs, values):
+        setters = self._access_tables()[kind, "run" if self._initialized else "init"]
+        try:
+            if setters.keys() >= set(vrs) and len(vrs) == len(values):
+                for vr, value in zip(vrs, values, strict=True):
+                    setters[vr](value)
+                return
+            why = self._access_error(kind, vrs, setters, "set")
+        except Exception as exc:  # noqa: BLE001 - a setter's failure: reported, not raised
+            why = f"set{kind.__name__} failed: {exc!r}"
+        self._fail(why)
+
+    def _access_error(self, kind, vrs, allowed: dict, op: str) -> str:
+        """Why a get/set call was refused: the first value reference it may not access."""
+        call = f"{op}{kind.__name__}"
+        for vr in vrs:
+            if vr in allowed:
+                continue
+            var = self.vars.get(vr)
+            if var is None:
+                return (f"{call} refused: value reference {vr!r} does not exist (expected "
+                        f"0..{len(self.vars) - 1})")
+            what = f"{call} refused: value reference {vr} ({var.name})"
+            if not isinstance(var, kind):
+                return f"{what} is {_a(type(var).__name__)}, not {_a(kind.__name__)}"
+            if var.causality not in (Fmi2Causality.input, Fmi2Causality.parameter):
+                return (f"{what} is an {var.causality.name} variable: only inputs and "
+                        "parameters can be set")
+            if var.variability == Fmi2Variability.fixed and self._initialized:
+                return (f"{what} is a fixed parameter: it can only be set before "
+                        "exitInitializationMode")
+            return f"{what} cannot be set"
+        return f"{call} refused: the numbers of value references and values differ"
 
     # fmi2SerializeFMUstate / fmi2DeSerializeFMUstate (pythonfmu calls these on the class).
     FMU_STATE_SERIALIZABLE = True
@@ -123,25 +248,52 @@ class GuardedSlave(Fmi2Slave):
     def _fmu_state_from_bytes(data: bytes):
         """The state, or a refusal that :meth:`_set_fmu_state` reports: a Python exception
         here would be fatal to the host."""
-        from fmu_src.state_codec import StateCodecError, state_from_bytes
-
         try:
+            from fmu_src.state_codec import state_from_bytes
+
             return state_from_bytes(data)
-        except StateCodecError as exc:
+        except Exception as exc:  # noqa: BLE001 - any failure is a refused state, never fatal
             return {_INVALID_STATE: str(exc)}
 
     def _set_fmu_state(self, state):
         """fmi2SetFMUstate: :meth:`_restore_state`, guarded. A state the FMU cannot restore
-        (bytes :mod:`fmu_src.state_codec` refused, or another FMU's state) is logged at
-        fmi2Error status and every later doStep is refused, instead of an exception that
-        pythonfmu makes fatal."""
+        (bytes :mod:`fmu_src.state_codec` refused, another FMU's state, keys or values this
+        FMU's state does not have, restored parameters or commands that initialization would
+        refuse) is logged at fmi2Error status and every later doStep is refused, instead of an
+        exception that pythonfmu makes fatal."""
         try:
             if isinstance(state, dict) and _INVALID_STATE in state:
                 raise ValueError(state[_INVALID_STATE])
+            self._check_state_layout(state)
             self._restore_state(state)
         except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
-            self._error = f"the FMU state could not be restored: {exc!r}"
-            self.log(f"{self.FMU_NAME}: {self._error}", Fmi2Status.error)
+            self._fail(f"the FMU state could not be restored: {exc!r}")
+
+    def _check_state_layout(self, state) -> None:
+        """Refuse a state with keys this FMU's own state (:meth:`_get_fmu_state`) does not
+        have (pythonfmu would make them attributes of the instance), or a variable's value of
+        another type.
+
+        Raises
+        ------
+        ValueError
+            Naming the first unexpected key or value.
+        """
+        if not isinstance(state, dict):
+            raise ValueError(f"expected a dict of this FMU's state, got a {type(state).__name__}")
+        extra = state.keys() - self._get_fmu_state().keys()
+        if extra:
+            raise ValueError(f"key {sorted(map(str, extra))[0]!r} is not part of a "
+                             f"{self.FMU_NAME} state ({len(extra)} unexpected keys)")
+        for var in self.vars.values():
+            if var.name in state:
+                value = state[var.name]
+                allowed = _STATE_VALUE_TYPES[type(var)]
+                if isinstance(value, _BOOLS) is not (type(var) is Boolean) \
+                        or not isinstance(value, allowed):
+                    raise ValueError(f"variable {var.name} (value reference "
+                                     f"{var.value_reference}): expected a {type(var).__name__}"
+                                     f" value, got {value!r:.80}")
 
     def _restore_state(self, state) -> None:
         """Restore a state of :meth:`_get_fmu_state` (subclasses restore their own part,
@@ -155,6 +307,15 @@ class GuardedSlave(Fmi2Slave):
         raise NotImplementedError
 
 
+def _a(word: str) -> str:
+    """``word`` with its indefinite article ("an Integer", "a Real")."""
+    return f"{'an' if word[0] in 'AEIOU' else 'a'} {word}"
+
+
+_BOOLS = (bool, np.bool_)
+_STATE_VALUE_TYPES = {Real: (int, float, np.integer, np.floating), Integer: (int, np.integer),
+                      Boolean: _BOOLS, String: str}
+"""Python types a state may hold for a variable of each FMI type."""
 _INVALID_STATE = "__invalid_state__"
 """Key of the state :meth:`GuardedSlave._fmu_state_from_bytes` returns for bytes it refused."""
 
@@ -171,22 +332,63 @@ class CommandLimitedSlave(GuardedSlave):
         self.cmd_max_deg = 30.0
         self.cmd_max_rate_dps = 400.0
         self.register_variable(Real(
-            "cmd_min_deg", description="Lower command limit (deg), < cmd_max_deg", **par))
+            "cmd_min_deg", description="Lower command limit (deg), in [-90, 90] and < "
+            "cmd_max_deg", **par))
         self.register_variable(Real(
-            "cmd_max_deg", description="Upper command limit (deg)", **par))
+            "cmd_max_deg", description="Upper command limit (deg), in [-90, 90]", **par))
         self.register_variable(Real(
-            "cmd_max_rate_dps", description="Command slew-rate limit (deg/s), > 0", **par))
+            "cmd_max_rate_dps", description="Command slew-rate limit (deg/s), > 0 and <= 1e4",
+            **par))
 
     def _command_limiter(self, start_deg: float) -> CommandLimiter:
         """Validate the limits (clear errors naming the parameter) and build the limiter."""
         fmu = self.FMU_NAME
-        require(math.isfinite(self.cmd_min_deg) and math.isfinite(self.cmd_max_deg)
-                and self.cmd_min_deg < self.cmd_max_deg, fmu, "cmd_min_deg",
-                f"finite and < cmd_max_deg={self.cmd_max_deg!r}", self.cmd_min_deg)
-        require(math.isfinite(self.cmd_max_rate_dps) and self.cmd_max_rate_dps > 0.0, fmu,
-                "cmd_max_rate_dps", "finite and > 0 deg/s", self.cmd_max_rate_dps)
+        lo, hi = CMD_RANGE_DEG
+        for name in ("cmd_min_deg", "cmd_max_deg"):
+            value = getattr(self, name)
+            require(isinstance(value, (int, float)) and lo <= value <= hi, fmu, name,
+                    f"finite and in [{lo:g}, {hi:g}] deg", value)
+        require(self.cmd_min_deg < self.cmd_max_deg, fmu, "cmd_min_deg",
+                f"< cmd_max_deg={self.cmd_max_deg!r} deg", self.cmd_min_deg)
+        require(isinstance(self.cmd_max_rate_dps, (int, float))
+                and 0.0 < self.cmd_max_rate_dps <= MAX_CMD_RATE_DPS, fmu, "cmd_max_rate_dps",
+                f"finite, > 0 and <= {MAX_CMD_RATE_DPS:g} deg/s", self.cmd_max_rate_dps)
         return CommandLimiter(float(self.cmd_min_deg), float(self.cmd_max_deg),
                               float(self.cmd_max_rate_dps), start_deg)
+
+    def _restored_limiter(self, last_deg: object, out_deg: object) -> CommandLimiter:
+        """The limiter for a restored state: built from the restored limits (validated as at
+        initialization), holding the restored last command.
+
+        Parameters
+        ----------
+        last_deg : object
+            The state's last applied command (deg), None when the state has none (taken
+            before initialization): then ``out_deg``.
+        out_deg : object
+            The state's command output (deg).
+
+        Raises
+        ------
+        FmuParameterError
+            If a restored limit is invalid, or a restored command is not a finite number
+            within the restored limits.
+        """
+        last_deg = out_deg if last_deg is None else last_deg
+        limiter = self._command_limiter(0.0)
+        for name, value in (("last command", last_deg), ("command output", out_deg)):
+            require(isinstance(value, (int, float)) and not isinstance(value, bool)
+                    and limiter.cmd_min_deg <= value <= limiter.cmd_max_deg, self.FMU_NAME,
+                    f"state's {name}", f"finite and in [cmd_min_deg, cmd_max_deg] = "
+                    f"[{limiter.cmd_min_deg!r}, {limiter.cmd_max_deg!r}] deg", value)
+        limiter.last_deg = float(last_deg)
+        return limiter
+
+
+CMD_RANGE_DEG = (-90.0, 90.0)
+"""Range the command limits ``cmd_min_deg`` / ``cmd_max_deg`` must lie in (deg)."""
+MAX_CMD_RATE_DPS = 1e4
+"""Largest ``cmd_max_rate_dps`` (deg/s)."""
 
 
 class FmuParameterError(ValueError):
@@ -261,7 +463,7 @@ class CommandLimiter:
         raw_deg : float
             Raw command (deg); may be NaN/Inf.
         dt_s : float
-            Time since the previous command (s), > 0.
+            Time since the previous command (s), finite and > 0.
         fallback_deg : float, optional
             Used instead of the held command when the raw one is not finite (for example the
             prior mean at the current phase); ignored when not finite itself.
@@ -270,7 +472,15 @@ class CommandLimiter:
         -------
         int
             Status bits (``STATUS_CMD_*``) describing what was done.
+
+        Raises
+        ------
+        FmuParameterError
+            If ``dt_s`` is not finite and > 0 (the command is left unchanged).
         """
+        if not 0.0 < dt_s < math.inf:
+            raise FmuParameterError(f"command limiter: time step must be finite and > 0 s, "
+                                    f"got {dt_s!r}")
         status = 0
         if not finite(raw_deg):
             status |= STATUS_CMD_HELD
@@ -297,9 +507,17 @@ def substeps(step_size_s: float, sample_period_s: float, fmu: str) -> int:
     Raises
     ------
     FmuParameterError
-        If ``step_size_s`` is not a positive integer multiple of ``sample_period_s``.
+        If ``step_size_s`` is not a positive integer multiple of ``sample_period_s``, or
+        needs more than :data:`MAX_SAMPLES_PER_STEP` samples.
     """
-    n = round(step_size_s / sample_period_s)
+    ratio = step_size_s / sample_period_s
+    if not 0.0 < ratio <= MAX_SAMPLES_PER_STEP + 0.5:
+        raise FmuParameterError(
+            f"{fmu}: communication step must be a positive integer multiple of "
+            f"sample_period_s={sample_period_s!r} s of at most {MAX_SAMPLES_PER_STEP} "
+            f"samples, got {step_size_s!r} s"
+        )
+    n = round(ratio)
     if n < 1 or abs(n * sample_period_s - step_size_s) > 1e-9 * max(1.0, step_size_s):
         raise FmuParameterError(
             f"{fmu}: communication step must be a positive integer multiple of "

@@ -78,9 +78,20 @@ def test_nan_command_and_load_keep_outputs_finite(built_fmus):
     assert np.all(np.isfinite(out))
 
 
-def test_negative_stiffness_is_named(built_fmus):
+@pytest.mark.parametrize(
+    ("name", "value", "expected"),
+    [
+        ("spring_stiffness_Nm_per_rad", -5.0, "finite and in (0, 100000] N.m/rad, got -5.0"),
+        ("spring_stiffness_Nm_per_rad", 1e9,
+         "finite and in (0, 100000] N.m/rad, got 1000000000.0"),
+        ("can_latency_s", 1e300, "finite and in [0, 10] s, got 1e+300"),
+        ("can_jitter_s", 50.0, "finite and in [0, 10] s, got 50.0"),
+        ("can_burst_s", 1e300, "finite and in [0, 1e+06] s, got 1e+300"),
+        ("internal_step_s", 1.0, "finite and in [1e-06, 0.01] s, got 1.0"),
+    ],
+)
+def test_invalid_parameter_is_named(built_fmus, name, value, expected):
     inst = FmuInstance(built_fmus.fmus["AnkleActuator"])
     inst.instantiate()
-    inst.initialize({"spring_stiffness_Nm_per_rad": -5.0})
-    assert_refused(inst, "AnkleActuator: parameter spring_stiffness_Nm_per_rad must be finite "
-                         "and > 0 N.m/rad, got -5.0")
+    inst.initialize({name: value})
+    assert_refused(inst, f"AnkleActuator: parameter {name} must be {expected}")

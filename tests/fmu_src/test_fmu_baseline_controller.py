@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from fmu_harness import FmuInstance, assert_refused, run_controller
@@ -37,7 +39,7 @@ def test_phase_restarts_at_each_heel_strike_and_adapts(built_fmus):
 def test_command_plays_back_the_mean_trajectory_within_limits(built_fmus):
     heel = _pulses(3000, [0.2, 1.2, 2.2])
     names, out = run_controller(built_fmus.fmus["BaselineController"], heel,
-                                start={"cmd_max_rate_dps": 1e6})
+                                start={"cmd_max_rate_dps": 1e4})
     cmd = out[:, names.index("ankle_angle_cmd_deg")]
     phase = out[:, names.index("phase_pct")]
     pip = built_fmus.pip
@@ -87,9 +89,21 @@ def test_baseline_state_round_trip(built_fmus):
     assert np.ptp(a[:, 1]) > 50.0  # the window spans a heel strike
 
 
-def test_invalid_parameter_is_named(built_fmus):
+@pytest.mark.parametrize(
+    ("name", "value", "expected"),
+    [
+        ("stride_duration_s", -1.0, "finite and in [0.2, 10] s, got -1.0"),
+        ("stride_duration_s", 1e6, "finite and in [0.2, 10] s, got 1000000.0"),
+        ("min_stride_s", 0.0, "finite and in (0, 10] s, got 0.0"),
+        ("min_stride_s", 100.0, "finite and in (0, 10] s, got 100.0"),
+        ("heel_strike_threshold_mbar", 1e300,
+         "finite and in [-100000, 100000] mbar, got 1e+300"),
+        ("heel_strike_hysteresis_mbar", math.inf, "finite and in [0, 100000] mbar, got inf"),
+        ("cmd_max_deg", math.nan, "finite and in [-90, 90] deg, got nan"),
+    ],
+)
+def test_invalid_parameter_is_named(built_fmus, name, value, expected):
     inst = FmuInstance(built_fmus.fmus["BaselineController"])
     inst.instantiate()
-    inst.initialize({"stride_duration_s": -1.0})
-    assert_refused(inst, "BaselineController: parameter stride_duration_s must be finite "
-                         "and > 0 s, got -1.0")
+    inst.initialize({name: value})
+    assert_refused(inst, f"BaselineController: parameter {name} must be {expected}")

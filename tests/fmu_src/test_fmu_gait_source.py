@@ -134,4 +134,26 @@ def test_invalid_speed_is_named(built_fmus):
     inst = FmuInstance(built_fmus.fmus["GaitSource"])
     inst.instantiate()
     inst.initialize({"speed_mps": -1.0})
-    assert_refused(inst, "GaitSource: parameter speed_mps must be finite and > 0 m/s, got -1.0")
+    assert_refused(inst, "GaitSource: parameter speed_mps must be finite and in [0.2, 2.5] m/s, "
+                         "got -1.0")
+
+
+@pytest.mark.parametrize(
+    ("start", "name", "expected"),
+    [
+        ({"speed_start_mps": 0.8, "speed_end_mps": 9.0, "ramp_end_s": 5.0}, "speed_end_mps",
+         "finite and in [0.2, 2.5] m/s, got 9.0"),
+        ({"speed_start_mps": -1.0, "speed_end_mps": 1.0, "ramp_end_s": 5.0}, "speed_start_mps",
+         "finite and in [0.2, 2.5] m/s, got -1.0"),
+        ({"sensor_noise_scale": 1.797e308}, "sensor_noise_scale",
+         "finite and in [0, 100], got 1.797e+308"),
+        ({"sample_period_s": 1e-300}, "sample_period_s",
+         "finite and in [1e-05, 0.05] s, got 1e-300"),
+    ],
+)
+def test_invalid_parameters_are_named_as_the_fmu_calls_them(built_fmus, start, name,
+                                                           expected):
+    inst = FmuInstance(built_fmus.fmus["GaitSource"])
+    inst.instantiate()
+    inst.initialize(start)
+    assert_refused(inst, f"GaitSource: parameter {name} must be {expected}")
