@@ -95,7 +95,7 @@ class GuardedSlave(Fmi2Slave):
         self._error = None  # why initialization (or a step) failed; then doStep is refused
         self._initialized = False  # exitInitializationMode was called
         self._terminated = False
-        self._access = None  # value-reference tables (_access_tables), built on first use
+        self._access = None  # value-reference tables (_build_access), built on first use
 
     def _fail(self, reason: str) -> None:
         """Log ``reason`` at fmi2Error status and refuse every later doStep (fmi2Discard).
@@ -161,19 +161,18 @@ class GuardedSlave(Fmi2Slave):
     def set_string(self, vrs, values):
         self._set(String, vrs, values)
 
-    def _access_tables(self) -> dict:
-        """Getters and setters by type and value reference, built once all variables exist.
+    def _build_access(self) -> tuple[int, dict]:
+        """Getters and setters by type and value reference (rebuilt if a variable is
+        registered after the first get/set call).
 
         Returns
         -------
-        dict
-            ``{(type, "get"): {vr: getter}, (type, "init"): {vr: setter},
-            (type, "run"): {vr: setter}}``: what may be read, and what may be set before
-            and after exitInitializationMode (inputs and parameters; after it, inputs and
-            tunable parameters only).
+        (int, dict)
+            The number of variables, and ``{(type, "get"): {vr: getter}, (type, "init"):
+            {vr: setter}, (type, "run"): {vr: setter}}``: what may be read, and what may be
+            set before and after exitInitializationMode (inputs and parameters; after it,
+            inputs and tunable parameters only).
         """
-        if self._access is not None and self._access[0] == len(self.vars):
-            return self._access[1]
         tables = {}
         settable = (Fmi2Causality.input, Fmi2Causality.parameter)
         for kind in (Real, Integer, Boolean, String):
@@ -186,10 +185,13 @@ class GuardedSlave(Fmi2Slave):
             tables[kind, "run"] = {vr: f for vr, f in init.items()
                                    if self.vars[vr].variability != Fmi2Variability.fixed}
         self._access = (len(self.vars), tables)
-        return tables
+        return self._access
 
     def _get(self, kind, vrs, convert, missing):
-        getters = self._access_tables()[kind, "get"]
+        access = self._access
+        if access is None or access[0] != len(self.vars):
+            access = self._build_access()
+        getters = access[1][kind, "get"]
         try:
             if getters.keys() >= set(vrs):
                 return [convert(getters[vr]()) for vr in vrs]
@@ -200,7 +202,10 @@ class GuardedSlave(Fmi2Slave):
         return [missing] * len(vrs)
 
     def _set(self, kind, vrs, values):
-        setters = self._access_tables()[kind, "run" if self._initialized else "init"]
+        access = self._access
+        if access is None or access[0] != len(self.vars):
+            access = self._build_access()
+        setters = access[1][kind, "run" if self._initialized else "init"]
         try:
             if setters.keys() >= set(vrs) and len(vrs) == len(values):
                 for vr, value in zip(vrs, values, strict=True):
