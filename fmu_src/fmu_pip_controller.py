@@ -28,6 +28,8 @@ from fmu_src.runtime import (
     require,
     substeps,
 )
+from pip_model.input_screen import FROZEN as _SCREEN_FROZEN
+from pip_model.input_screen import MISSING as _SCREEN_MISSING
 
 MODEL_RESOURCE = "pip_controller_model.npz"
 _FMU = "PipController"
@@ -58,7 +60,7 @@ PLAUSIBLE_SPAN_FACTOR = 2.0
 implausible (missing data), whatever ``gate_sigma``."""
 
 
-def plausible_bounds(limits) -> tuple[np.ndarray, np.ndarray] | None:
+def plausible_bounds(limits, n_observed: int) -> np.ndarray:
     """Per-channel bounds of plausible inputs from the model's training range.
 
     Parameters
@@ -66,24 +68,24 @@ def plausible_bounds(limits) -> tuple[np.ndarray, np.ndarray] | None:
     limits : ndarray or None, shape (2, n_observed)
         The model's ``observed_limits_`` (lowest and highest training value per channel);
         None for a model file without them.
+    n_observed : int
 
     Returns
     -------
-    (ndarray, ndarray) or None
-        Centre and half width, each shape (n_observed,), of ``[lo - 2 (hi - lo), hi + 2 (hi -
-        lo)]`` (a channel with non-finite limits is never implausible: infinite half width);
-        None without limits.
+    ndarray, shape (2, n_observed)
+        ``[lo - 2 (hi - lo), hi + 2 (hi - lo)]`` per channel; ``-inf``, ``inf`` (no bound) for a
+        channel with non-finite limits, or for all without limits.
     """
+    bounds = np.vstack([np.full(n_observed, -np.inf), np.full(n_observed, np.inf)])
     if limits is None:
-        return None
+        return bounds
     lim = np.asarray(limits, dtype=float)
     lo, hi = lim[0], lim[1]
     span = hi - lo
     low, high = lo - PLAUSIBLE_SPAN_FACTOR * span, hi + PLAUSIBLE_SPAN_FACTOR * span
     ok = np.isfinite(low) & np.isfinite(high) & (span >= 0.0)
-    centre = np.where(ok, 0.5 * (low + high), 0.0)
-    half = np.where(ok, 0.5 * (high - low), np.inf)
-    return centre, half
+    bounds[0, ok], bounds[1, ok] = low[ok], high[ok]
+    return bounds
 
 
 def _load_model(resources: str | None):
@@ -179,12 +181,12 @@ class PipController(CommandLimitedSlave):
         # Frozen-input check on the host's inputs (see _configure); None = off.
         self._frozen = None
         self._frozen_k = 0
-        self._frozen_out = np.empty(len(self._obs_names))
         self._estimator = None
         self._limiter = None
-        self._plausible = None  # (centre, half width) of plausible inputs; None = no check
-        self._range_buf = np.empty(len(self._obs_names))
-        self._range_out = np.empty(len(self._obs_names))
+        n_obs = len(self._obs_names)
+        self._bounds = plausible_bounds(None, n_obs)  # plausible inputs (_configure)
+        self._screened = np.empty(n_obs)  # this step's inputs as the estimator sees them
+        self._no_frozen_state = np.zeros((4, n_obs))  # screen()'s state without the check
         self._estimator_failures = 0
 
         par = dict(causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed)
@@ -302,15 +304,16 @@ class PipController(CommandLimitedSlave):
             # Only what the outputs read: the latent channels now, the command channel ahead.
             predict_channels=self._lat_names, lookahead_channels=(self._control,))
         self._phase_lost_s = -math.inf
-        from pip_model import frozen_inputs
+        from pip_model import frozen_inputs, input_screen
 
-        self._mark_frozen = frozen_inputs.mark_frozen
+        input_screen.warm_up()
+        self._screen = input_screen.screen
         limits = getattr(self._pip, "observed_limits_", None)
         self._frozen = (frozen_inputs.new_state(limits[0], limits[1])
                         if self.frozen_input_s > 0.0 and limits is not None else None)
         self._fallback_sd = float(self.fallback_sd_deg)
         self._smooth_deg = math.nan
-        self._plausible = plausible_bounds(limits)
+        self._bounds = plausible_bounds(limits, len(self._obs_names))
         self._prior = self._prior_trajectory()
         start = self._prior_at(0.0)
         self._limiter = self._command_limiter(start)
@@ -346,19 +349,15 @@ class PipController(CommandLimitedSlave):
             # Repeats of a host value (one per communication step) that make it frozen.
             self._frozen_k = max(1, round(self.frozen_input_s / step_size))
             self._step_size_s = step_size
-        # NaN/Inf are missing data; the estimator drops them itself (and never modifies its
-        # input), so the inputs go in as they are, frozen ones as NaN. One sum decides the
-        # common case.
-        x = self._in
-        status = 0
-        if self._frozen is not None and self._mark_frozen(
-            x, self._frozen, self._frozen_k, self._frozen_out
-        ):
-            x = self._frozen_out
-            status = _FROZEN_INPUT
-        if self._plausible is not None:
-            x = self._drop_implausible(x)
-        all_finite = math.isfinite(float(x.sum())) or bool(np.isfinite(x).all())
+        # Frozen, implausible (beyond the training range widened by twice its span) and
+        # non-finite inputs reach the estimator as NaN, missing data: one compiled pass.
+        x = self._screened
+        if self._frozen is not None:
+            flags = self._screen(self._in, self._frozen, self._frozen_k, self._bounds, x)
+        else:
+            flags = self._screen(self._in, self._no_frozen_state, 0, self._bounds, x)
+        status = _FROZEN_INPUT if flags & _SCREEN_FROZEN else 0
+        all_finite = not flags & _SCREEN_MISSING
         if not all_finite:
             status |= STATUS_INPUT_MISSING
         est = self._estimator
@@ -407,30 +406,6 @@ class PipController(CommandLimitedSlave):
         self._out[1] = phase
         self._status = status
         return True
-
-    def _drop_implausible(self, x: np.ndarray) -> np.ndarray:
-        """``x`` with the values outside the plausible bounds as NaN (missing data).
-
-        Parameters
-        ----------
-        x : ndarray, shape (n_observed,)
-            This step's inputs; never modified.
-
-        Returns
-        -------
-        ndarray
-            ``x`` itself when every value is plausible (or NaN), else a copy with the
-            implausible values replaced by NaN.
-        """
-        centre, half = self._plausible
-        dev = np.abs(np.subtract(x, centre, out=self._range_buf), out=self._range_buf)
-        bad = np.greater(dev, half)
-        if not bad.any():
-            return x
-        out = self._range_out
-        np.copyto(out, x)
-        out[bad] = math.nan
-        return out
 
     def _estimator_failed(self, current_time: float, exc: Exception) -> None:
         """Log the estimator's first failure at fmi2Error status; count the later ones (logged

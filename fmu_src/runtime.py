@@ -192,9 +192,9 @@ class GuardedSlave(Fmi2Slave):
         if access is None or access[0] != len(self.vars):
             access = self._build_access()
         getters = access[1][kind, "get"]
-        try:
-            if getters.keys() >= set(vrs):
-                return [convert(getters[vr]()) for vr in vrs]
+        try:  # reading changes nothing, so an unknown reference is found on the way
+            return [convert(getters[vr]()) for vr in vrs]
+        except KeyError:
             why = self._access_error(kind, vrs, getters, "get")
         except Exception as exc:  # noqa: BLE001 - a getter's failure: reported, not raised
             why = f"get{kind.__name__} failed: {exc!r}"
