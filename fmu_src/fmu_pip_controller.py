@@ -55,6 +55,9 @@ MAX_FALLBACK_SD_DEG = 180.0
 """Largest ``fallback_sd_deg`` (deg)."""
 MAX_FORGETTING_TAU_S = 1e6
 """Longest ``forgetting_tau_s`` (s)."""
+_BUILT_FROM = ("sample_period_s", "lookahead_s", "cmd_smoothing_s", "noise_scale", "gate_sigma",
+               "forgetting_tau_s", "frozen_input_s", "delayed_input_s", "fallback_sd_deg")
+"""Parameters the estimator and the command path are built from at initialization."""
 PLAUSIBLE_SPAN_FACTOR = 2.0
 """An input further than this many training spans outside the channel's training range is
 implausible (missing data), whatever ``gate_sigma``."""
@@ -289,6 +292,9 @@ class PipController(CommandLimitedSlave):
 
     def _configure(self):
         self._check_parameters()
+        # What the estimator and the command path are built from: a restored state must
+        # carry the same values (it cannot rebuild them mid-run).
+        self._built_with = {name: float(getattr(self, name)) for name in _BUILT_FROM}
         self._estimator = self._pip.start_estimator(
             sample_period_s=float(self.sample_period_s),
             lookahead_s=float(self.lookahead_s) + float(self.cmd_smoothing_s),
@@ -437,6 +443,26 @@ class PipController(CommandLimitedSlave):
         state["_pc_frozen"] = None if self._frozen is None else self._frozen.copy()
         return state
 
+    def _check_built_with(self) -> None:
+        """Refuse restored parameters other than those the estimator was built with.
+
+        Raises
+        ------
+        ValueError
+            Naming the first parameter that differs (a state of an instance initialized with
+            other settings: restore it into one initialized like it).
+        """
+        built = getattr(self, "_built_with", None)
+        if built is None:  # not initialized: nothing is built yet
+            return
+        for name, value in built.items():
+            restored = float(getattr(self, name))
+            if not restored == value:
+                raise ValueError(
+                    f"the state has {name} = {restored!r}, this instance was initialized with "
+                    f"{value!r}: a state restores into an instance initialized with the same "
+                    "settings")
+
     def _restore_state(self, state):
         state = dict(state)
         arrays = state.pop("_pc_arrays")
@@ -454,6 +480,7 @@ class PipController(CommandLimitedSlave):
         if est_state is not None and self._estimator is not None:
             self._estimator.set_state({k: np.array(v, copy=True) for k, v in est_state.items()})
         self._check_parameters()
+        self._check_built_with()
         limiter = self._restored_limiter(last_cmd, self._out[0])
         if self._limiter is not None:
             self._limiter = limiter

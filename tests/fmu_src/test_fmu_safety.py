@@ -249,3 +249,21 @@ def test_command_limiter_refuses_a_non_positive_or_non_finite_step(dt):
     with pytest.raises(FmuParameterError, match="time step"):
         limiter.apply(-30.0, dt)
     assert limiter.last_deg == 5.0
+
+
+@pytest.mark.parametrize(("name", "value"), [("lookahead_s", 0.05), ("noise_scale", 2.0),
+                                             ("gate_sigma", 3.0)])
+def test_a_state_of_an_instance_with_other_estimator_settings_is_refused(built_fmus, name,
+                                                                          value):
+    """The estimator is built at initialization: a state of one built otherwise would run
+    with settings other than the ones it reads back."""
+    other = _ready(built_fmus, "PipController", {name: value}, n_steps=100)
+    state = _saved(other)
+    other.close()
+    inst = _ready(built_fmus, "PipController", n_steps=10)
+    _restore(inst, state_to_bytes(state))
+    _assert_failed(inst, f"the state has {name} = {value!r}, this instance was initialized")
+    same = _ready(built_fmus, "PipController", {name: value}, n_steps=10)
+    _restore(same, state_to_bytes(state))  # the same settings: restored
+    assert not _errors(same), same.messages
+    same.close()
