@@ -133,6 +133,36 @@ def _check_before_writing(model, path: Path, header: dict, arrays: dict) -> None
     _build_model(_parse_header(header, fail), arrays, fail)
 
 
+def _check_ranges(arrays: dict, fail: Callable[[str], Exception]) -> None:
+    """Refuse arrays whose values cannot be a fitted model's: phases outside 0..100 %, negative
+    distances, spreads or noise variances, a non-positive phase-rate range (the grids' bounds
+    and scales and the observed channels' training range are checked where they are read).
+
+    Parameters
+    ----------
+    arrays : dict of str to ndarray
+        The file's arrays, shapes and finiteness checked already.
+    """
+    def at_least(name: str, low: float, strict: bool = False) -> None:
+        a = arrays.get(name)
+        if a is not None and (np.any(a <= low) if strict else np.any(a < low)):
+            raise fail(f"{name}: expected values {'>' if strict else '>='} {low:g}, got "
+                       f"{float(a.min())!r}")
+
+    for prefix in ("lookup", FALLBACK_PREFIX):
+        table = arrays.get(f"{prefix}_table_pct")
+        if table is not None and (table.min() < 0.0 or table.max() > 100.0):
+            raise fail(f"{prefix}_table_pct: expected phases in [0, 100] %, got "
+                       f"{float(table.min())!r}..{float(table.max())!r}")
+        at_least(f"{prefix}_distance", 0.0)
+        at_least(f"{prefix}_spread_pct", 0.0)
+    at_least("noise_var", 0.0, strict=True)
+    lo, hi = (float(v) for v in arrays["phase_rate_range_pct_per_s"])
+    if not 0.0 < lo <= hi:
+        raise fail(f"phase_rate_range_pct_per_s: expected 0 < lowest <= highest, got "
+                   f"{[lo, hi]}")
+
+
 def _symmetric(a: np.ndarray) -> bool:
     """Whether a square matrix is symmetric to rounding."""
     return bool(np.allclose(a, a.T, rtol=1e-10, atol=1e-12 * np.abs(a).max()))
@@ -337,6 +367,7 @@ def _build_model(parsed: _Header, arrays: dict, fail: Callable[[str], Exception]
             raise fail(f"{name} has shape {arr.shape}, expected {shape}")
         if not np.all(np.isfinite(arr)):
             raise fail(f"{name} contains NaN or Inf")
+    _check_ranges(arrays, fail)
     cov = arrays["weight_cov"]
     if not _symmetric(cov):
         raise fail("weight_cov is not symmetric")

@@ -166,3 +166,22 @@ def test_a_model_the_loader_would_refuse_is_not_written(small_config, tmp_path):
                                             r"\['obs0'\] is not finite: extreme values"):
         model.save(path)
     assert not path.exists() and not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(("array", "edit", "match"), [
+    ("lookup_table_pct", lambda a: a + 150.0, r"lookup_table_pct: expected phases in \[0, 100\]"),
+    ("lookup_distance", lambda a: a - 1e3, "lookup_distance: expected values >= 0"),
+    ("lookup_spread_pct", lambda a: -np.abs(a) - 1.0, "lookup_spread_pct: expected values >= 0"),
+    ("noise_var", lambda a: a * 0.0, "noise_var: expected values > 0"),
+    ("phase_rate_range_pct_per_s", lambda a: a[::-1] * np.array([1.0, -1.0]),
+     "phase_rate_range_pct_per_s: expected 0 < lowest <= highest"),
+])
+def test_arrays_no_fit_can_give_are_refused(small_model, tmp_path, array, edit, match):
+    good = small_model.save(tmp_path / "good.npz")
+    with np.load(good) as npz:
+        value = edit(npz[array].astype(float))
+    bad = _replace_member(good, tmp_path / "bad.npz", f"{array}.npy",
+                          lambda fh: np.lib.format.write_array(fh, value))
+    with pytest.raises(PIPFileError, match=match):
+        PeriodicInteractionPrimitive.load(bad)
+    PeriodicInteractionPrimitive.load(good)  # the file it came from loads
