@@ -160,9 +160,9 @@ class BaselineController(CommandLimitedSlave):
         return float(traj[i] + frac * (traj[(i + 1) % n] - traj[i]))
 
     def _step(self, current_time, step_size):
-        if not (0.0 < step_size < math.inf and math.isfinite(current_time)):
-            raise FmuParameterError(f"{_FMU}: communication step must be finite and > 0 s at "
-                                    f"a finite time, got {step_size!r} s at t={current_time!r} s")
+        if not 0.0 < step_size < math.inf:  # (a non-finite time is refused by GuardedSlave)
+            raise FmuParameterError(f"{_FMU}: communication step must be finite and > 0 s, "
+                                    f"got {step_size!r} s at t={current_time!r} s")
         p = self.heel_pressure_mbar
         status = 0
         if not abs(p) <= MAX_PRESSURE_MBAR:  # NaN, Inf or implausible: missing

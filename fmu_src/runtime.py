@@ -126,6 +126,10 @@ class GuardedSlave(Fmi2Slave):
             why = self._error if self._error is not None else "the instance was terminated"
             self.log(f"{self.FMU_NAME}: cannot step, {why}", Fmi2Status.error)
             return False
+        if not math.isfinite(current_time):
+            self._fail(f"doStep at t={current_time!r} s: the communication point must be a "
+                       "finite time")
+            return False
         try:
             return self._step(current_time, step_size)
         except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead

@@ -182,6 +182,15 @@ def test_do_step_after_terminate_is_refused(built_fmus, name):
     inst.fmu.fmi2FreeInstance(inst.fmu.component)
 
 
+@pytest.mark.parametrize("name", FMUS)
+@pytest.mark.parametrize("t", [math.nan, math.inf, -math.inf])
+def test_a_non_finite_communication_point_is_refused(built_fmus, name, t):
+    inst = _ready(built_fmus, name, n_steps=5)
+    with pytest.raises(Exception, match="discard"):
+        inst.fmu.doStep(t, STEP_S)
+    _assert_failed(inst, "the communication point must be a finite time")  # and stays refused
+
+
 @pytest.mark.parametrize("name", ["PipController", "GaitSource", "AnkleActuator"])
 @pytest.mark.parametrize("h", [1e6, 1e300])
 def test_a_huge_step_is_refused_not_run(built_fmus, name, h):
