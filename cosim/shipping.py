@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.errors import CosimRuntimeError, CosimValueError
-from cosim.system import SystemConfig, load_system, parse_system, tomllib
+from cosim.system import SystemConfig, load_system, parse_system, read_toml
 
 PLUGIN_PREFIX = "pipcosim-file-"
 """Name prefix of the worker plugins that carry the shipped files."""
@@ -34,7 +34,18 @@ PROJECT_PACKAGES = ("cosim", "fmu_src", "pip_model", "plant_models")
 
 
 def file_sha256(path: Path | str) -> str:
-    """The SHA-256 of a file's bytes (hex)."""
+    """The SHA-256 of a file's bytes (hex).
+
+    Hashed once per process while the file keeps its path, size and modification time: a
+    campaign's worker checks and records the same FMUs for every scenario it runs.
+    """
+    st = os.stat(path)
+    return _sha256_of(str(Path(path).resolve()), st.st_size, st.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=256)
+def _sha256_of(path: str, size: int, mtime_ns: int) -> str:
+    """:func:`file_sha256` of one version of a file (``size`` and ``mtime_ns`` key it)."""
     h = hashlib.sha256()
     with open(path, "rb") as fh:
         for block in iter(lambda: fh.read(_HASH_CHUNK_BYTES), b""):
@@ -93,7 +104,7 @@ def pack_system(system_path: Path | str) -> tuple[dict[str, Any], dict[str, Path
     """
     path = Path(system_path)
     system = load_system(path)  # the same validation as a local run, on the client
-    data = tomllib.loads(path.read_text(encoding="utf-8"))
+    data = read_toml(path)  # the document itself, to ship (and to rename its FMUs in)
     files: dict[str, str] = {}
     uploads: dict[str, Path] = {}
     for comp in system.components:

@@ -12,7 +12,13 @@ import math
 import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
 
-from fmu_src.runtime import MAX_SAMPLES_PER_STEP, FmuParameterError, GuardedSlave, require
+from fmu_src.runtime import (
+    MAX_SAMPLES_PER_STEP,
+    FmuParameterError,
+    GuardedSlave,
+    require,
+    require_in_range,
+)
 
 _FMU = "AnkleActuator"
 MAX_SPRING_STIFFNESS_NM_PER_RAD = 1e5
@@ -96,17 +102,15 @@ class AnkleActuator(GuardedSlave):
         from plant_models.actuator_params import ActuatorParameters
 
         lo_h, hi_h = INTERNAL_STEP_RANGE_S
-        k_max = MAX_SPRING_STIFFNESS_NM_PER_RAD
-        for name, low, high, expected in (
-            ("can_latency_s", 0.0, MAX_CAN_DELAY_S, f"in [0, {MAX_CAN_DELAY_S:g}] s"),
-            ("can_jitter_s", 0.0, MAX_CAN_DELAY_S, f"in [0, {MAX_CAN_DELAY_S:g}] s"),
-            ("can_burst_s", 0.0, MAX_CAN_BURST_S, f"in [0, {MAX_CAN_BURST_S:g}] s"),
-            ("spring_stiffness_Nm_per_rad", 5e-324, k_max, f"in (0, {k_max:g}] N.m/rad"),
-            ("internal_step_s", lo_h, hi_h, f"in [{lo_h:g}, {hi_h:g}] s"),
+        for name, low, high, unit, low_open in (
+            ("can_latency_s", 0.0, MAX_CAN_DELAY_S, " s", False),
+            ("can_jitter_s", 0.0, MAX_CAN_DELAY_S, " s", False),
+            ("can_burst_s", 0.0, MAX_CAN_BURST_S, " s", False),
+            ("spring_stiffness_Nm_per_rad", 0.0, MAX_SPRING_STIFFNESS_NM_PER_RAD, " N.m/rad",
+             True),
+            ("internal_step_s", lo_h, hi_h, " s", False),
         ):
-            value = getattr(self, name)
-            require(isinstance(value, (int, float)) and low <= value <= high, _FMU, name,
-                    f"finite and {expected}", value)
+            require_in_range(_FMU, name, getattr(self, name), low, high, unit, low_open)
         require(0.0 <= self.can_loss_probability < 1.0, _FMU, "can_loss_probability",
                 "in [0, 1)", self.can_loss_probability)
         require(int(self.seed) >= 0, _FMU, "seed", ">= 0", self.seed)

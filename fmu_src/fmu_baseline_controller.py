@@ -25,6 +25,7 @@ from fmu_src.runtime import (
     CommandLimitedSlave,
     FmuParameterError,
     require,
+    require_in_range,
 )
 
 TRAJECTORY_RESOURCE = "baseline_trajectory.npz"
@@ -132,16 +133,13 @@ class BaselineController(CommandLimitedSlave):
         restored state), naming it, its range and its value."""
         lo, hi = STRIDE_DURATION_RANGE_S
         p_max = MAX_PRESSURE_MBAR
-        for name, low, high, unit, above_low in (
-            ("stride_duration_s", lo, hi, "s", False),
-            ("heel_strike_threshold_mbar", -p_max, p_max, "mbar", False),
-            ("heel_strike_hysteresis_mbar", 0.0, p_max, "mbar", False),
-            ("min_stride_s", 0.0, MAX_MIN_STRIDE_S, "s", True),
+        for name, low, high, unit, low_open in (
+            ("stride_duration_s", lo, hi, " s", False),
+            ("heel_strike_threshold_mbar", -p_max, p_max, " mbar", False),
+            ("heel_strike_hysteresis_mbar", 0.0, p_max, " mbar", False),
+            ("min_stride_s", 0.0, MAX_MIN_STRIDE_S, " s", True),
         ):
-            value = getattr(self, name)
-            ok = isinstance(value, (int, float)) and low <= value <= high
-            require(ok and not (above_low and value == low), _FMU, name,
-                    f"finite and in {'(' if above_low else '['}{low:g}, {high:g}] {unit}", value)
+            require_in_range(_FMU, name, getattr(self, name), low, high, unit, low_open)
 
     def _configure(self):
         self._check_parameters()

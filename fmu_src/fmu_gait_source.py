@@ -21,6 +21,7 @@ from fmu_src.runtime import (
     COMMUNICATION_STEP_S,
     GuardedSlave,
     require,
+    require_in_range,
     substeps,
 )
 from plant_models.channels import LATENT_CHANNELS, OBSERVED_CHANNELS
@@ -130,25 +131,17 @@ class GaitSource(GuardedSlave):
 
         require(int(self.subject_seed) >= 0, _FMU, "subject_seed", ">= 0", self.subject_seed)
         require(int(self.noise_seed) >= 0, _FMU, "noise_seed", ">= 0", self.noise_seed)
-        require(isinstance(self.sensor_noise_scale, (int, float))
-                and 0.0 <= self.sensor_noise_scale <= MAX_NOISE_SCALE, _FMU,
-                "sensor_noise_scale", f"finite and in [0, {MAX_NOISE_SCALE:g}]",
-                self.sensor_noise_scale)
-        lo_dt, hi_dt = SAMPLE_PERIOD_RANGE_S
-        require(isinstance(self.sample_period_s, (int, float))
-                and lo_dt <= self.sample_period_s <= hi_dt, _FMU, "sample_period_s",
-                f"finite and in [{lo_dt:g}, {hi_dt:g}] s", self.sample_period_s)
+        require_in_range(_FMU, "sensor_noise_scale", self.sensor_noise_scale, 0.0,
+                         MAX_NOISE_SCALE)
+        require_in_range(_FMU, "sample_period_s", self.sample_period_s, *SAMPLE_PERIOD_RANGE_S,
+                         " s")
         ramp = self.speed_end_mps != self.speed_start_mps
-        lo_v, hi_v = SPEED_RANGE_MPS
         speeds = ("speed_start_mps", "speed_end_mps") if ramp else ("speed_mps",)
         for name in speeds:
-            v = getattr(self, name)
-            require(isinstance(v, (int, float)) and lo_v <= v <= hi_v, _FMU, name,
-                    f"finite and in [{lo_v:g}, {hi_v:g}] m/s", v)
+            require_in_range(_FMU, name, getattr(self, name), *SPEED_RANGE_MPS, " m/s")
         if ramp:
-            require(isinstance(self.ramp_start_s, (int, float))
-                    and 0.0 <= self.ramp_start_s <= MAX_RAMP_TIME_S, _FMU, "ramp_start_s",
-                    f"finite and in [0, {MAX_RAMP_TIME_S:g}] s", self.ramp_start_s)
+            require_in_range(_FMU, "ramp_start_s", self.ramp_start_s, 0.0, MAX_RAMP_TIME_S,
+                             " s")
             require(isinstance(self.ramp_end_s, (int, float))
                     and self.ramp_start_s < self.ramp_end_s <= MAX_RAMP_TIME_S, _FMU,
                     "ramp_end_s", f"finite, > ramp_start_s={self.ramp_start_s!r} s and <= "
@@ -165,9 +158,8 @@ class GaitSource(GuardedSlave):
                                       prefetch=bool(self.compute_ahead))
         except ValueError as exc:
             raise ValueError(f"{_FMU}: invalid gait parameters: {exc}") from exc
-        require(math.isfinite(self.precompute_s) and 0.0 <= self.precompute_s
-                <= PRECOMPUTE_MAX_S, _FMU, "precompute_s", f"finite and in [0, "
-                f"{PRECOMPUTE_MAX_S:g}] s (0 = none)", self.precompute_s)
+        require_in_range(_FMU, "precompute_s", self.precompute_s, 0.0, PRECOMPUTE_MAX_S,
+                         " s (0 = none)")
         if self.precompute_s > 0.0:
             until_s = float(self.precompute_s)
             if self._stop_time_s is not None:

@@ -25,7 +25,7 @@ from fmu_src.runtime import (
     STATUS_PHASE_SENSORS_LOST,
     CommandLimitedSlave,
     fallback_weight,
-    require,
+    require_in_range,
     substeps,
 )
 from pip_model.input_screen import FROZEN as _SCREEN_FROZEN
@@ -55,9 +55,6 @@ MAX_FALLBACK_SD_DEG = 180.0
 """Largest ``fallback_sd_deg`` (deg)."""
 MAX_FORGETTING_TAU_S = 1e6
 """Longest ``forgetting_tau_s`` (s)."""
-_BUILT_FROM = ("sample_period_s", "lookahead_s", "cmd_smoothing_s", "noise_scale", "gate_sigma",
-               "forgetting_tau_s", "frozen_input_s", "delayed_input_s", "fallback_sd_deg")
-"""Parameters the estimator and the command path are built from at initialization."""
 PLAUSIBLE_SPAN_FACTOR = 2.0
 """An input further than this many training spans outside the channel's training range is
 implausible (missing data), whatever ``gate_sigma``."""
@@ -269,32 +266,36 @@ class PipController(CommandLimitedSlave):
     # -- lifecycle ---------------------------------------------------------------------------
 
     def _check_parameters(self) -> None:
-        """Refuse a parameter outside its documented range (at initialization and for a
-        restored state), naming it, its range and its value."""
+        """Refuse a parameter outside its documented range (at initialization), naming it,
+        its range and its value; a restored state must then carry these same values
+        (:meth:`_check_built_with`)."""
+        for name, low, high, unit in self._parameter_ranges():
+            require_in_range(_FMU, name, getattr(self, name), low, high, unit)
+
+    @staticmethod
+    def _parameter_ranges() -> tuple[tuple[str, float, float, str], ...]:
+        """(name, lowest, highest, unit text) of the parameters the estimator and the command
+        path are built from at initialization."""
         from pip_model.delayed_inputs import MAX_LAG_S
 
-        lo_dt, hi_dt = SAMPLE_PERIOD_RANGE_S
-        lo_ns, hi_ns = NOISE_SCALE_RANGE
-        for name, low, high, unit in (
+        return (
             ("lookahead_s", 0.0, MAX_LOOKAHEAD_S, " s"),
-            ("noise_scale", lo_ns, hi_ns, ""),
-            ("sample_period_s", lo_dt, hi_dt, " s"),
+            ("noise_scale", *NOISE_SCALE_RANGE, ""),
+            ("sample_period_s", *SAMPLE_PERIOD_RANGE_S, " s"),
             ("gate_sigma", 0.0, MAX_GATE_SIGMA, " (0 = no gating)"),
             ("fallback_sd_deg", 0.0, MAX_FALLBACK_SD_DEG, " deg (0 = no fallback)"),
             ("cmd_smoothing_s", 0.0, MAX_SMOOTHING_S, " s (0 = off)"),
             ("forgetting_tau_s", 0.0, MAX_FORGETTING_TAU_S, " s (0 = no forgetting)"),
             ("frozen_input_s", 0.0, MAX_FROZEN_INPUT_S, " s (0 = off)"),
             ("delayed_input_s", 0.0, MAX_LAG_S, " s (0 = off)"),
-        ):
-            value = getattr(self, name)
-            require(isinstance(value, (int, float)) and low <= value <= high, _FMU, name,
-                    f"finite and in [{low:g}, {high:g}]{unit}", value)
+        )
 
     def _configure(self):
         self._check_parameters()
         # What the estimator and the command path are built from: a restored state must
         # carry the same values (it cannot rebuild them mid-run).
-        self._built_with = {name: float(getattr(self, name)) for name in _BUILT_FROM}
+        self._built_with = {name: float(getattr(self, name))
+                            for name, *_ in self._parameter_ranges()}
         self._estimator = self._pip.start_estimator(
             sample_period_s=float(self.sample_period_s),
             lookahead_s=float(self.lookahead_s) + float(self.cmd_smoothing_s),
@@ -479,8 +480,7 @@ class PipController(CommandLimitedSlave):
         self._status = arrays[4]
         if est_state is not None and self._estimator is not None:
             self._estimator.set_state({k: np.array(v, copy=True) for k, v in est_state.items()})
-        self._check_parameters()
-        self._check_built_with()
+        self._check_built_with()  # equal to the values initialization checked
         limiter = self._restored_limiter(last_cmd, self._out[0])
         if self._limiter is not None:
             self._limiter = limiter

@@ -133,8 +133,7 @@ class GuardedSlave(Fmi2Slave):
         try:
             return self._step(current_time, step_size)
         except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
-            self._error = f"step at t={current_time!r} s failed: {exc!r}"
-            self.log(f"{self.FMU_NAME}: {self._error}", Fmi2Status.error)
+            self._fail(f"step at t={current_time!r} s failed: {exc!r}")
             return False
 
     # fmi2Get/Set{Real,Integer,Boolean,String}: pythonfmu's own raise on a host error (a value
@@ -354,9 +353,7 @@ class CommandLimitedSlave(GuardedSlave):
         fmu = self.FMU_NAME
         lo, hi = CMD_RANGE_DEG
         for name in ("cmd_min_deg", "cmd_max_deg"):
-            value = getattr(self, name)
-            require(isinstance(value, (int, float)) and lo <= value <= hi, fmu, name,
-                    f"finite and in [{lo:g}, {hi:g}] deg", value)
+            require_in_range(fmu, name, getattr(self, name), lo, hi, " deg")
         require(self.cmd_min_deg < self.cmd_max_deg, fmu, "cmd_min_deg",
                 f"< cmd_max_deg={self.cmd_max_deg!r} deg", self.cmd_min_deg)
         require(isinstance(self.cmd_max_rate_dps, (int, float))
@@ -422,6 +419,26 @@ def require(condition: bool, fmu: str, name: str, expected: str, got: object) ->
     """
     if not condition:
         raise FmuParameterError(f"{fmu}: parameter {name} must be {expected}, got {got!r}")
+
+
+def require_in_range(fmu: str, name: str, value: object, low: float, high: float,
+                     unit: str = "", low_open: bool = False) -> None:
+    """Raise :class:`FmuParameterError` unless ``value`` is a number in ``[low, high]``.
+
+    Parameters
+    ----------
+    fmu, name : str
+        FMU model name and parameter name, for the message.
+    value : object
+        The parameter's value (NaN, Inf and non-numbers fail).
+    low, high : float
+        The bounds (``low`` excluded with ``low_open``).
+    unit : str
+        Text after the bounds in the message (``" s"``, ``" s (0 = off)"``).
+    """
+    ok = isinstance(value, (int, float)) and low <= value <= high
+    require(ok and not (low_open and value == low), fmu, name,
+            f"finite and in {'(' if low_open else '['}{low:g}, {high:g}]{unit}", value)
 
 
 def finite(x: float) -> bool:

@@ -18,6 +18,18 @@ import numpy as np
 from numba import njit
 
 
+@njit(cache=True, inline="always")
+def is_frozen(v: float, state: np.ndarray, i: int, limit: int) -> bool:
+    """Count channel ``i``'s repeat of ``v`` in ``state`` (updated in place); whether ``v`` is
+    now frozen (see :func:`mark_frozen`). Shared with :func:`pip_model.input_screen.screen`."""
+    if v == state[0, i]:  # NaN never equals: a missing value resets the count
+        state[1, i] += 1.0
+    else:
+        state[1, i] = 0.0
+        state[0, i] = v
+    return state[1, i] >= limit and state[2, i] < v < state[3, i]
+
+
 @njit(cache=True)
 def mark_frozen(x: np.ndarray, state: np.ndarray, limit: int, out: np.ndarray) -> bool:
     """Copy ``x`` to ``out`` with the frozen values replaced by NaN; True if any was.
@@ -38,12 +50,7 @@ def mark_frozen(x: np.ndarray, state: np.ndarray, limit: int, out: np.ndarray) -
     frozen = False
     for i in range(x.size):
         v = x[i]
-        if v == state[0, i]:  # NaN never equals: a missing value resets the count
-            state[1, i] += 1.0
-        else:
-            state[1, i] = 0.0
-            state[0, i] = v
-        if state[1, i] >= limit and state[2, i] < v < state[3, i]:
+        if is_frozen(v, state, i, limit):
             out[i] = np.nan
             frozen = True
         else:

@@ -13,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from pip_model.frozen_inputs import is_frozen
+
 FROZEN = 1
 """Bit of :func:`screen`'s result: a value was frozen."""
 MISSING = 2
@@ -49,16 +51,10 @@ def screen(x: np.ndarray, frozen: np.ndarray, limit: int, bounds: np.ndarray,
     flags = 0
     for i in range(x.size):
         v = x[i]
-        if limit > 0:
-            if v == frozen[0, i]:  # NaN never equals: a missing value resets the count
-                frozen[1, i] += 1.0
-            else:
-                frozen[1, i] = 0.0
-                frozen[0, i] = v
-            if frozen[1, i] >= limit and frozen[2, i] < v < frozen[3, i]:
-                out[i] = np.nan
-                flags |= FROZEN | MISSING
-                continue
+        if limit > 0 and is_frozen(v, frozen, i, limit):
+            out[i] = np.nan
+            flags |= FROZEN | MISSING
+            continue
         if np.isfinite(v) and bounds[0, i] <= v <= bounds[1, i]:
             out[i] = v
         else:
