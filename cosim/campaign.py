@@ -655,7 +655,8 @@ def _read_record(path: Path) -> dict[str, Any] | None:
 def run_campaign(spec: CampaignSpec | Path | str, out_dir: Path | str, *,
                  scheduler: str | None = None, workers: int | None = None,
                  processes: bool = True, progress: bool = True, retry_errors: bool = False,
-                 client: Any = None, ship_files: bool | None = None) -> CampaignResult:
+                 client: Any = None, ship_files: bool | None = None,
+                 connect_timeout_s: float = 10.0) -> CampaignResult:
     """Run every scenario not finished yet, then write scenarios.csv, summary.md and plots.
 
     Parameters
@@ -679,10 +680,17 @@ def run_campaign(spec: CampaignSpec | Path | str, out_dir: Path | str, *,
         Upload the systems' FMUs to the workers and run the scenarios on those copies
         (:mod:`cosim.shipping`), so the workers need not see the client's files. Default:
         with a ``scheduler`` or a ``client``; a local cluster reads the files directly.
+    connect_timeout_s : float
+        How long to try to reach the ``scheduler`` before giving up (default 10 s; dask's
+        own default is 30 s). Nothing is written to ``out_dir`` before it is reached.
     """
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                 or workers < 1):
         raise CosimValueError(f"campaign workers: expected an integer >= 1, got {workers!r}")
+    if (isinstance(connect_timeout_s, bool) or not isinstance(connect_timeout_s, (int, float))
+            or not 0.0 < connect_timeout_s < math.inf):
+        raise CosimValueError(f"campaign connect_timeout_s: expected a finite number of seconds "
+                              f"> 0, got {connect_timeout_s!r}")
     if not isinstance(spec, CampaignSpec):
         spec = load_campaign(spec)
     out = check_output_dir(out_dir, "campaign out_dir")
@@ -693,7 +701,6 @@ def run_campaign(spec: CampaignSpec | Path | str, out_dir: Path | str, *,
     # once, not on every worker; without shipping, a scheduler's workers may see FMUs that
     # this machine does not
     check_scenarios(scenarios, spec, missing_fmus_ok=remote and not ship)
-    (out / "scenarios").mkdir(parents=True, exist_ok=True)
     done: dict[str, dict[str, Any]] = {}
     todo = []
     for sc in scenarios:
@@ -722,10 +729,11 @@ def run_campaign(spec: CampaignSpec | Path | str, out_dir: Path | str, *,
         if client is None:
             if scheduler:
                 try:
-                    client = Client(scheduler)
+                    client = Client(scheduler, timeout=float(connect_timeout_s))
                 except OSError as exc:  # distributed: "Timed out trying to connect to ..."
                     raise OSError(f"campaign: cannot connect to the dask scheduler at "
-                                  f"{scheduler!r}: {exc}") from exc
+                                  f"{scheduler!r} within {connect_timeout_s:g} s: {exc}"
+                                  ) from exc
             else:
                 import logging
 
@@ -736,6 +744,7 @@ def run_campaign(spec: CampaignSpec | Path | str, out_dir: Path | str, *,
         t_cluster = time.perf_counter() - t0
         plugins: list[str] = []
         try:
+            (out / "scenarios").mkdir(parents=True, exist_ok=True)
             task = run_scenario
             if ship or remote:
                 if ship:

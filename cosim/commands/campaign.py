@@ -32,6 +32,9 @@ def add_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, type=Path, help="output directory")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="address of a running dask scheduler (default: a local cluster)")
+    parser.add_argument("--connect-timeout", type=float, default=10.0, metavar="S",
+                        help="with --scheduler: give up reaching it after S seconds, before "
+                             "anything is written to --out (default 10)")
     parser.add_argument("--no-ship", action="store_true",
                         help="with --scheduler: do not upload the FMUs; the workers read the "
                              "system files and FMUs at the paths given (a shared file system)")
@@ -65,7 +68,8 @@ def run(args: argparse.Namespace) -> int:
         return 0
     res = run_campaign(spec, args.out, scheduler=args.scheduler, workers=args.workers,
                        progress=not args.quiet, retry_errors=args.retry_errors,
-                       ship_files=False if args.no_ship else None)
+                       ship_files=False if args.no_ship else None,
+                       connect_timeout_s=args.connect_timeout)
     from cosim.campaign import mixed_versions
 
     mixed = mixed_versions(res.records)

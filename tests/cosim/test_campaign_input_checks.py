@@ -6,6 +6,7 @@ string for an Integer, a stop time that is not a whole number of steps), with --
 from __future__ import annotations
 
 import re
+import time
 
 import pytest
 from campaign_texts import SOURCE_DELAY_SYSTEM
@@ -108,13 +109,25 @@ def test_a_spec_that_is_not_utf8_is_named(tmp_path, capsys):
     assert f"{p}: not UTF-8 text" in err and "0xff" in err
 
 
-def test_an_unreachable_scheduler_is_one_line(write_system, tmp_path, capsys):
-    import dask
-
+def test_an_unreachable_scheduler_is_one_line_and_writes_nothing(write_system, tmp_path, capsys):
     spec = _spec(write_system, tmp_path, HEAD + f"[grid]\nfaults = [{FAULT}]\n")
-    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
-        code = main(["campaign", "--spec", str(spec), "--out", str(tmp_path / "o"),
-                     "--scheduler", "tcp://127.0.0.1:1", "--quiet"])
+    out = tmp_path / "o"
+    t0 = time.perf_counter()
+    code = main(["campaign", "--spec", str(spec), "--out", str(out),
+                 "--scheduler", "tcp://127.0.0.1:1", "--connect-timeout", "0.5", "--quiet"])
+    waited_s = time.perf_counter() - t0
     err = capsys.readouterr().err
     assert code == 2 and "Traceback" not in err
-    assert "cannot connect to the dask scheduler at 'tcp://127.0.0.1:1'" in err
+    assert "cannot connect to the dask scheduler at 'tcp://127.0.0.1:1' within 0.5 s" in err
+    assert waited_s < 20.0  # dask's own default would wait 30 s
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("timeout", [0, -1.0, float("nan"), float("inf"), True, "5"])
+def test_a_connect_timeout_that_is_not_a_positive_time_is_refused(write_system, tmp_path,
+                                                                  timeout):
+    spec = _spec(write_system, tmp_path, HEAD + f"[grid]\nfaults = [{FAULT}]\n")
+    with pytest.raises(CosimValueError, match="connect_timeout_s: expected a finite number"):
+        run_campaign(spec, tmp_path / "o", scheduler="tcp://127.0.0.1:1", progress=False,
+                     connect_timeout_s=timeout)
+    assert not (tmp_path / "o").exists()
