@@ -74,6 +74,8 @@ from cosim.system import SystemConfig, empty_metrics, load_system
 Transform = Callable[[int, float, float], float]
 TYPES = ("Real", "Integer", "Boolean")
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
+FMI2_DISCARD = 2
+FMI2_ERROR = 3
 FMI2_FATAL = 4
 _N_LOG = 10
 INT32_MIN, INT32_MAX = -(2**31), 2**31 - 1
@@ -101,6 +103,8 @@ class FmuInfo:
     guid: str
     model_identifier: str
     variables: Mapping[str, VariableInfo]
+    can_handle_variable_step: bool = True
+    """``canHandleVariableCommunicationStepSize``: False forbids a shortened last step."""
 
     def outputs(self) -> list[str]:
         """Names of the output variables, in model-description order."""
@@ -147,7 +151,8 @@ def _read_fmu_info(path: Path) -> FmuInfo:
         vtype = "Integer" if v.type == "Enumeration" else v.type
         variables[v.name] = VariableInfo(v.name, int(v.valueReference), vtype,
                                          v.causality or "local", v.variability or "continuous")
-    return FmuInfo(Path(path), md.guid, md.coSimulation.modelIdentifier, variables)
+    return FmuInfo(Path(path), md.guid, md.coSimulation.modelIdentifier, variables,
+                   bool(md.coSimulation.canHandleVariableCommunicationStepSize))
 
 
 def _unknown_name(name: str, valid: Sequence[str], what: str) -> CosimValueError:
@@ -278,6 +283,37 @@ def _fault_plan(system: SystemConfig) -> tuple[dict[str, list[Transform]],
     return transforms, overrides
 
 
+def check_step_sizes(system: SystemConfig, infos: Mapping[str, FmuInfo]) -> None:
+    """Refuse a run whose last, shortened step an FMU has declared it cannot take.
+
+    A component of step multiple ``m`` takes steps of ``m`` base steps; when the run's step
+    count is not a multiple of ``m``, its last step is shorter (it ends at the stop time).
+    FMI 2.0 forbids that for an FMU with ``canHandleVariableCommunicationStepSize="false"``.
+
+    Raises
+    ------
+    CosimValueError
+        Names the component, its communication step and the stop times that would work.
+    """
+    sim = system.simulation
+    for comp in system.components:
+        m = comp.step_multiple
+        if infos[comp.name].can_handle_variable_step or sim.n_steps % m == 0:
+            continue
+        comm_ns = m * sim.step_ns
+        last_s = (sim.n_steps % m) * sim.step_ns / 1e9
+        comm_s = comm_ns / 1e9
+        below = (sim.n_steps // m) * comm_s
+        options = [x for x in (below, below + comm_s) if x > 0]
+        raise CosimValueError(
+            f"components.{comp.name}: its FMU declares canHandleVariableCommunicationStepSize"
+            f"=\"false\", but the stop time {sim.n_steps * sim.step_ns / 1e9:g} s is not a whole "
+            f"number of its {comm_s:g} s communication steps (the last one would be "
+            f"{last_s:g} s); use a multiple of {comm_s:g} s, such as "
+            f"{' or '.join(f'{x:g}' for x in options)} s"
+        )
+
+
 def check_system(system: SystemConfig, infos: Mapping[str, FmuInfo],
                  start_overrides: Mapping[str, Mapping[str, Any]] | None = None) -> Plan:
     """Check every variable name and type against the FMUs; decide order and recorded signals.
@@ -286,8 +322,10 @@ def check_system(system: SystemConfig, infos: Mapping[str, FmuInfo],
     ------
     CosimValueError
         Unknown variable (the message lists the valid names, close matches first), type
-        mismatch in a connection, start value of the wrong type or on an output.
+        mismatch in a connection, start value of the wrong type or on an output, a shortened
+        last step for an FMU that cannot take one (:func:`check_step_sizes`).
     """
+    check_step_sizes(system, infos)
     start_values: dict[str, dict[str, Any]] = {}
     overrides = dict(start_overrides or {})
     for comp in system.components:
@@ -398,6 +436,7 @@ class _Logs:
 
         logger, allocate, free = _log_callbacks()
         self.messages: dict[str, deque[str]] = {}
+        self.last_status: dict[str, int] = {}  # status of each instance's newest message
         self.key = next(_LOG_KEYS)
         self.callbacks = fmi2CallbackFunctions()
         self.callbacks.logger = logger
@@ -417,6 +456,7 @@ class _Logs:
         label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
         text = (message or b"").decode("utf-8", "replace")
         self.messages.setdefault(name, deque(maxlen=_N_LOG)).append(f"[{label}] {text}")
+        self.last_status[name] = status
 
     def last(self, name: str) -> list[str]:
         return list(self.messages.get(name, ()))
@@ -491,9 +531,7 @@ class _Instance:
         setters = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
                    "Boolean": self.fmu.setBoolean, "String": self.fmu.setString}
         for name, value in values.items():
-            v = self.info.variables[name]
-            if v.type == "String":
-                value = value.encode("utf-8")
+            v = self.info.variables[name]  # (fmpy's setString encodes str as UTF-8 itself)
             self.call(f"fmi2Set{v.type} (start value of {name!r})", 0.0,
                       lambda v=v, value=value: setters[v.type]([v.value_reference], [value]))
 
@@ -796,20 +834,24 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
     # first: it took 30-110 ms here, a tenth of a short campaign scenario, and garbage that
     # is frozen now is collected after the run.
     gc.freeze()
+    ended: ComponentTerminated | None = None
     try:
         chunk = max(1, min(n_steps, 1000 * rec_m))
         k = 0
         t_loop0 = time.perf_counter_ns()
-        while k < n_steps:
-            k_end = min(n_steps, k + chunk)
-            if factor:
-                wait_ns += pacing.run_paced(loop, loop_args, k, k_end, t_loop0,
-                                            step_ns / factor, lateness_ns)
-            else:
-                loop(slots, k, k_end, n_steps, step_ns, rec_m, rec_pairs)
-            if bar is not None:
-                bar.update(k_end - k)
-            k = k_end
+        try:
+            while k < n_steps:
+                k_end = min(n_steps, k + chunk)
+                if factor:
+                    wait_ns += pacing.run_paced(loop, loop_args, k, k_end, t_loop0,
+                                                step_ns / factor, lateness_ns)
+                else:
+                    loop(slots, k, k_end, n_steps, step_ns, rec_m, rec_pairs)
+                if bar is not None:
+                    bar.update(k_end - k)
+                k = k_end
+        except ComponentTerminated as exc:
+            ended = exc
         loop_ns = time.perf_counter_ns() - t_loop0
     finally:
         gc.unfreeze()
@@ -822,13 +864,26 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
         inst.get_ns, inst.set_ns = acc[0], acc[1]
         inst.n_get, inst.n_set = n_calls * len(inst.get_io), n_calls * len(inst.set_io)
 
+    if ended is not None:
+        # The run ends at t_k, the last communication point every component reached (in
+        # Gauss-Seidel order the ones before the terminating component are already past it).
+        print(f"note: {ended} (fmi2Discard with fmi2Terminated); results end there",
+              file=sys.stderr)
+        n_steps = ended.k
+        n_rows = n_steps // rec_m + 1
+        stop_s = n_steps * step_ns / 1e9
+        lateness_ns = lateness_ns[:n_steps]
     values = np.full((n_rows, len(plan.signals)), np.nan)
     for _view, buf, idx, cols in rec_bufs:
-        values[:, cols] = buf[:, idx]
+        values[:, cols] = buf[:n_rows, idx]
     step_index = np.arange(n_rows, dtype=np.int64) * rec_m
     time_s = step_index * step_ns / 1e9
     metrics = _metrics(system, plan, instances, loop_ns, setup_ns, stop_s, time_s, values,
                        wait_ns)
+    metrics["terminated"] = None if ended is None else {
+        "component": ended.component, "time_s": ended.t_s,
+        "last_successful_time_s": ended.last_successful_time_s,
+        "planned_stop_time_s": sim.n_steps * step_ns / 1e9}
     metrics["real_time"] = (pacing.deadline_stats(lateness_ns, step_ns / 1e9, factor)
                             if factor else None)
     result = RunResult(step_index=step_index, time_s=time_s, signals=plan.signals, values=values,
@@ -896,6 +951,52 @@ def _status_error(inst: _Instance, fname: str, t_s: float, status: int,
                      status)
 
 
+class ComponentTerminated(Exception):
+    """A component ended the simulation: its doStep returned fmi2Discard and
+    ``fmi2GetBooleanStatus(fmi2Terminated)`` is true (FMI 2.0, 4.2.3).
+
+    Raised by the stepping loops, caught by the run, which then ends at ``t_k``: the last
+    communication point that every component reached.
+    """
+
+    def __init__(self, component: str, k: int, t_s: float,
+                 last_successful_time_s: float | None) -> None:
+        super().__init__(f"component {component!r} ended the simulation at t={t_s!r} s")
+        self.component = component
+        self.k = k
+        self.t_s = t_s
+        self.last_successful_time_s = last_successful_time_s
+
+
+def _status_kind(inst: _Instance, getter: str, kind: int) -> Any:
+    """An ``fmi2Get*Status`` value, or None when the FMU does not provide it."""
+    try:
+        return getattr(inst.fmu, getter)(kind)
+    except Exception:  # fmpy raises on any non-OK status; an FMU need not support the kind
+        return None
+
+
+def _do_step_failed(inst: _Instance, k: int, t_s: float, h_s: float,
+                    status: int) -> Exception:
+    """What a doStep status above fmi2Warning means: the component ending the simulation, or
+    an error naming the component, the time, the step and the status."""
+    if status == FMI2_DISCARD:
+        from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
+
+        # pythonfmu reports every do_step that returns False as fmi2Discard with fmi2Terminated
+        # true, also a failed one (measured with pythonfmu 0.7), so a step whose newest log
+        # message is an error failed, whatever the flag says.
+        logged_error = inst.logs.last_status.get(inst.name, 0) >= FMI2_ERROR
+        if not logged_error and _status_kind(inst, "getBooleanStatus", fmi2Terminated):
+            return ComponentTerminated(inst.name, k, t_s, _status_kind(
+                inst, "getRealStatus", fmi2LastSuccessfulTime))
+        why = ("it logged an error" if logged_error else
+               "not fmi2Terminated, so the FMU did not end the simulation")
+        return _status_error(inst, "fmi2DoStep", t_s, status,
+                             f" (step {h_s!r} s; {why}: the step failed)")
+    return _status_error(inst, "fmi2DoStep", t_s, status, f" (step {h_s!r} s)")
+
+
 def _loop_gauss_seidel(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs):
     """Gauss-Seidel steps ``k0 <= k < k1``: per component in order set, doStep, get."""
     pc = time.perf_counter_ns
@@ -922,7 +1023,7 @@ def _loop_gauss_seidel(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs):
             status = do_step(c, t_s, h_s, 1)
             append(pc() - t0)
             if status > 1:
-                raise _status_error(inst, "fmi2DoStep", t_s, status, f" (step {h_s!r} s)")
+                raise _do_step_failed(inst, k, t_s, h_s, status)
             for fn, vrs, n, vals, fname in gets:
                 t0 = pc()
                 status = fn(c, vrs, n, vals)
@@ -962,7 +1063,7 @@ def _loop_jacobi(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs):
             status = do_step(c, t_s, h_s, 1)
             append(pc() - t0)
             if status > 1:
-                raise _status_error(inst, "fmi2DoStep", t_s, status, f" (step {h_s!r} s)")
+                raise _do_step_failed(inst, k, t_s, h_s, status)
         for _m, _p, _w, _s, gets, _d, c, _, _a, acc, inst in due:
             for fn, vrs, n, vals, fname in gets:
                 t0 = pc()
@@ -1004,7 +1105,7 @@ def _metrics(system: SystemConfig, plan: Plan, instances: Mapping[str, _Instance
         "notes": list(plan.notes),
         "step_size_s": system.simulation.step_size_s,
         "stop_time_s": stop_s,
-        "n_steps": system.simulation.n_steps,
+        "n_steps": round(stop_s * 1e9 / system.simulation.step_ns),
         "wall_time_s": loop_ns / 1e9,
         "setup_time_s": setup_ns / 1e9,
         "real_time_factor": stop_s / (loop_ns / 1e9) if loop_ns else None,

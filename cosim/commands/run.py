@@ -61,6 +61,10 @@ def format_summary(metrics: dict) -> str:
     ovh = metrics.get("master_overhead")
     lines.append(f"simulated {metrics['stop_time_s']:g} s in {metrics['wall_time_s']:.3f} s: "
                  f"real-time factor {rtf:.1f}" if rtf else "real-time factor n/a")
+    ended = metrics.get("terminated")
+    if ended:
+        lines.append(f"ended by component {ended['component']!r} at t={ended['time_s']:g} s "
+                     f"(fmi2Terminated), before the stop time {ended['planned_stop_time_s']:g} s")
     if ovh:
         lines.append(f"master overhead (loop wall / FMU call time): {ovh:.2f}")
     rt = metrics.get("real_time")

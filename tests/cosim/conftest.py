@@ -62,3 +62,15 @@ def write_system(tmp_path, cosim_fmus):
         return p
 
     return write
+
+
+@pytest.fixture(scope="session")
+def c_oscillator_fmu(tmp_path_factory) -> Path:
+    """The C test FMU (no Python inside): ``tests/cosim/c_fmus/cosimtest_oscillator.c``."""
+    import shutil
+
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc not installed")
+    from c_fmu_build import build_c_fmu
+
+    return build_c_fmu("cosimtest_oscillator", tmp_path_factory.mktemp("c_fmus"))

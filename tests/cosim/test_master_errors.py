@@ -81,8 +81,11 @@ def test_failing_dostep_names_component_function_time_and_log_and_frees_all(
                                     "start = { fail_at_s = 0.05 }"))
     with pytest.raises(CosimRuntimeError,
                        match=r"component 'cnt': fmi2DoStep failed at t=0\.05 s.*"
-                             r"counter refuses to step at t=0\.05"):
+                             r"counter refuses to step at t=0\.05") as err:
         run_system(path, out_dir=tmp_path / "out", progress=False)
+    # pythonfmu sets fmi2Terminated on every failed step: the logged error tells a failure
+    # from an FMU ending the simulation (tests/cosim/test_master_c_fmu.py)
+    assert "it logged an error: the step failed) with status 2 (discard)" in str(err.value)
     assert sorted(closed) == ["cnt", "dly", "src"]
     assert not (tmp_path / "out" / "results.csv").exists()
 
