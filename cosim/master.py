@@ -105,6 +105,8 @@ class FmuInfo:
     variables: Mapping[str, VariableInfo]
     can_handle_variable_step: bool = True
     """``canHandleVariableCommunicationStepSize``: False forbids a shortened last step."""
+    once_per_process: bool = False
+    """``canBeInstantiatedOnlyOncePerProcess``: True forbids a second instance in a run."""
 
     def outputs(self) -> list[str]:
         """Names of the output variables, in model-description order."""
@@ -151,8 +153,10 @@ def _read_fmu_info(path: Path) -> FmuInfo:
         vtype = "Integer" if v.type == "Enumeration" else v.type
         variables[v.name] = VariableInfo(v.name, int(v.valueReference), vtype,
                                          v.causality or "local", v.variability or "continuous")
-    return FmuInfo(Path(path), md.guid, md.coSimulation.modelIdentifier, variables,
-                   bool(md.coSimulation.canHandleVariableCommunicationStepSize))
+    cs = md.coSimulation
+    return FmuInfo(Path(path), md.guid, cs.modelIdentifier, variables,
+                   bool(cs.canHandleVariableCommunicationStepSize),
+                   bool(cs.canBeInstantiatedOnlyOncePerProcess))
 
 
 def _unknown_name(name: str, valid: Sequence[str], what: str) -> CosimValueError:
@@ -283,26 +287,36 @@ def _fault_plan(system: SystemConfig) -> tuple[dict[str, list[Transform]],
     return transforms, overrides
 
 
-def check_step_sizes(system: SystemConfig, infos: Mapping[str, FmuInfo]) -> None:
-    """Refuse a run whose last, shortened step an FMU has declared it cannot take.
+def check_capabilities(system: SystemConfig, infos: Mapping[str, FmuInfo]) -> None:
+    """Refuse a run that needs what an FMU's model description says it cannot do.
 
-    A component of step multiple ``m`` takes steps of ``m`` base steps; when the run's step
-    count is not a multiple of ``m``, its last step is shorter (it ends at the stop time).
-    FMI 2.0 forbids that for an FMU with ``canHandleVariableCommunicationStepSize="false"``.
+    * ``canHandleVariableCommunicationStepSize="false"``: a component of step multiple ``m``
+      takes steps of ``m`` base steps; when the run's step count is not a multiple of ``m``
+      its last step is shorter (it ends at the stop time), which such an FMU cannot take.
+    * ``canBeInstantiatedOnlyOncePerProcess="true"``: two components of one run (one
+      process) from the same FMU (the same GUID).
 
     Raises
     ------
     CosimValueError
-        Names the component, its communication step and the stop times that would work.
+        Names the component and what would work instead.
     """
     sim = system.simulation
+    first_of: dict[str, str] = {}
     for comp in system.components:
+        info = infos[comp.name]
+        if info.once_per_process:
+            other = first_of.setdefault(info.guid, comp.name)
+            if other != comp.name:
+                raise CosimValueError(
+                    f"components.{comp.name}: its FMU declares canBeInstantiatedOnlyOncePer"
+                    f"Process=\"true\" and component {other!r} already instantiates it (GUID "
+                    f"{info.guid}); a run is one process, so use it once per system")
         m = comp.step_multiple
-        if infos[comp.name].can_handle_variable_step or sim.n_steps % m == 0:
+        if info.can_handle_variable_step or sim.n_steps % m == 0:
             continue
-        comm_ns = m * sim.step_ns
+        comm_s = m * sim.step_ns / 1e9
         last_s = (sim.n_steps % m) * sim.step_ns / 1e9
-        comm_s = comm_ns / 1e9
         below = (sim.n_steps // m) * comm_s
         options = [x for x in (below, below + comm_s) if x > 0]
         raise CosimValueError(
@@ -323,9 +337,10 @@ def check_system(system: SystemConfig, infos: Mapping[str, FmuInfo],
     CosimValueError
         Unknown variable (the message lists the valid names, close matches first), type
         mismatch in a connection, start value of the wrong type or on an output, a shortened
-        last step for an FMU that cannot take one (:func:`check_step_sizes`).
+        last step for an FMU that cannot take one, a second instance of an FMU that allows only one
+        (:func:`check_capabilities`).
     """
-    check_step_sizes(system, infos)
+    check_capabilities(system, infos)
     start_values: dict[str, dict[str, Any]] = {}
     overrides = dict(start_overrides or {})
     for comp in system.components:

@@ -175,7 +175,7 @@ def test_without_the_check_the_fmu_itself_refuses_the_short_step(write_system,
     """What the check prevents: the FMU fails the run at its last step."""
     import cosim.master as master
 
-    monkeypatch.setattr(master, "check_step_sizes", lambda system, infos: None)
+    monkeypatch.setattr(master, "check_capabilities", lambda system, infos: None)
     system = _alone(write_system, c_oscillator_fmu, tmp_path, stop="0.103", osc_step="0.005")
     with pytest.raises(CosimRuntimeError, match="variable communication step size is not "
                        "supported"):
@@ -218,3 +218,45 @@ def test_a_discarded_step_without_terminated_is_an_error(write_system, c_oscilla
     assert "not fmi2Terminated, so the FMU did not end the simulation: the step failed" in msg
     assert "with status 2 (discard)" in msg and "stop_at_s reached" in msg
     assert _trace(tmp_path)[-2:] == ["fmi2Terminate", "fmi2FreeInstance"]
+
+
+def _with_flag(fmu, tmp_path, attribute: str):
+    """A copy of ``fmu`` whose <CoSimulation> element also declares ``attribute``."""
+    import zipfile
+
+    copy = tmp_path / "flagged.fmu"
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(copy, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "modelDescription.xml":
+                data = data.replace(b"<CoSimulation ", f"<CoSimulation {attribute} ".encode())
+            dst.writestr(item, data)
+    return copy
+
+
+TWICE = """
+[simulation]
+step_size_s = 0.001
+stop_time_s = 0.01
+[components.left]
+fmu = "{osc}"
+[components.right]
+fmu = "{osc}"
+"""
+
+
+@pytest.mark.parametrize("once", [False, True])
+def test_an_fmu_allowed_once_per_process_is_not_instantiated_twice(write_system,
+                                                                    c_oscillator_fmu,
+                                                                    tmp_path, once):
+    fmu = (_with_flag(c_oscillator_fmu, tmp_path, 'canBeInstantiatedOnlyOncePerProcess="true"')
+           if once else c_oscillator_fmu)
+    system = write_system(TWICE.replace("{osc}", fmu.as_posix()))
+    if not once:
+        r = run_system(system, progress=False)
+        np.testing.assert_array_equal(r["left.x_m"], r["right.x_m"])
+        return
+    with pytest.raises(CosimValueError, match=r"components\.right: its FMU declares "
+                       r"canBeInstantiatedOnlyOncePerProcess=\"true\" and component 'left' "
+                       r"already instantiates it"):
+        run_system(system, progress=False)

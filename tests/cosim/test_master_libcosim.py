@@ -93,3 +93,17 @@ def test_gauss_seidel_leads_jacobi_by_one_step_per_connection(runs):
                                atol=ATOL)
     np.testing.assert_allclose(gs["can.y"][start:-1], lc["can.y"][start + 1:], atol=ATOL)
     assert not np.allclose(gs["actuator.y"], lc["actuator.y"], atol=1e-6)
+
+
+def test_libcosim_agrees_with_our_jacobi_mode_on_a_c_fmu(write_system, c_oscillator_fmu):
+    """The same on an FMU with no Python inside, fed by Real, Integer and Boolean connections
+    (``test_master_c_fmu.py``: the step source drives the C oscillator into the counter)."""
+    from test_master_c_fmu import DRIVEN
+
+    path = write_system(DRIVEN.replace("{osc}", c_oscillator_fmu.as_posix()))
+    lc = run_with_libcosim(path)
+    ours = run_system(path, progress=False, algorithm="jacobi")
+    np.testing.assert_array_equal(lc["time_ns"], ours.step_index * 1_000_000)
+    for s in ("src.y", "osc.x_m", "osc.v_mps", "osc.n_steps", "cnt.acc"):
+        np.testing.assert_allclose(lc[s], ours[s], rtol=RTOL, atol=ATOL, err_msg=s)
+    assert np.ptp(ours["osc.x_m"]) > 0.5  # the force did move it
