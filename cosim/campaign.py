@@ -531,6 +531,10 @@ def scenario_metrics(result: Any, system: SystemConfig) -> dict[str, Any]:
         out["cmd_nan_count"] = int(np.isnan(result[CMD_SIGNAL][keep]).sum())
     out["wall_time_s"] = result.metrics["wall_time_s"]
     out["real_time_factor"] = result.metrics["real_time_factor"]
+    ended = result.metrics.get("terminated")
+    if ended:  # an FMU ended the simulation: the metrics cover a shorter run (a column only then)
+        out["ended_early_by"] = ended["component"]
+        out["ended_early_at_s"] = ended["time_s"]
     return out
 
 
@@ -978,6 +982,16 @@ def _summary_md(spec, result, table, metric, plots) -> str:
             lines.append("")
     if plots:
         lines += ["## Plots", ""] + [f"![{p.stem}](plots/{p.name})" for p in plots] + [""]
+    early = [r for r in table if r.get("ended_early_by") not in (None, "")]
+    if early:
+        lines += ["## Scenarios that ended early", "",
+                  "An FMU ended the simulation (fmi2Terminated) before the stop time; their "
+                  "metrics cover the shorter run.", "",
+                  "| id | fault | ended by | at (s) |", "|---|---|---|---|"]
+        for r in early:
+            lines.append(f"| {r['id']} | {r['fault_kind']} {r['fault_signal']} | "
+                         f"{r['ended_early_by']} | {r['ended_early_at_s']} |")
+        lines.append("")
     errors = [r for r in table if r["status"] != "ok"]
     if errors:
         lines += ["## Failed scenarios", "", "| id | fault | error |", "|---|---|---|"]

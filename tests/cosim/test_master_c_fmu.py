@@ -260,3 +260,28 @@ def test_an_fmu_allowed_once_per_process_is_not_instantiated_twice(write_system,
                        r"canBeInstantiatedOnlyOncePerProcess=\"true\" and component 'left' "
                        r"already instantiates it"):
         run_system(system, progress=False)
+
+
+def test_a_campaign_names_the_scenarios_that_ended_early(write_system, c_oscillator_fmu,
+                                                         tmp_path):
+    import csv
+
+    from cosim.campaign import run_campaign
+
+    write_system(ALONE.replace("{osc}", c_oscillator_fmu.as_posix()).replace("{stop}", "0.5")
+                 .replace("{osc_step}", "0.001").replace("{stop_at}", "0.0")
+                 .replace("{term}", "true").replace("trace_path = \"{trace}\", ", ""))
+    spec = tmp_path / "campaign.toml"
+    spec.write_text('system = "system.toml"\nstop_time_s = 0.5\n[grid]\n'
+                    '[grid.parameters]\n"osc.stop_at_s" = [0.0, 0.2]\n')
+    res = run_campaign(spec, tmp_path / "out", workers=1, processes=False, progress=False)
+    assert res.n_error == 0
+    with (tmp_path / "out" / "scenarios.csv").open(newline="") as fh:
+        by_stop = {r["osc.stop_at_s"]: r for r in csv.DictReader(fh)}
+    assert by_stop["0.2"]["ended_early_by"] == "osc"
+    assert float(by_stop["0.2"]["ended_early_at_s"]) == 0.2
+    assert by_stop["0.0"]["ended_early_by"] == ""
+    summary = (tmp_path / "out" / "summary.md").read_text()
+    assert "## Scenarios that ended early" in summary
+    assert f"| {by_stop['0.2']['id']} | none  | osc | 0.2 |" in summary
+    assert by_stop["0.0"]["id"] not in summary.split("## Scenarios that ended early")[1]
