@@ -497,7 +497,10 @@ class _Instance:
         self.get_io: list[tuple[Any, Any, int, Any, str]] = []
         self.set_io: list[tuple[Any, Any, int, Any, str]] = []
         self.get_index: dict[str, tuple[str, int]] = {}
-        self.get_arrays: dict[str, Any] = {}
+        self.get_arrays: dict[str, Any] = {}  # read right after each doStep
+        # what connections (Jacobi) and the recorder see: the outputs of the component's last
+        # communication point; the get arrays themselves unless it has its own coarser step
+        self.pub_arrays: dict[str, Any] = {}
         self.set_arrays: dict[str, Any] = {}
         self.dostep_ns = array.array("q")
         self.get_ns = 0
@@ -606,6 +609,16 @@ class _Instance:
                 self.get_io = io
             else:
                 self.set_io = io
+        self.pub_arrays = (self.get_arrays if self.multiple == 1 else
+                           {t: type(a)() for t, a in self.get_arrays.items()})
+
+    def publish(self) -> None:
+        """Make the outputs read after the last doStep visible (a coarse component's at the
+        end of its step)."""
+        for vtype, raw in self.get_arrays.items():
+            pub = self.pub_arrays[vtype]
+            if pub is not raw:
+                ctypes.memmove(pub, raw, ctypes.sizeof(raw))
 
 
 # --------------------------------------------------------------------------- result
@@ -793,7 +806,10 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
         dvals, di = dst.set_arrays[c.target_variable]
         tr = tuple(transforms.get(c.source, ())) + tuple(
             transforms.get(f"{c.source}->{c.target}", ()))
-        copies[c.target_component].append((src.get_arrays[vtype], si, dvals, di, tr))
+        # Gauss-Seidel: the newest outputs (a coarse source's of the end of its step);
+        # Jacobi: those of the source's last communication point, as libcosim passes them
+        src_vals = (src.pub_arrays if sim.algorithm == "jacobi" else src.get_arrays)[vtype]
+        copies[c.target_component].append((src_vals, si, dvals, di, tr))
 
     # initialisation: one pass of connection values in stepping order inside init mode
     for name in plan.order:
@@ -810,6 +826,7 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
         inst.call("fmi2ExitInitializationMode", 0.0, inst.fmu.exitInitializationMode)
     for name in plan.order:
         _get_all(instances[name], 0.0)
+        instances[name].publish()
     for inst in instances.values():
         inst.get_ns = inst.set_ns = inst.n_get = inst.n_set = 0
 
@@ -820,7 +837,7 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
     rec_bufs = []
     for name in plan.order:
         inst = instances[name]
-        for vtype, arr in inst.get_arrays.items():
+        for vtype, arr in inst.pub_arrays.items():
             idx, cols = [], []
             for j, s in enumerate(plan.signals):
                 comp, var = s.split(".", 1)
@@ -833,6 +850,11 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
                 buf[0] = view
                 rec_bufs.append((view, buf, np.asarray(idx), np.asarray(cols)))
     rec_pairs = [(view, buf) for view, buf, _, _ in rec_bufs]
+    # coarse components: (multiple, (published, read, bytes) per type), published at the end
+    # of each of their steps, before the row of that time is recorded
+    publish = tuple((inst.multiple, tuple((inst.pub_arrays[t], raw, ctypes.sizeof(raw))
+                                          for t, raw in inst.get_arrays.items()))
+                    for inst in (instances[n] for n in plan.order) if inst.multiple > 1)
     setup_ns = time.perf_counter_ns() - t_setup0
 
     slots = [_slot(instances[n], copies[n]) for n in plan.order]
@@ -842,7 +864,7 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
     factor = sim.real_time_factor
     wait_ns = 0  # paced runs: wall time spent waiting for a step's start
     lateness_ns = np.zeros(n_steps if factor else 0, dtype=np.int64)
-    loop_args = (slots, n_steps, step_ns, rec_m, rec_pairs)
+    loop_args = (slots, n_steps, step_ns, rec_m, rec_pairs, publish)
     # The objects that exist now (FMUs, modules, buffers) live through the run: moved out of
     # the collector's generations, a full collection no longer scans them. Without it one
     # stalled a step by 100-120 ms in a 20 s paced run of the 3-FMU system. No collection
@@ -861,7 +883,7 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
                     wait_ns += pacing.run_paced(loop, loop_args, k, k_end, t_loop0,
                                                 step_ns / factor, lateness_ns)
                 else:
-                    loop(slots, k, k_end, n_steps, step_ns, rec_m, rec_pairs)
+                    loop(slots, k, k_end, n_steps, step_ns, rec_m, rec_pairs, publish)
                 if bar is not None:
                     bar.update(k_end - k)
                 k = k_end
@@ -1012,9 +1034,10 @@ def _do_step_failed(inst: _Instance, k: int, t_s: float, h_s: float,
     return _status_error(inst, "fmi2DoStep", t_s, status, f" (step {h_s!r} s)")
 
 
-def _loop_gauss_seidel(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs):
+def _loop_gauss_seidel(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs, publish):
     """Gauss-Seidel steps ``k0 <= k < k1``: per component in order set, doStep, get."""
     pc = time.perf_counter_ns
+    memmove = ctypes.memmove
     for k in range(k0, k1):
         t_s = k * step_ns / 1e9
         for m, plain, with_tr, sets, gets, do_step, c, _, append, acc, inst in slots:
@@ -1045,15 +1068,20 @@ def _loop_gauss_seidel(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs):
                 acc[0] += pc() - t0
                 if status > 1:
                     raise _status_error(inst, fname, t_s, status)
+        for m, pairs in publish:
+            if (k + 1) % m == 0 or k + 1 == n_steps:
+                for pub, raw, size in pairs:
+                    memmove(pub, raw, size)
         if rec_m == 1 or (k + 1) % rec_m == 0:
             row = (k + 1) // rec_m
             for view, buf in rec_pairs:
                 buf[row] = view
 
 
-def _loop_jacobi(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs):
+def _loop_jacobi(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs, publish):
     """Jacobi steps ``k0 <= k < k1``: all copies and sets, then all doSteps, then all gets."""
     pc = time.perf_counter_ns
+    memmove = ctypes.memmove
     for k in range(k0, k1):
         t_s = k * step_ns / 1e9
         due = [slot for slot in slots if k % slot[0] == 0]
@@ -1086,6 +1114,10 @@ def _loop_jacobi(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs):
                 acc[0] += pc() - t0
                 if status > 1:
                     raise _status_error(inst, fname, t_s, status)
+        for m, pairs in publish:
+            if (k + 1) % m == 0 or k + 1 == n_steps:
+                for pub, raw, size in pairs:
+                    memmove(pub, raw, size)
         if rec_m == 1 or (k + 1) % rec_m == 0:
             row = (k + 1) // rec_m
             for view, buf in rec_pairs:

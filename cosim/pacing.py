@@ -47,7 +47,7 @@ def run_paced(loop: Callable[..., None], loop_args: tuple[Any, ...], k0: int, k1
     loop : callable
         ``loop(slots, k_start, k_end, *rest)``, the master's stepping loop.
     loop_args : tuple
-        ``(slots, n_steps, step_ns, rec_m, rec_pairs)`` for ``loop``.
+        ``(slots, n_steps, step_ns, rec_m, rec_pairs, publish)`` for ``loop``.
     k0, k1 : int
         Steps to run.
     t0_ns : int
@@ -62,7 +62,7 @@ def run_paced(loop: Callable[..., None], loop_args: tuple[Any, ...], k0: int, k1
     int
         Wall time spent waiting for the steps' starts (ns).
     """
-    slots, n_steps, step_ns, rec_m, rec_pairs = loop_args
+    slots, *rest = loop_args
     pc = time.perf_counter_ns
     waited = 0
     for k in range(k0, k1):
@@ -71,7 +71,7 @@ def run_paced(loop: Callable[..., None], loop_args: tuple[Any, ...], k0: int, k1
         if now < start:
             wait_until(start)
             waited += pc() - now
-        loop(slots, k, k + 1, n_steps, step_ns, rec_m, rec_pairs)
+        loop(slots, k, k + 1, *rest)
         lateness_ns[k] = pc() - (t0_ns + int((k + 1) * period_ns))
     return waited
 

@@ -142,14 +142,18 @@ def test_coarse_component_is_stepped_exactly_at_its_communication_points(write_s
     n = r.metrics["n_steps"]
     k = r.step_index
     calls = r["cnt.calls"]
-    # after row k the counter has been called at every j < k with j % 5 == 0
-    np.testing.assert_array_equal(calls, (k + 4) // 5)
+    # Row k holds what was read after the doSteps that end at t_k: the counter's step from
+    # t_j (j % 5 == 0) ends at t_j+5 (the last one at the stop time), so its outputs appear
+    # in that row and are held until its next step ends; never earlier.
+    expected_calls = k // 5
+    expected_calls[-1] = (n + 4) // 5
+    np.testing.assert_array_equal(calls, expected_calls)
     last_t = r["cnt.last_time_s"]
     called = calls > 0
-    expected_t = ((k[called] - 1) // 5) * 5 * 0.001
-    np.testing.assert_allclose(last_t[called], expected_t, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(last_t[called], (calls[called] - 1) * 5 * 0.001, rtol=0,
+                               atol=1e-15)
     h = r["cnt.last_step_s"]
-    full = called & (((k - 1) // 5) * 5 + 5 <= n)
+    full = called & (calls * 5 <= n)
     np.testing.assert_allclose(h[full], 0.005, rtol=0, atol=1e-15)
     if n % 5:
         assert h[-1] == pytest.approx((n % 5) * 0.001, abs=1e-15)  # last step shortened
