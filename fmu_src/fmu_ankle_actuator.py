@@ -16,8 +16,8 @@ from fmu_src.runtime import (
     MAX_SAMPLES_PER_STEP,
     FmuParameterError,
     GuardedSlave,
-    require,
-    require_in_range,
+    ParameterRange,
+    seed_range,
 )
 
 _FMU = "AnkleActuator"
@@ -32,6 +32,18 @@ MAX_CAN_DELAY_S = 10.0
 """Largest ``can_latency_s`` and ``can_jitter_s`` (s), the CAN link's own."""
 MAX_CAN_BURST_S = 1e6
 """Longest ``can_burst_s`` (s), the CAN link's own."""
+PARAMETER_RANGES = (
+    ParameterRange("can_latency_s", 0.0, MAX_CAN_DELAY_S, " s"),
+    ParameterRange("can_jitter_s", 0.0, MAX_CAN_DELAY_S, " s"),
+    ParameterRange("can_burst_s", 0.0, MAX_CAN_BURST_S, " s"),
+    ParameterRange("spring_stiffness_Nm_per_rad", 0.0, MAX_SPRING_STIFFNESS_NM_PER_RAD,
+                   " N.m/rad", low_open=True),
+    ParameterRange("internal_step_s", *INTERNAL_STEP_RANGE_S, " s"),
+    ParameterRange("can_loss_probability", 0.0, 1.0, high_open=True,
+                   wording="in {interval}"),
+    seed_range("seed"),
+)
+"""Ranges of the actuator's parameters, checked in this order at initialization."""
 _OUTPUTS = (
     ("ankle_angle_deg", "Ankle joint angle (deg), positive dorsiflexion"),
     ("spring_torque_Nm", "Series-spring torque at the ankle (N.m), positive dorsiflexion"),
@@ -97,23 +109,17 @@ class AnkleActuator(GuardedSlave):
                                         getter=lambda i=i: self._out[i]))
 
 
+    @classmethod
+    def parameter_ranges(cls) -> tuple[ParameterRange, ...]:
+        """:data:`PARAMETER_RANGES`."""
+        return PARAMETER_RANGES
+
     def _configure(self):
         from plant_models.actuator import AnkleActuator as Plant
         from plant_models.actuator_params import ActuatorParameters
 
-        lo_h, hi_h = INTERNAL_STEP_RANGE_S
-        for name, low, high, unit, low_open in (
-            ("can_latency_s", 0.0, MAX_CAN_DELAY_S, " s", False),
-            ("can_jitter_s", 0.0, MAX_CAN_DELAY_S, " s", False),
-            ("can_burst_s", 0.0, MAX_CAN_BURST_S, " s", False),
-            ("spring_stiffness_Nm_per_rad", 0.0, MAX_SPRING_STIFFNESS_NM_PER_RAD, " N.m/rad",
-             True),
-            ("internal_step_s", lo_h, hi_h, " s", False),
-        ):
-            require_in_range(_FMU, name, getattr(self, name), low, high, unit, low_open)
-        require(0.0 <= self.can_loss_probability < 1.0, _FMU, "can_loss_probability",
-                "in [0, 1)", self.can_loss_probability)
-        require(int(self.seed) >= 0, _FMU, "seed", ">= 0", self.seed)
+        for r in PARAMETER_RANGES:
+            r.check(_FMU, getattr(self, r.name))
         try:
             params = ActuatorParameters(
                 spring_stiffness_Nm_per_rad=float(self.spring_stiffness_Nm_per_rad))

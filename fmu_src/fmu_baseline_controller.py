@@ -24,8 +24,8 @@ from fmu_src.runtime import (
     STATUS_INPUT_MISSING,
     CommandLimitedSlave,
     FmuParameterError,
+    ParameterRange,
     require,
-    require_in_range,
 )
 
 TRAJECTORY_RESOURCE = "baseline_trajectory.npz"
@@ -37,6 +37,14 @@ MAX_MIN_STRIDE_S = 10.0
 MAX_PRESSURE_MBAR = 1e5
 """Largest magnitude of a plausible heel pressure, and of the pressure thresholds (mbar): a
 heel pressure beyond it is missing data (the baseline has no training range)."""
+PLAYBACK_RANGES = (
+    ParameterRange("stride_duration_s", *STRIDE_DURATION_RANGE_S, " s"),
+    ParameterRange("heel_strike_threshold_mbar", -MAX_PRESSURE_MBAR, MAX_PRESSURE_MBAR,
+                   " mbar"),
+    ParameterRange("heel_strike_hysteresis_mbar", 0.0, MAX_PRESSURE_MBAR, " mbar"),
+    ParameterRange("min_stride_s", 0.0, MAX_MIN_STRIDE_S, " s", low_open=True),
+)
+"""Ranges of the playback's parameters (the command limits' are the base class's)."""
 STATUS_WAITING_FOR_HEEL_STRIKE = 1 << 21
 """No heel strike seen yet: the command holds the trajectory's start (heel-strike posture)."""
 STATUS_PLAYBACK_ENDED = 1 << 22
@@ -128,18 +136,16 @@ class BaselineController(CommandLimitedSlave):
             variability=Fmi2Variability.discrete, getter=lambda: self._status, **out))
 
 
+    @classmethod
+    def parameter_ranges(cls) -> tuple[ParameterRange, ...]:
+        """The command limits' ranges and :data:`PLAYBACK_RANGES`."""
+        return (*super().parameter_ranges(), *PLAYBACK_RANGES)
+
     def _check_parameters(self) -> None:
         """Refuse a parameter outside its documented range (at initialization and for a
         restored state), naming it, its range and its value."""
-        lo, hi = STRIDE_DURATION_RANGE_S
-        p_max = MAX_PRESSURE_MBAR
-        for name, low, high, unit, low_open in (
-            ("stride_duration_s", lo, hi, " s", False),
-            ("heel_strike_threshold_mbar", -p_max, p_max, " mbar", False),
-            ("heel_strike_hysteresis_mbar", 0.0, p_max, " mbar", False),
-            ("min_stride_s", 0.0, MAX_MIN_STRIDE_S, " s", True),
-        ):
-            require_in_range(_FMU, name, getattr(self, name), low, high, unit, low_open)
+        for r in PLAYBACK_RANGES:
+            r.check(_FMU, getattr(self, r.name))
 
     def _configure(self):
         self._check_parameters()

@@ -20,8 +20,9 @@ from pythonfmu import Boolean, DefaultExperiment, Fmi2Causality, Fmi2Variability
 from fmu_src.runtime import (
     COMMUNICATION_STEP_S,
     GuardedSlave,
+    ParameterRange,
     require,
-    require_in_range,
+    seed_range,
     substeps,
 )
 from plant_models.channels import LATENT_CHANNELS, OBSERVED_CHANNELS
@@ -38,6 +39,22 @@ MAX_RAMP_TIME_S = 1e6
 """Latest ``ramp_start_s`` / ``ramp_end_s`` (s)."""
 PRECOMPUTE_MAX_S = 3600.0
 """Most walk ``precompute_s`` may compute at initialization, s (an hour: 490 MB at 1 kHz)."""
+
+PARAMETER_RANGES = (
+    seed_range("subject_seed"),
+    seed_range("noise_seed"),
+    ParameterRange("sensor_noise_scale", 0.0, MAX_NOISE_SCALE),
+    ParameterRange("sample_period_s", *SAMPLE_PERIOD_RANGE_S, " s"),
+    ParameterRange("speed_mps", *SPEED_RANGE_MPS, " m/s"),
+    ParameterRange("speed_start_mps", *SPEED_RANGE_MPS, " m/s"),
+    ParameterRange("speed_end_mps", *SPEED_RANGE_MPS, " m/s"),
+    ParameterRange("ramp_start_s", 0.0, MAX_RAMP_TIME_S, " s"),
+    ParameterRange("precompute_s", 0.0, PRECOMPUTE_MAX_S, " s (0 = none)"),
+)
+"""Ranges of the walker's parameters (``ramp_end_s > ramp_start_s`` is a relation, checked
+apart). Initialization checks the speeds the profile uses and ``ramp_start_s`` only when
+ramping."""
+_RANGE_OF = {r.name: r for r in PARAMETER_RANGES}
 
 
 class GaitSource(GuardedSlave):
@@ -124,24 +141,28 @@ class GaitSource(GuardedSlave):
             getter=lambda: self._event))
 
 
+    @classmethod
+    def parameter_ranges(cls) -> tuple[ParameterRange, ...]:
+        """:data:`PARAMETER_RANGES`."""
+        return PARAMETER_RANGES
+
+    def _check_range(self, name: str) -> None:
+        """Refuse the parameter ``name`` outside its range in :data:`PARAMETER_RANGES`."""
+        _RANGE_OF[name].check(_FMU, getattr(self, name))
+
     def _configure(self):
         from plant_models.gait import GaitStream, SpeedProfile
         from plant_models.population import draw_subject
         from plant_models.sensors import SensorConfig
 
-        require(int(self.subject_seed) >= 0, _FMU, "subject_seed", ">= 0", self.subject_seed)
-        require(int(self.noise_seed) >= 0, _FMU, "noise_seed", ">= 0", self.noise_seed)
-        require_in_range(_FMU, "sensor_noise_scale", self.sensor_noise_scale, 0.0,
-                         MAX_NOISE_SCALE)
-        require_in_range(_FMU, "sample_period_s", self.sample_period_s, *SAMPLE_PERIOD_RANGE_S,
-                         " s")
+        for name in ("subject_seed", "noise_seed", "sensor_noise_scale", "sample_period_s"):
+            self._check_range(name)
         ramp = self.speed_end_mps != self.speed_start_mps
         speeds = ("speed_start_mps", "speed_end_mps") if ramp else ("speed_mps",)
-        for name in speeds:
-            require_in_range(_FMU, name, getattr(self, name), *SPEED_RANGE_MPS, " m/s")
+        for name in speeds:  # (a speed the profile does not use is not checked)
+            self._check_range(name)
         if ramp:
-            require_in_range(_FMU, "ramp_start_s", self.ramp_start_s, 0.0, MAX_RAMP_TIME_S,
-                             " s")
+            self._check_range("ramp_start_s")
             require(isinstance(self.ramp_end_s, (int, float))
                     and self.ramp_start_s < self.ramp_end_s <= MAX_RAMP_TIME_S, _FMU,
                     "ramp_end_s", f"finite, > ramp_start_s={self.ramp_start_s!r} s and <= "
@@ -158,8 +179,7 @@ class GaitSource(GuardedSlave):
                                       prefetch=bool(self.compute_ahead))
         except ValueError as exc:
             raise ValueError(f"{_FMU}: invalid gait parameters: {exc}") from exc
-        require_in_range(_FMU, "precompute_s", self.precompute_s, 0.0, PRECOMPUTE_MAX_S,
-                         " s (0 = none)")
+        self._check_range("precompute_s")
         if self.precompute_s > 0.0:
             until_s = float(self.precompute_s)
             if self._stop_time_s is not None:

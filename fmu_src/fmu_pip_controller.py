@@ -24,8 +24,8 @@ from fmu_src.runtime import (
     STATUS_INPUT_MISSING,
     STATUS_PHASE_SENSORS_LOST,
     CommandLimitedSlave,
+    ParameterRange,
     fallback_weight,
-    require_in_range,
     substeps,
 )
 from pip_model.input_screen import FROZEN as _SCREEN_FROZEN
@@ -269,33 +269,40 @@ class PipController(CommandLimitedSlave):
         """Refuse a parameter outside its documented range (at initialization), naming it,
         its range and its value; a restored state must then carry these same values
         (:meth:`_check_built_with`)."""
-        for name, low, high, unit in self._parameter_ranges():
-            require_in_range(_FMU, name, getattr(self, name), low, high, unit)
+        for r in self._estimator_ranges():
+            r.check(_FMU, getattr(self, r.name))
+
+    @classmethod
+    def parameter_ranges(cls) -> tuple[ParameterRange, ...]:
+        """The command limits' ranges and :meth:`_estimator_ranges`."""
+        return (*super().parameter_ranges(), *cls._estimator_ranges())
 
     @staticmethod
-    def _parameter_ranges() -> tuple[tuple[str, float, float, str], ...]:
-        """(name, lowest, highest, unit text) of the parameters the estimator and the command
-        path are built from at initialization."""
+    def _estimator_ranges() -> tuple[ParameterRange, ...]:
+        """Ranges of the parameters the estimator and the command path are built from at
+        initialization."""
         from pip_model.delayed_inputs import MAX_LAG_S
 
         return (
-            ("lookahead_s", 0.0, MAX_LOOKAHEAD_S, " s"),
-            ("noise_scale", *NOISE_SCALE_RANGE, ""),
-            ("sample_period_s", *SAMPLE_PERIOD_RANGE_S, " s"),
-            ("gate_sigma", 0.0, MAX_GATE_SIGMA, " (0 = no gating)"),
-            ("fallback_sd_deg", 0.0, MAX_FALLBACK_SD_DEG, " deg (0 = no fallback)"),
-            ("cmd_smoothing_s", 0.0, MAX_SMOOTHING_S, " s (0 = off)"),
-            ("forgetting_tau_s", 0.0, MAX_FORGETTING_TAU_S, " s (0 = no forgetting)"),
-            ("frozen_input_s", 0.0, MAX_FROZEN_INPUT_S, " s (0 = off)"),
-            ("delayed_input_s", 0.0, MAX_LAG_S, " s (0 = off)"),
+            ParameterRange("lookahead_s", 0.0, MAX_LOOKAHEAD_S, " s"),
+            ParameterRange("noise_scale", *NOISE_SCALE_RANGE),
+            ParameterRange("sample_period_s", *SAMPLE_PERIOD_RANGE_S, " s"),
+            ParameterRange("gate_sigma", 0.0, MAX_GATE_SIGMA, " (0 = no gating)"),
+            ParameterRange("fallback_sd_deg", 0.0, MAX_FALLBACK_SD_DEG,
+                           " deg (0 = no fallback)"),
+            ParameterRange("cmd_smoothing_s", 0.0, MAX_SMOOTHING_S, " s (0 = off)"),
+            ParameterRange("forgetting_tau_s", 0.0, MAX_FORGETTING_TAU_S,
+                           " s (0 = no forgetting)"),
+            ParameterRange("frozen_input_s", 0.0, MAX_FROZEN_INPUT_S, " s (0 = off)"),
+            ParameterRange("delayed_input_s", 0.0, MAX_LAG_S, " s (0 = off)"),
         )
 
     def _configure(self):
         self._check_parameters()
         # What the estimator and the command path are built from: a restored state must
         # carry the same values (it cannot rebuild them mid-run).
-        self._built_with = {name: float(getattr(self, name))
-                            for name, *_ in self._parameter_ranges()}
+        self._built_with = {r.name: float(getattr(self, r.name))
+                            for r in self._estimator_ranges()}
         self._estimator = self._pip.start_estimator(
             sample_period_s=float(self.sample_period_s),
             lookahead_s=float(self.lookahead_s) + float(self.cmd_smoothing_s),

@@ -97,6 +97,13 @@ class GuardedSlave(Fmi2Slave):
         self._terminated = False
         self._access = None  # value-reference tables (_build_access), built on first use
 
+    @classmethod
+    def parameter_ranges(cls) -> tuple[ParameterRange, ...]:
+        """The fixed ranges of the FMU's parameters: the one table that initialization checks
+        and that the build declares as ``min`` / ``max`` (:mod:`fmu_src.build`). A range that
+        depends on another parameter (``cmd_min_deg < cmd_max_deg``) is checked apart."""
+        return ()
+
     def _fail(self, reason: str) -> None:
         """Log ``reason`` at fmi2Error status and refuse every later doStep (fmi2Discard).
 
@@ -348,17 +355,21 @@ class CommandLimitedSlave(GuardedSlave):
             "cmd_max_rate_dps", description="Command slew-rate limit (deg/s), > 0 and <= 1e4",
             **par))
 
+    @classmethod
+    def parameter_ranges(cls) -> tuple[ParameterRange, ...]:
+        """The command limits' ranges (:data:`COMMAND_LIMIT_RANGES`); a controller adds its
+        own parameters' ranges."""
+        return COMMAND_LIMIT_RANGES
+
     def _command_limiter(self, start_deg: float) -> CommandLimiter:
         """Validate the limits (clear errors naming the parameter) and build the limiter."""
         fmu = self.FMU_NAME
-        lo, hi = CMD_RANGE_DEG
-        for name in ("cmd_min_deg", "cmd_max_deg"):
-            require_in_range(fmu, name, getattr(self, name), lo, hi, " deg")
+        low_limit, high_limit, rate = COMMAND_LIMIT_RANGES
+        low_limit.check(fmu, self.cmd_min_deg)
+        high_limit.check(fmu, self.cmd_max_deg)
         require(self.cmd_min_deg < self.cmd_max_deg, fmu, "cmd_min_deg",
                 f"< cmd_max_deg={self.cmd_max_deg!r} deg", self.cmd_min_deg)
-        require(isinstance(self.cmd_max_rate_dps, (int, float))
-                and 0.0 < self.cmd_max_rate_dps <= MAX_CMD_RATE_DPS, fmu, "cmd_max_rate_dps",
-                f"finite, > 0 and <= {MAX_CMD_RATE_DPS:g} deg/s", self.cmd_max_rate_dps)
+        rate.check(fmu, self.cmd_max_rate_dps)
         return CommandLimiter(float(self.cmd_min_deg), float(self.cmd_max_deg),
                               float(self.cmd_max_rate_dps), start_deg)
 
@@ -436,9 +447,78 @@ def require_in_range(fmu: str, name: str, value: object, low: float, high: float
     unit : str
         Text after the bounds in the message (``" s"``, ``" s (0 = off)"``).
     """
-    ok = isinstance(value, (int, float)) and low <= value <= high
-    require(ok and not (low_open and value == low), fmu, name,
-            f"finite and in {'(' if low_open else '['}{low:g}, {high:g}]{unit}", value)
+    ParameterRange(name, low, high, unit, low_open).check(fmu, value)
+
+
+INT32_MAX = 2**31 - 1
+"""Largest fmi2Integer (a C int)."""
+SEED_RANGE = (0, INT32_MAX)
+"""Range of the Integer seeds: non-negative, up to the type's own limit."""
+_DEFAULT_WORDING = "finite and in {interval}{unit}"
+
+
+@dataclass(frozen=True)
+class ParameterRange:
+    """The fixed range of one parameter: the FMU refuses a value outside it at initialization
+    (:meth:`check`) and the build declares it as the variable's ``min`` / ``max``.
+
+    Parameters
+    ----------
+    name : str
+        The parameter (a registered Real or Integer with causality parameter).
+    low, high : float
+        The bounds (ints for an Integer parameter).
+    unit : str
+        Text after the bounds in the refusal (``" s"``, ``" s (0 = off)"``).
+    low_open, high_open : bool
+        The bound itself is refused too. The model description can only say ``min`` /
+        ``max`` (closed), so the build declares the bound's value.
+    wording : str
+        What the refusal says was expected; a template of ``interval`` (``"[0, 1)"``),
+        ``low``, ``high`` and ``unit``.
+    """
+
+    name: str
+    low: float
+    high: float
+    unit: str = ""
+    low_open: bool = False
+    high_open: bool = False
+    wording: str = _DEFAULT_WORDING
+
+    def contains(self, value: object) -> bool:
+        """Whether ``value`` is a number in the range (NaN, Inf and non-numbers are not)."""
+        return (isinstance(value, (int, float)) and self.low <= value <= self.high
+                and not (self.low_open and value == self.low)
+                and not (self.high_open and value == self.high))
+
+    def expected(self) -> str:
+        """The range in words, as the refusal states it (``"finite and in (0, 10] s"``)."""
+        interval = (f"{'(' if self.low_open else '['}{self.low:g}, {self.high:g}"
+                    f"{')' if self.high_open else ']'}")
+        return self.wording.format(interval=interval, low=self.low, high=self.high,
+                                   unit=self.unit)
+
+    def check(self, fmu: str, value: object) -> None:
+        """Raise :class:`FmuParameterError` naming the parameter, its range and ``value``
+        unless the value is in the range."""
+        require(self.contains(value), fmu, self.name, self.expected(), value)
+
+
+def seed_range(name: str) -> ParameterRange:
+    """The range of an Integer seed; the refusal names its lower bound only (no fmi2Integer
+    exceeds the upper one)."""
+    return ParameterRange(name, *SEED_RANGE, wording=">= {low:g}")
+
+
+COMMAND_LIMIT_RANGES = (
+    ParameterRange("cmd_min_deg", *CMD_RANGE_DEG, " deg"),
+    ParameterRange("cmd_max_deg", *CMD_RANGE_DEG, " deg"),
+    ParameterRange("cmd_max_rate_dps", 0.0, MAX_CMD_RATE_DPS, " deg/s", low_open=True,
+                   wording="finite, > {low:g} and <= {high:g}{unit}"),
+)
+"""Ranges of the controllers' command limits (``cmd_min_deg < cmd_max_deg`` is checked
+apart: a relation, not a range)."""
 
 
 def finite(x: float) -> bool:
