@@ -7,6 +7,10 @@ builder on a staged copy of the script, then rewrites ``modelDescription.xml`` i
 - ``<UnitDefinitions>`` and ``unit=`` on every Real whose name ends in a unit suffix
   (:mod:`fmu_src.units`);
 - ``<ModelStructure><InitialUnknowns>`` listing every output that is not ``initial="exact"``;
+- ``min`` / ``max`` on every parameter with a fixed range, from the model class's
+  ``parameter_ranges()`` (:class:`fmu_src.runtime.ParameterRange`: the table the FMU checks
+  at initialization), each start value checked against its range (``fmpy validate`` does
+  not compare them);
 - ``canGetAndSetFMUstate`` from the model class attribute ``FMU_STATE_SUPPORTED`` (default
   False: pythonfmu's own state covers registered variables only, so a class must implement
   its hidden state explicitly before it may claim support); ``canSerializeFMUstate`` also
@@ -131,9 +135,55 @@ def _unit_element(spec: UnitSpec) -> ET.Element:
     return unit
 
 
+def _parameter_ranges(model_class) -> tuple:
+    """The model class's parameter ranges (``parameter_ranges()``; none without it)."""
+    ranges = getattr(model_class, "parameter_ranges", None)
+    return tuple(ranges()) if callable(ranges) else ()
+
+
+def _bound_text(value: float, kind: str, what: str) -> str:
+    """A bound as the XML attribute of a ``<Real>`` or ``<Integer>`` (xs:double / xs:int)."""
+    if kind == "Real":
+        return repr(float(value))
+    if isinstance(value, bool) or not float(value).is_integer() \
+            or not -(2**31) <= value <= 2**31 - 1:
+        raise FmuBuildError(f"{what}: an Integer's bound must be a 32-bit integer, got "
+                            f"{value!r}")
+    return str(int(value))
+
+
+def _declare_range(svs_by_name: dict[str, ET.Element], r) -> None:
+    """Write one range as ``min`` / ``max`` on its parameter's type element.
+
+    An open bound (``low_open`` / ``high_open``) is declared as its value: FMI's min/max are
+    closed, and the FMU itself still refuses the bound at initialization.
+
+    Raises
+    ------
+    FmuBuildError
+        If the parameter is not a Real or Integer parameter of the description, or its start
+        value is outside the range.
+    """
+    what = f"parameter range of {r.name!r}"
+    sv = svs_by_name.get(r.name)
+    element = None if sv is None else next(
+        (child for child in sv if child.tag in ("Real", "Integer")), None)
+    if element is None or sv.get("causality") != "parameter":
+        raise FmuBuildError(f"{what}: expected a Real or Integer parameter of that name in "
+                            "the model description")
+    element.set("min", _bound_text(r.low, element.tag, what))
+    element.set("max", _bound_text(r.high, element.tag, what))
+    start = element.get("start")
+    value = None if start is None else (float(start) if element.tag == "Real" else int(start))
+    if value is not None and not r.contains(value):
+        raise FmuBuildError(f"{what}: the start value {start} is not {r.expected()}")
+
+
 def patch_model_description(xml_bytes: bytes, fmu_state_supported: bool,
-                            fmu_state_serializable: bool = False) -> bytes:
-    """Add units, initial unknowns and honest state flags to a pythonfmu model description.
+                            fmu_state_serializable: bool = False,
+                            parameter_ranges: Iterable = ()) -> bytes:
+    """Add units, declared ranges, initial unknowns and honest state flags to a pythonfmu
+    model description.
 
     Parameters
     ----------
@@ -143,6 +193,8 @@ def patch_model_description(xml_bytes: bytes, fmu_state_supported: bool,
         Whether the model implements FMU state get/set for all of its state.
     fmu_state_serializable : bool
         Whether that state can also be written as bytes (only with ``fmu_state_supported``).
+    parameter_ranges : iterable of ParameterRange
+        Declared as ``min`` / ``max`` of their parameters (:func:`_declare_range`).
 
     Returns
     -------
@@ -173,6 +225,10 @@ def patch_model_description(xml_bytes: bytes, fmu_state_supported: bool,
         if spec is not None:
             real.set("unit", spec.name)
             used.setdefault(spec.name, spec)
+
+    svs_by_name = {sv.get("name"): sv for sv in svs}
+    for r in parameter_ranges:
+        _declare_range(svs_by_name, r)
 
     for old in root.findall("UnitDefinitions"):
         root.remove(old)
@@ -291,7 +347,9 @@ def build_fmu(
     serializable = bool(getattr(model_class, "FMU_STATE_SERIALIZABLE", False))
     with zipfile.ZipFile(fmu_path) as zf:
         xml_bytes = zf.read("modelDescription.xml")
-    _rewrite_zip(fmu_path, patch_model_description(xml_bytes, supported, serializable))
+    new_xml = patch_model_description(xml_bytes, supported, serializable,
+                                      _parameter_ranges(model_class))
+    _rewrite_zip(fmu_path, new_xml)
 
     problems = validate(fmu_path)
     if problems:
