@@ -84,13 +84,20 @@ INT32_MIN, INT32_MAX = -(2**31), 2**31 - 1
 
 @dataclass(frozen=True)
 class VariableInfo:
-    """What the master needs to know of one model variable."""
+    """What the master needs to know of one model variable.
+
+    ``min`` / ``max`` are the range the model description declares for a Real (float) or
+    Integer / Enumeration (int) variable, on the variable or its declared type; None when it
+    declares none.
+    """
 
     name: str
     value_reference: int
     type: str
     causality: str
     variability: str
+    min: float | int | None = None
+    max: float | int | None = None
 
 
 @dataclass(frozen=True)
@@ -145,9 +152,37 @@ def _read_fmu_info(path: Path) -> FmuInfo:
     variables = {}
     for v in md.modelVariables:
         vtype = "Integer" if v.type == "Enumeration" else v.type
+        low, high = (_declared_bound(v, key, vtype, path) for key in ("min", "max"))
         variables[v.name] = VariableInfo(v.name, int(v.valueReference), vtype,
-                                         v.causality or "local", v.variability or "continuous")
+                                         v.causality or "local", v.variability or "continuous",
+                                         low, high)
     return FmuInfo(Path(path), md.guid, md.coSimulation.modelIdentifier, variables)
+
+
+def _declared_bound(v: Any, key: str, vtype: str, path: Path) -> float | int | None:
+    """The ``min`` or ``max`` (``key``) a model description declares for fmpy's variable
+    ``v``: its own, else its declared type's; a number, or None when there is none.
+
+    fmpy keeps the attribute's text. A NaN bound bounds nothing and counts as none.
+
+    Raises
+    ------
+    CosimValueError
+        If the text is not a number of the variable's type.
+    """
+    text = getattr(v, key, None)
+    declared_type = getattr(v, "declaredType", None)
+    if text is None and declared_type is not None:
+        text = getattr(declared_type, key, None)
+    if text is None or vtype not in ("Real", "Integer"):
+        return None
+    kind = "a number" if vtype == "Real" else "an integer"
+    try:
+        value = float(text) if vtype == "Real" else int(text)
+    except ValueError:
+        raise CosimValueError(f"{path}: variable {v.name!r}: {key}={text!r} in the model "
+                              f"description is not {kind}") from None
+    return None if vtype == "Real" and np.isnan(value) else value
 
 
 def _unknown_name(name: str, valid: Sequence[str], what: str) -> CosimValueError:
@@ -196,6 +231,27 @@ def _coerce_start(value: Any, v: VariableInfo, what: str) -> Any:
     if not isinstance(value, str):
         raise CosimValueError(f"{what}: String variable expects a string, got {value!r}")
     return value
+
+
+def _check_declared_range(value: Any, v: VariableInfo, what: str) -> None:
+    """Refuse a coerced Real or Integer start value outside the variable's declared range.
+
+    Raises
+    ------
+    CosimValueError
+        Naming the setting ``what``, the value and the declared range (NaN is in no range).
+    """
+    if v.type not in ("Real", "Integer") or (v.min is None and v.max is None):
+        return
+    low = -np.inf if v.min is None else v.min
+    high = np.inf if v.max is None else v.max
+    if not low <= value <= high:
+        if v.min is not None and v.max is not None:
+            expected = f"in [{v.min!r}, {v.max!r}]"
+        else:
+            expected = f">= {v.min!r}" if v.min is not None else f"<= {v.max!r}"
+        raise CosimValueError(f"{what}: expected a value {expected} (the variable's declared "
+                              f"range, from the FMU's model description), got {value!r}")
 
 
 # --------------------------------------------------------------------------- plan
@@ -286,7 +342,8 @@ def check_system(system: SystemConfig, infos: Mapping[str, FmuInfo],
     ------
     CosimValueError
         Unknown variable (the message lists the valid names, close matches first), type
-        mismatch in a connection, start value of the wrong type or on an output.
+        mismatch in a connection, start value of the wrong type, on an output or outside
+        the range the FMU's model description declares for the variable.
     """
     start_values: dict[str, dict[str, Any]] = {}
     overrides = dict(start_overrides or {})
@@ -302,6 +359,7 @@ def check_system(system: SystemConfig, infos: Mapping[str, FmuInfo],
                     f"{v.variability} {v.causality}"
                 )
             coerced[name] = _coerce_start(value, v, what)
+            _check_declared_range(coerced[name], v, what)
         start_values[comp.name] = coerced
     if overrides:
         raise CosimValueError(f"fault start overrides name unknown components {sorted(overrides)}")

@@ -49,6 +49,47 @@ def cosim_fmus(tmp_path_factory) -> dict[str, Path]:
     return paths
 
 
+@pytest.fixture(scope="session")
+def plant_fmus(tmp_path_factory) -> dict[str, Path]:
+    """The project's GaitSource and AnkleActuator FMUs (they need no model file), built once
+    per session: ``{"GaitSource", "AnkleActuator"}``."""
+    from fmu_src.build_all import build_all_fmus
+
+    out = tmp_path_factory.mktemp("plant_fmus")
+    return build_all_fmus(out / "no_model.npz", out, ("GaitSource", "AnkleActuator"))
+
+
+PLANT_SYSTEM = """
+[simulation]
+step_size_s = 0.001
+stop_time_s = 0.01
+[components.gait]
+fmu = "{GaitSource}"
+start = {{ GAIT }}
+[components.act]
+fmu = "{AnkleActuator}"
+start = {{ ACT }}
+[[connections]]
+from = "gait.load_torque_Nm"
+to = "act.load_torque_Nm"
+"""
+"""The walker's load torque into the actuator (``GAIT`` / ``ACT``: their start values)."""
+
+
+@pytest.fixture
+def write_plant_system(tmp_path, plant_fmus):
+    """Write ``tmp_path/system.toml``, :data:`PLANT_SYSTEM` with the given start values of
+    ``gait`` and ``act`` (TOML inline-table text). Returns the file's path."""
+
+    def write(gait: str = "subject_seed = 1", act: str = "seed = 1") -> Path:
+        text = PLANT_SYSTEM.format(**{k: p.as_posix() for k, p in plant_fmus.items()})
+        path = tmp_path / "system.toml"
+        path.write_text(text.replace("GAIT", gait).replace("ACT", act), encoding="utf-8")
+        return path
+
+    return write
+
+
 @pytest.fixture
 def write_system(tmp_path, cosim_fmus):
     """Write a system file into ``tmp_path``; ``{source}``/``{delay}``/``{counter}`` in the
