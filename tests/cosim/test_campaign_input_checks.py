@@ -118,3 +118,28 @@ def test_an_unreachable_scheduler_is_one_line(write_system, tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and "Traceback" not in err
     assert "cannot connect to the dask scheduler at 'tcp://127.0.0.1:1'" in err
+
+
+@pytest.mark.parametrize("grid, needle", [
+    ("subjects = [3, -1]",
+     "components.gait.start.subject_seed: expected a value in [0, 2147483647] (the variable's "
+     "declared range, from the FMU's model description), got -1"),
+    ('faults = [{ signal = "act", kind = "can_latency", latency_s = 20.0 }]',
+     "components.act.start.can_latency_s: expected a value in [0.0, 10.0]"),
+    ('[grid.parameters]\n"act.can_loss_probability" = [0.1, 1.5]',
+     "components.act.start.can_loss_probability: expected a value in [0.0, 1.0]"),
+])
+def test_start_values_outside_declared_ranges_are_refused_before_a_worker_starts(
+        write_plant_system, tmp_path, capsys, grid, needle):
+    """The FMUs' declared ranges (their model descriptions' min/max) are checked on the
+    client for every scenario: a subject, a fault's parameter override, a grid value."""
+    write_plant_system()
+    spec = tmp_path / "campaign.toml"
+    spec.write_text(f"{HEAD}[grid]\n{grid}\n", encoding="utf-8")
+    out = tmp_path / "out"
+    assert main(["campaign", "--spec", str(spec), "--out", str(out), "--list"]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and f"{spec}: scenario " in err and "Traceback" not in err
+    with pytest.raises(CosimValueError, match="scenario [0-9a-f]{12} "):
+        run_campaign(spec, out, workers=1, processes=False, progress=False)
+    assert not out.exists()
