@@ -88,6 +88,8 @@ def test_nan_command_and_load_keep_outputs_finite(built_fmus):
         ("can_jitter_s", 50.0, "finite and in [0, 10] s, got 50.0"),
         ("can_burst_s", 1e300, "finite and in [0, 1e+06] s, got 1e+300"),
         ("internal_step_s", 1.0, "finite and in [1e-06, 0.01] s, got 1.0"),
+        ("can_loss_probability", 1.0, "in [0, 1), got 1.0"),
+        ("seed", -1, ">= 0, got -1"),
     ],
 )
 def test_invalid_parameter_is_named(built_fmus, name, value, expected):

@@ -149,6 +149,8 @@ def test_invalid_speed_is_named(built_fmus):
          "finite and in [0, 100], got 1.797e+308"),
         ({"sample_period_s": 1e-300}, "sample_period_s",
          "finite and in [1e-05, 0.05] s, got 1e-300"),
+        ({"subject_seed": -1}, "subject_seed", ">= 0, got -1"),
+        ({"noise_seed": -2}, "noise_seed", ">= 0, got -2"),
     ],
 )
 def test_invalid_parameters_are_named_as_the_fmu_calls_them(built_fmus, start, name,
