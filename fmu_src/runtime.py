@@ -432,24 +432,6 @@ def require(condition: bool, fmu: str, name: str, expected: str, got: object) ->
         raise FmuParameterError(f"{fmu}: parameter {name} must be {expected}, got {got!r}")
 
 
-def require_in_range(fmu: str, name: str, value: object, low: float, high: float,
-                     unit: str = "", low_open: bool = False) -> None:
-    """Raise :class:`FmuParameterError` unless ``value`` is a number in ``[low, high]``.
-
-    Parameters
-    ----------
-    fmu, name : str
-        FMU model name and parameter name, for the message.
-    value : object
-        The parameter's value (NaN, Inf and non-numbers fail).
-    low, high : float
-        The bounds (``low`` excluded with ``low_open``).
-    unit : str
-        Text after the bounds in the message (``" s"``, ``" s (0 = off)"``).
-    """
-    ParameterRange(name, low, high, unit, low_open).check(fmu, value)
-
-
 INT32_MAX = 2**31 - 1
 """Largest fmi2Integer (a C int)."""
 SEED_RANGE = (0, INT32_MAX)
