@@ -22,6 +22,7 @@ Findings about libcosimpy 0.0.6 (see ``tests/cosim/test_master_libcosim.py``):
 from __future__ import annotations
 
 from ctypes import POINTER, c_double, c_int, c_int64, c_size_t, c_uint32
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -71,10 +72,8 @@ def run_with_libcosim(system: SystemConfig | str, stop_time_s: float | None = No
         recorded Real or Integer signal (Boolean signals are left out: libcosim's time-series
         observer does not record them).
     """
-    from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimObserver import CosimObserver
     from libcosimpy.CosimSlave import CosimLocalSlave
 
     if not isinstance(system, SystemConfig):
@@ -129,6 +128,16 @@ def run_with_libcosim(system: SystemConfig | str, stop_time_s: float | None = No
         if rc not in (0, True):
             raise CosimRuntimeError(f"libcosim: connecting {c.source} -> {c.target} failed")
 
+    return _observe_and_run(execution, slaves, infos, plan, n_steps, step_ns, keep_alive)
+
+
+def _observe_and_run(execution: Any, slaves: dict[str, int], infos: dict[str, Any], plan: Any,
+                     n_steps: int, step_ns: int, keep_alive: list[Any]) -> dict[str, np.ndarray]:
+    """Record the plan's Real and Integer signals with a time-series observer, run to the
+    stop time and return the samples (see :func:`run_with_libcosim`)."""
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimObserver import CosimObserver
+
     observer = CosimObserver.create_time_series(buffer_size=n_steps + 1)
     execution.add_observer(observer)
     recorded = []
@@ -147,15 +156,59 @@ def run_with_libcosim(system: SystemConfig | str, stop_time_s: float | None = No
 
     out: dict[str, np.ndarray] = {}
     time_ns = None
+    grid_ns = np.arange(n_steps + 1, dtype=np.int64) * step_ns
     for s, slave, vr, integer in recorded:
         t_ns, _steps, vals = _samples(observer, slave, vr, n_steps + 1, integer)
-        if time_ns is None:
-            time_ns = t_ns
-        elif not np.array_equal(time_ns, t_ns):
-            raise CosimRuntimeError(f"libcosim: sample times of {s} differ from the others")
-        out[s] = vals
+        if t_ns.size == n_steps + 1:  # sampled at every base step
+            if time_ns is None:
+                time_ns = t_ns
+            elif not np.array_equal(time_ns, t_ns):
+                raise CosimRuntimeError(f"libcosim: sample times of {s} differ from the others")
+            out[s] = vals
+            continue
+        # a component with its own, coarser step is sampled at its steps only: each value is
+        # held until the next, as our master records it at every base step
+        if t_ns.size == 0 or t_ns[0] != 0 or np.any(np.diff(t_ns) <= 0):
+            raise CosimRuntimeError(f"libcosim: sample times of {s} do not start at 0 and rise")
+        out[s] = vals[np.searchsorted(t_ns, grid_ns, side="right") - 1]
     if time_ns is None:
-        time_ns = np.arange(n_steps + 1, dtype=np.int64) * step_ns
+        time_ns = grid_ns
     execution.stop()
     keep_alive.clear()
     return {"time_ns": time_ns, "time_s": time_ns / 1e9, **out}
+
+
+def run_ssp_with_libcosim(ssp_path: Path | str, quiet: bool = True) -> dict[str, np.ndarray]:
+    """Run an SSP archive (:mod:`cosim.ssp`) as libcosim reads it itself.
+
+    libcosim takes the components, start values, connections, base step and each component's
+    own step (``osp:StepSizeHint``) from the archive; we only name the signals to record (from
+    the same archive, read by :func:`cosim.ssp.load_ssp`). Unlike :func:`run_with_libcosim`,
+    components with their own step size are supported.
+
+    Returns
+    -------
+    dict of str to ndarray
+        As :func:`run_with_libcosim`.
+    """
+    import tempfile
+
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+
+    from cosim.ssp import load_ssp
+
+    if quiet:
+        log_output_level(CosimLogLevel.ERROR)
+    with tempfile.TemporaryDirectory(prefix="pipcosim_ssp_") as tmp:
+        system = load_ssp(ssp_path, tmp)
+        infos = {c.name: read_fmu_info(c.fmu_path) for c in system.components}
+        plan = check_system(system, infos)
+        execution = CosimExecution.from_ssp_file(str(Path(ssp_path).resolve()))
+        slaves = {c.name: execution.slave_index_from_instance_name(c.name)
+                  for c in system.components}
+        missing = [name for name, index in slaves.items() if index < 0]
+        if missing:
+            raise CosimRuntimeError(f"libcosim: components {missing} not found in {ssp_path}")
+        return _observe_and_run(execution, slaves, infos, plan, system.simulation.n_steps,
+                                system.simulation.step_ns, [])

@@ -5,7 +5,11 @@ Stepping semantics (tested in ``tests/cosim/test_master_timing.py``)
 * Integer step counter ``k``; the communication point is ``t_k = k * step_ns`` nanoseconds,
   passed to the FMUs as ``(k * step_ns) / 1e9`` (never accumulated, so no drift).
 * A component with step multiple ``m`` is stepped when ``k % m == 0`` with
-  ``doStep(t_k, m * step)`` (the last step is shortened to end at the stop time).
+  ``doStep(t_k, m * step)`` (the last step is shortened to end at the stop time). What it
+  outputs after that step belongs to ``t_k+m``: it is recorded from row ``k + m`` on (held
+  until its next step ends) and, in Jacobi mode, reaches other components at ``t_k+m``, as in
+  libcosim; in Gauss-Seidel mode the components after it in the order get these newest values
+  at once (the slow component steps first, the fast ones hold its output over the step).
 * Gauss-Seidel (default): components are stepped in a topological order of the connection
   graph (ties in file order). Before its doStep a component's inputs are set from the newest
   outputs of its sources; so a connection from an earlier to a later component adds **zero**

@@ -19,6 +19,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "plant",
     "build_fmus",
     "run",
+    "export_ssp",
     "campaign",
     "bench",
     "demo",

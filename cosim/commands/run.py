@@ -9,10 +9,11 @@ NAME = "run"
 HELP = "co-simulate the FMUs of a system file (results.csv + metrics.json)"
 DESCRIPTION = """\
 Co-simulate any FMI 2.0 co-simulation FMUs described by a TOML system file (see
-ARCHITECTURE.md): integer step counter, Gauss-Seidel order from the connections (or
-[simulation] algorithm = "jacobi"), per-component communication steps. Writes
-OUT/results.csv (time_s + recorded signals) and OUT/metrics.json (doStep timing per
-component, real-time factor, master overhead, configured metrics).
+ARCHITECTURE.md) or by an SSP 1.0 archive (.ssp, or a folder holding SystemStructure.ssd, as
+written by `pipcosim export-ssp` or another tool): integer step counter, Gauss-Seidel order
+from the connections (or [simulation] algorithm = "jacobi"), per-component communication
+steps. Writes OUT/results.csv (time_s + recorded signals) and OUT/metrics.json (doStep
+timing per component, real-time factor, master overhead, configured metrics).
 
 --real-time paces the steps to the wall clock (as a hardware-in-the-loop rig would run them)
 and adds to metrics.json how many steps finished after their deadline, by how much, and the
@@ -40,6 +41,9 @@ def add_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, type=Path, help="output directory")
     parser.add_argument("--stop-time", type=float, default=None, metavar="S",
                         help="override [simulation] stop_time_s")
+    parser.add_argument("--step-size", type=float, default=None, metavar="S",
+                        help="an SSP's base step (required when the SSP names none: it is "
+                             "read from the osp:FixedStepAlgorithm annotation)")
     parser.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default=None,
                         help="override [simulation] algorithm")
     parser.add_argument("--real-time", nargs="?", const=1.0, default=None, type=_factor,
@@ -91,13 +95,24 @@ def format_summary(metrics: dict) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run the system; returns 0 on success (errors propagate to the dispatcher)."""
+    import tempfile
+
+    from cosim.errors import CosimValueError
     from cosim.master import run_system
     from cosim.outpaths import check_output_dir
+    from cosim.ssp import is_ssp, load_ssp
 
     check_output_dir(args.out)
-    result = run_system(args.system, out_dir=args.out, stop_time_s=args.stop_time,
-                        progress=not args.quiet, algorithm=args.algorithm,
-                        real_time_factor=args.real_time)
+    with tempfile.TemporaryDirectory(prefix="pipcosim_ssp_") as tmp:
+        system = args.system
+        if is_ssp(system):
+            system = load_ssp(system, tmp, step_size_s=args.step_size)
+        elif args.step_size is not None:
+            raise CosimValueError("--step-size: only for an SSP (a system file gives "
+                                  "[simulation] step_size_s)")
+        result = run_system(system, out_dir=args.out, stop_time_s=args.stop_time,
+                            progress=not args.quiet, algorithm=args.algorithm,
+                            real_time_factor=args.real_time)
     if not args.quiet:
         print(format_summary(result.metrics))
         print(f"wrote {args.out / 'results.csv'} and {args.out / 'metrics.json'}")

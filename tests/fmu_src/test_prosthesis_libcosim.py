@@ -54,3 +54,23 @@ def test_libcosim_runs_the_prosthesis_system_as_our_jacobi_mode(built_fmus, tmp_
         np.testing.assert_array_equal(lc["controller.status"], ours["controller.status"])
     # not vacuous: the prosthesis walks (the ankle swings through tens of degrees)
     assert np.ptp(ours["plant.ankle_angle_deg"]) > 15.0
+
+
+def test_libcosim_runs_the_prosthesis_system_from_its_ssp_export(built_fmus, tmp_path):
+    """The same system exported by ``pipcosim export-ssp`` and read by libcosim itself
+    (components, start values, connections and step from the archive)."""
+    import dataclasses
+
+    from cosim.libcosim_engine import run_ssp_with_libcosim
+    from cosim.ssp import export_ssp
+    from cosim.system import load_system
+
+    system = load_system(_system_with(built_fmus, "prosthesis.toml", tmp_path))
+    # 3 s of it, without the tracking metric that starts at 5 s
+    system = dataclasses.replace(system.with_stop_time(STOP_S), metrics=())
+    ssp = export_ssp(system, tmp_path / "prosthesis.ssp")
+    lc = run_ssp_with_libcosim(ssp)
+    ours = run_system(system, progress=False, algorithm="jacobi")
+    for s in ("gait.ankle_angle_deg", "controller.ankle_angle_cmd_deg", "plant.ankle_angle_deg"):
+        np.testing.assert_allclose(lc[s], ours[s], rtol=RTOL, atol=ATOL, err_msg=s)
+    assert np.ptp(ours["plant.ankle_angle_deg"]) > 15.0

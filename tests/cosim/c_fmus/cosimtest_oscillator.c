@@ -255,7 +255,8 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
                          const fmi2String v[]) {
     Osc *o = c;
     for (size_t k = 0; k < n; k++) {
-        if (vr[k] != VR_TRACE || o->mode >= 1) return fmi2Error;
+        /* a fixed parameter: before and during initialization (FMI 2.0, 4.2.4) */
+        if (vr[k] != VR_TRACE || o->mode >= 2) return fmi2Error;
         char *s = copy_string(v[k] ? v[k] : "");
         if (s == NULL) return fmi2Error;
         free(o->trace_path);

@@ -1,0 +1,490 @@
+"""Systems as SSP 1.0 archives (System Structure and Parameterization, Modelica Association).
+
+An ``.ssp`` file is a zip holding ``SystemStructure.ssd`` (components, their connectors and
+start values, the connections, the default experiment) and the FMUs under ``resources/``.
+Other tools (libcosim, OMSimulator, FMPy's GUI, ...) open it, so a system written for
+``pipcosim run`` runs there without being wired again, and an SSP made in another tool runs
+here.
+
+Mapping of our system file (``cosim.system``):
+
+* ``[simulation] step_size_s`` -> the Open Simulation Platform's annotation
+  ``osp:FixedStepAlgorithm baseStepSize`` on ``ssd:DefaultExperiment`` (libcosim reads it);
+  ``stop_time_s`` -> ``stopTime``.
+* ``[components.X]`` -> ``ssd:Component name="X" source="resources/<file>.fmu"``, its start
+  values -> an inline ``ssv:ParameterSet`` typed by the FMU's model description, its own step
+  -> ``osp:StepSizeHint``; a connector for every variable that is connected or given a value.
+* ``[[connections]]`` -> ``ssd:Connection``.
+* What SSP has no element for (``[record]``, ``[metrics]``, ``algorithm``,
+  ``real_time_factor``) travels in an annotation of type :data:`PIPCOSIM_ANNOTATION`, which
+  other tools ignore, so an export read back is the same system.
+  ``[[faults]]`` are this master's transforms, which no other tool would apply: a system with
+  faults is refused rather than exported without them.
+
+Reading accepts what this master can run: one flat system of FMU components, connections
+without transformations, inline or ``.ssv`` parameter values, a start time of 0, and a step
+size from the OSP annotation, the pipcosim one or the caller.
+"""
+
+from __future__ import annotations
+
+import math
+import posixpath
+import shutil
+import zipfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+from xml.etree import ElementTree as ET
+
+from cosim.errors import CosimValueError
+from cosim.system import SystemConfig, empty_metrics, load_system, parse_system
+
+SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
+SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
+SSV_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+PC_NS = "urn:pipcosim:ssp-annotations:1"
+OSP_ANNOTATION = "com.opensimulationplatform"
+PIPCOSIM_ANNOTATION = "org.pipcosim.system"
+SSD_NAME = "SystemStructure.ssd"
+FMU_TYPE = "application/x-fmu-sharedlibrary"
+MAX_SSD_BYTES = 64 * 2**20
+_NS = {"ssd": SSD_NS, "ssc": SSC_NS, "ssv": SSV_NS, "osp": OSP_NS, "pc": PC_NS}
+for _prefix, _uri in _NS.items():
+    ET.register_namespace(_prefix, _uri)
+
+
+def _q(prefix: str, tag: str) -> str:
+    return f"{{{_NS[prefix]}}}{tag}"
+
+
+def _number_text(value: float) -> str:
+    """Shortest text that reads back as the same double."""
+    return repr(float(value))
+
+
+# --------------------------------------------------------------------------- export
+
+
+def export_ssp(system: SystemConfig | Path | str, out_path: Path | str) -> Path:
+    """Write ``system`` and its FMUs as one SSP 1.0 archive.
+
+    Parameters
+    ----------
+    system : SystemConfig or path of a system file
+    out_path : Path or str
+        The ``.ssp`` file to write (replaced atomically).
+
+    Returns
+    -------
+    Path
+        ``out_path``.
+
+    Raises
+    ------
+    CosimValueError
+        The system has ``[[faults]]``, or fails the master's checks against its FMUs.
+    """
+    from cosim.master import check_system, read_fmu_info
+
+    if not isinstance(system, SystemConfig):
+        system = load_system(system)
+    if system.faults:
+        raise CosimValueError(
+            f"export-ssp: the system has {len(system.faults)} [[faults]], which are this "
+            f"master's connection transforms and have no SSP form (another tool would run "
+            f"the system without them); remove them to export")
+    empty = empty_metrics(system)
+    if empty:  # the archive would be refused when read, as a system file is
+        raise CosimValueError(f"export-ssp: {empty[0]}")
+    out_path = Path(out_path)
+    if out_path.suffix.lower() != ".ssp":
+        raise CosimValueError(f"export-ssp: the archive's name must end in .ssp, got "
+                              f"{out_path.name!r}")
+    infos = {c.name: read_fmu_info(c.fmu_path) for c in system.components}
+    check_system(system, infos)  # names and start-value types, as a run would check them
+    resources = _resource_names(system)
+    ssd = _ssd_element(system, infos, resources)
+    data = ET.tostring(ssd, encoding="utf-8", xml_declaration=True)
+    validate_ssd(data)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out_path.with_name(out_path.name + ".tmp")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr(SSD_NAME, data)
+        for fmu, name in resources.items():
+            z.write(fmu, name)
+    tmp.replace(out_path)
+    return out_path
+
+
+def _resource_names(system: SystemConfig) -> dict[Path, str]:
+    """``resources/<file>.fmu`` per distinct FMU file (a suffix where two files share a name)."""
+    names: dict[Path, str] = {}
+    taken: set[str] = set()
+    for comp in system.components:
+        path = comp.fmu_path.resolve()
+        if path in names:
+            continue
+        stem, name, i = path.stem, f"resources/{path.name}", 2
+        while name in taken:
+            name, i = f"resources/{stem}_{i}.fmu", i + 1
+        names[path] = name
+        taken.add(name)
+    return names
+
+
+def _ssd_element(system: SystemConfig, infos: Mapping[str, Any],
+                 resources: Mapping[Path, str]) -> ET.Element:
+    sim = system.simulation
+    name = system.path.stem if system.path else "system"
+    root = ET.Element(_q("ssd", "SystemStructureDescription"),
+                      {"version": "1.0", "name": name, "generationTool": "pipcosim"})
+    sys_el = ET.SubElement(root, _q("ssd", "System"), {"name": name})
+    used: dict[str, list[str]] = {c.name: list(c.start) for c in system.components}
+    for c in system.connections:
+        for comp, var in ((c.source_component, c.source_variable),
+                          (c.target_component, c.target_variable)):
+            if var not in used[comp]:
+                used[comp].append(var)
+    elements = ET.SubElement(sys_el, _q("ssd", "Elements"))
+    for comp in system.components:
+        variables = infos[comp.name].variables
+        el = ET.SubElement(elements, _q("ssd", "Component"),
+                           {"name": comp.name, "type": FMU_TYPE,
+                            "source": resources[comp.fmu_path.resolve()]})
+        connectors = ET.SubElement(el, _q("ssd", "Connectors"))
+        for var in used[comp.name]:
+            v = variables[var]
+            kind = v.causality if v.causality in ("input", "output", "parameter",
+                                                  "calculatedParameter") else "inout"
+            conn = ET.SubElement(connectors, _q("ssd", "Connector"), {"name": var, "kind": kind})
+            ET.SubElement(conn, _q("ssc", v.type))
+        if comp.start:
+            bindings = ET.SubElement(el, _q("ssd", "ParameterBindings"))
+            binding = ET.SubElement(bindings, _q("ssd", "ParameterBinding"))
+            values = ET.SubElement(binding, _q("ssd", "ParameterValues"))
+            pset = ET.SubElement(values, _q("ssv", "ParameterSet"),
+                                 {"version": "1.0", "name": f"{comp.name}_start"})
+            params = ET.SubElement(pset, _q("ssv", "Parameters"))
+            for var, value in comp.start.items():
+                vtype = variables[var].type
+                p = ET.SubElement(params, _q("ssv", "Parameter"), {"name": var})
+                ET.SubElement(p, _q("ssv", vtype), {"value": _value_text(value, vtype)})
+        if comp.step_multiple != 1:
+            ann = ET.SubElement(ET.SubElement(el, _q("ssd", "Annotations")),
+                                _q("ssc", "Annotation"), {"type": OSP_ANNOTATION})
+            ET.SubElement(ann, _q("osp", "StepSizeHint"),
+                          {"value": _number_text(comp.step_multiple * sim.step_ns / 1e9)})
+    if system.connections:
+        conns = ET.SubElement(sys_el, _q("ssd", "Connections"))
+        for c in system.connections:
+            ET.SubElement(conns, _q("ssd", "Connection"), {
+                "startElement": c.source_component, "startConnector": c.source_variable,
+                "endElement": c.target_component, "endConnector": c.target_variable})
+    experiment = ET.SubElement(root, _q("ssd", "DefaultExperiment"),
+                               {"startTime": "0.0", "stopTime": _number_text(sim.stop_time_s)})
+    ann = ET.SubElement(ET.SubElement(experiment, _q("ssd", "Annotations")),
+                        _q("ssc", "Annotation"), {"type": OSP_ANNOTATION})
+    ET.SubElement(ET.SubElement(ann, _q("osp", "Algorithm")), _q("osp", "FixedStepAlgorithm"),
+                  {"baseStepSize": _number_text(sim.step_size_s)})
+    root_ann = ET.SubElement(ET.SubElement(root, _q("ssd", "Annotations")),
+                             _q("ssc", "Annotation"), {"type": PIPCOSIM_ANNOTATION})
+    extra = ET.SubElement(root_ann, _q("pc", "System"), _pipcosim_settings(system))
+    if system.record.signals is not None or system.record.interval_multiple != 1:
+        rec = ET.SubElement(extra, _q("pc", "Record"), {
+            "interval_s": _number_text(system.record.interval_multiple * sim.step_ns / 1e9),
+            "all_outputs": "true" if system.record.signals is None else "false"})
+        for s in system.record.signals or ():
+            ET.SubElement(rec, _q("pc", "Signal"), {"name": s})
+    for m in system.metrics:
+        attrs = {"name": m.name, "start_s": _number_text(m.start_s)}
+        if hasattr(m, "reference"):
+            attrs.update(kind="tracking", actual=m.actual, reference=m.reference)
+        else:
+            attrs.update(kind="latency", input=m.input, output=m.output,
+                         threshold=_number_text(m.threshold))
+        ET.SubElement(extra, _q("pc", "Metric"), attrs)
+    return root
+
+
+def _pipcosim_settings(system: SystemConfig) -> dict[str, str]:
+    sim = system.simulation
+    out = {"algorithm": sim.algorithm}
+    if sim.real_time_factor is not None:
+        out["real_time_factor"] = _number_text(sim.real_time_factor)
+    return out
+
+
+def _value_text(value: Any, vtype: str) -> str:
+    if vtype == "Boolean":
+        return "true" if value else "false"
+    if vtype == "Integer":
+        return str(int(value))
+    if vtype == "Real":
+        return _number_text(value)
+    return str(value)
+
+
+def validate_ssd(data: bytes) -> None:
+    """Check ``SystemStructure.ssd`` bytes against the SSP 1.0 schema (the copy fmpy ships).
+
+    Raises
+    ------
+    CosimValueError
+        With the schema's first messages.
+    """
+    from fmpy.ssp.ssd import validate_tree
+    from lxml import etree
+
+    try:
+        root = etree.fromstring(data, etree.XMLParser(resolve_entities=False, no_network=True))
+        validate_tree(root, "SystemStructureDescription.xsd")
+    except Exception as exc:  # lxml syntax errors and fmpy's plain Exception alike
+        raise CosimValueError(f"{SSD_NAME}: not a valid SSP 1.0 system structure: "
+                              f"{str(exc).strip()[:600]}") from exc
+
+
+# --------------------------------------------------------------------------- import
+
+
+def is_ssp(path: Path | str) -> bool:
+    """Whether ``path`` names an SSP: a ``.ssp`` file or a folder with ``SystemStructure.ssd``."""
+    path = Path(path)
+    return path.suffix.lower() == ".ssp" or (path.is_dir() and (path / SSD_NAME).is_file())
+
+
+def load_ssp(path: Path | str, extract_dir: Path | str,
+             step_size_s: float | None = None) -> SystemConfig:
+    """Read an SSP archive (or a folder holding ``SystemStructure.ssd``) as a system.
+
+    Parameters
+    ----------
+    path : Path or str
+        The ``.ssp`` file or folder.
+    extract_dir : Path or str
+        Where the archive's files are extracted (the FMUs are run from there; keep it until
+        the run is over).
+    step_size_s : float or None
+        Base step; overrides the SSP's (required when the SSP gives none).
+
+    Returns
+    -------
+    SystemConfig
+
+    Raises
+    ------
+    CosimValueError
+        The archive or its system structure is invalid, or uses what this master cannot run
+        (the message says which element).
+    """
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"SSP not found: {path}")
+    root_dir = _unpack(path, Path(extract_dir))
+    data = (root_dir / SSD_NAME).read_bytes()
+    validate_ssd(data)
+    root = ET.fromstring(data)
+    where = f"{path}: {SSD_NAME}"
+    try:
+        doc = _system_document(root, root_dir, step_size_s)
+        return parse_system(doc, base_dir=root_dir, path=path.resolve())
+    except CosimValueError as exc:
+        raise CosimValueError(f"{where}: {exc}") from exc
+
+
+def _unpack(path: Path, extract_dir: Path) -> Path:
+    if path.is_dir():
+        if not (path / SSD_NAME).is_file():
+            raise CosimValueError(f"{path}: a folder given as an SSP must hold {SSD_NAME}")
+        return path.resolve()
+    try:
+        archive = zipfile.ZipFile(path)
+    except zipfile.BadZipFile as exc:
+        raise CosimValueError(f"{path}: not an SSP archive (not a zip file)") from exc
+    with archive:
+        names = archive.namelist()
+        if SSD_NAME not in names:
+            raise CosimValueError(f"{path}: the archive has no {SSD_NAME} at its root")
+        if archive.getinfo(SSD_NAME).file_size > MAX_SSD_BYTES:
+            raise CosimValueError(f"{path}: {SSD_NAME} is larger than {MAX_SSD_BYTES} bytes")
+        extract_dir.mkdir(parents=True, exist_ok=True)
+        for info in archive.infolist():
+            name = info.filename
+            parts = posixpath.normpath(name).split("/")
+            if name.startswith("/") or ".." in parts or ":" in parts[0]:
+                raise CosimValueError(f"{path}: unsafe path in the archive: {name!r}")
+            if info.is_dir():
+                continue
+            target = extract_dir / Path(*parts)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            with archive.open(info) as src, target.open("wb") as dst:
+                shutil.copyfileobj(src, dst)
+    return extract_dir.resolve()
+
+
+def _system_document(root: ET.Element, root_dir: Path,
+                     step_size_s: float | None) -> dict[str, Any]:
+    """The system-file document (as :func:`cosim.system.parse_system` takes it) of an SSD."""
+    sys_el = root.find("ssd:System", _NS)
+    assert sys_el is not None  # the schema requires it
+    if sys_el.find("ssd:Elements/ssd:System", _NS) is not None:
+        raise CosimValueError("nested ssd:System elements (subsystems) are not supported: "
+                              "flatten the system into one")
+    if sys_el.find("ssd:Elements/ssd:SignalDictionaryReference", _NS) is not None:
+        raise CosimValueError("signal dictionaries are not supported")
+    extra = root.find(f"ssd:Annotations/ssc:Annotation[@type='{PIPCOSIM_ANNOTATION}']/"
+                      "pc:System", _NS)
+    components: dict[str, Any] = {}
+    base_step = step_size_s if step_size_s is not None else _osp_base_step(root)
+    if base_step is None:
+        raise CosimValueError(
+            "no step size: the SSP has no osp:FixedStepAlgorithm annotation on "
+            "ssd:DefaultExperiment; give one (pipcosim run --step-size S)")
+    for comp in sys_el.findall("ssd:Elements/ssd:Component", _NS):
+        name = comp.get("name", "")
+        what = f"component {name!r}"
+        ctype = comp.get("type", FMU_TYPE)
+        if ctype != FMU_TYPE:
+            raise CosimValueError(f"{what}: type {ctype!r} is not supported (only FMUs, "
+                                  f"{FMU_TYPE!r})")
+        source = comp.get("source", "")
+        if "://" in source or source.startswith(("/", "file:")) or ".." in source.split("/"):
+            raise CosimValueError(f"{what}: source {source!r} must be a path inside the SSP "
+                                  f"(such as resources/{name}.fmu)")
+        if comp.find("ssd:ParameterBindings/ssd:ParameterBinding/ssd:ParameterMapping",
+                     _NS) is not None:
+            raise CosimValueError(f"{what}: parameter mappings (.ssm) are not supported")
+        table: dict[str, Any] = {"fmu": str(root_dir / source),
+                                 "start": _start_values(comp, root_dir, what)}
+        hint = comp.find(f"ssd:Annotations/ssc:Annotation[@type='{OSP_ANNOTATION}']/"
+                         "osp:StepSizeHint", _NS)
+        if hint is not None:
+            table["step_size_s"] = _float_attr(hint, "value", f"{what}: osp:StepSizeHint")
+        components[name] = table
+    connections = []
+    for c in sys_el.findall("ssd:Connections/ssd:Connection", _NS):
+        ends = [c.get(k) for k in ("startElement", "startConnector", "endElement",
+                                   "endConnector")]
+        if not ends[0] or not ends[2]:
+            raise CosimValueError(f"connection {ends[1]} -> {ends[3]}: connections to the "
+                                  f"system's own connectors are not supported")
+        if len(c):
+            kinds = sorted({child.tag.split('}')[-1] for child in c} - {"Annotations",
+                                                                        "ConnectionGeometry"})
+            if kinds:
+                raise CosimValueError(f"connection {ends[0]}.{ends[1]} -> {ends[2]}."
+                                      f"{ends[3]}: {kinds} are not supported (connections "
+                                      f"copy values unchanged here)")
+        connections.append({"from": f"{ends[0]}.{ends[1]}", "to": f"{ends[2]}.{ends[3]}"})
+    experiment = root.find("ssd:DefaultExperiment", _NS)
+    start_t = _float_attr(experiment, "startTime", "ssd:DefaultExperiment", 0.0)
+    if start_t != 0.0:
+        raise CosimValueError(f"ssd:DefaultExperiment startTime={start_t!r}: runs here start "
+                              f"at 0")
+    stop_t = _float_attr(experiment, "stopTime", "ssd:DefaultExperiment")
+    if stop_t is None:
+        raise CosimValueError("ssd:DefaultExperiment has no stopTime")
+    simulation: dict[str, Any] = {"step_size_s": base_step, "stop_time_s": stop_t}
+    doc: dict[str, Any] = {"simulation": simulation, "components": components,
+                           "connections": connections}
+    if extra is not None:
+        _read_pipcosim_settings(extra, doc)
+    return doc
+
+
+def _osp_base_step(root: ET.Element) -> float | None:
+    algo = root.find(f"ssd:DefaultExperiment/ssd:Annotations/ssc:Annotation"
+                     f"[@type='{OSP_ANNOTATION}']/osp:Algorithm/osp:FixedStepAlgorithm", _NS)
+    if algo is None:
+        return None
+    return _float_attr(algo, "baseStepSize", "osp:FixedStepAlgorithm")
+
+
+def _float_attr(el: ET.Element | None, key: str, what: str,
+                default: float | None = None) -> float | None:
+    if el is None or el.get(key) is None:
+        return default
+    try:
+        value = float(el.get(key, ""))
+    except ValueError:
+        raise CosimValueError(f"{what}: {key}={el.get(key)!r} is not a number") from None
+    if not math.isfinite(value):
+        raise CosimValueError(f"{what}: {key}={el.get(key)!r} is not finite")
+    return value
+
+
+def _start_values(comp: ET.Element, root_dir: Path, what: str) -> dict[str, Any]:
+    """Start values from inline parameter sets and from ``.ssv`` files in the SSP."""
+    values: dict[str, Any] = {}
+    for binding in comp.findall("ssd:ParameterBindings/ssd:ParameterBinding", _NS):
+        prefix = binding.get("prefix", "")
+        source = binding.get("source")
+        if source is not None:
+            if "://" in source or source.startswith("/") or ".." in source.split("/"):
+                raise CosimValueError(f"{what}: parameter file {source!r} must be inside the "
+                                      f"SSP")
+            ssv = root_dir / source
+            if not ssv.is_file():
+                raise CosimValueError(f"{what}: parameter file {source!r} is not in the SSP")
+            pset = ET.fromstring(ssv.read_bytes())
+            if pset.tag != _q("ssv", "ParameterSet"):
+                raise CosimValueError(f"{what}: {source!r} is not an ssv:ParameterSet")
+            sets = [pset]
+        else:
+            sets = binding.findall("ssd:ParameterValues/ssv:ParameterSet", _NS)
+        for pset in sets:
+            for p in pset.findall("ssv:Parameters/ssv:Parameter", _NS):
+                name = p.get("name", "")
+                if prefix and name.startswith(prefix):
+                    name = name[len(prefix):]
+                values[name] = _parameter_value(p, f"{what}: parameter {name!r}")
+    return values
+
+
+def _parameter_value(p: ET.Element, what: str) -> Any:
+    for vtype in ("Real", "Integer", "Boolean", "String"):
+        el = p.find(f"ssv:{vtype}", _NS)
+        if el is None:
+            continue
+        text = el.get("value")
+        if text is None:
+            raise CosimValueError(f"{what}: ssv:{vtype} has no value")
+        if vtype == "Real":
+            return _float_attr(el, "value", what)
+        if vtype == "Integer":
+            try:
+                return int(text)
+            except ValueError:
+                raise CosimValueError(f"{what}: {text!r} is not an integer") from None
+        if vtype == "Boolean":
+            if text not in ("true", "false", "1", "0"):
+                raise CosimValueError(f"{what}: {text!r} is not a boolean")
+            return text in ("true", "1")
+        return text
+    kinds = [child.tag.split("}")[-1] for child in p]
+    raise CosimValueError(f"{what}: only Real, Integer, Boolean and String values are "
+                          f"supported, got {kinds}")
+
+
+def _read_pipcosim_settings(extra: ET.Element, doc: dict[str, Any]) -> None:
+    if extra.get("algorithm"):
+        doc["simulation"]["algorithm"] = extra.get("algorithm")
+    rtf = _float_attr(extra, "real_time_factor", "pc:System")
+    if rtf is not None:
+        doc["simulation"]["real_time_factor"] = rtf
+    rec = extra.find("pc:Record", _NS)
+    if rec is not None:
+        record: dict[str, Any] = {"interval_s": _float_attr(rec, "interval_s", "pc:Record")}
+        if rec.get("all_outputs") != "true":
+            record["signals"] = [s.get("name", "") for s in rec.findall("pc:Signal", _NS)]
+        doc["record"] = record
+    metrics: dict[str, Any] = {}
+    for m in extra.findall("pc:Metric", _NS):
+        table: dict[str, Any] = {k: v for k, v in m.attrib.items() if k != "name"}
+        for key in ("start_s", "threshold"):
+            if key in table:
+                table[key] = _float_attr(m, key, f"pc:Metric {m.get('name')!r}")
+        metrics[m.get("name", "")] = table
+    if metrics:
+        doc["metrics"] = metrics
