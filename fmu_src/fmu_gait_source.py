@@ -191,6 +191,7 @@ class GaitSource(GuardedSlave):
         self._take(*self._stream.advance(1))
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        super().setup_experiment(start_time, stop_time, tolerance)
         # None when the host sets no stop time (older pythonfmu versions pass none at all)
         self._stop_time_s = (float(stop_time) if stop_time is not None
                              and math.isfinite(stop_time) else None)

@@ -96,6 +96,8 @@ class GuardedSlave(Fmi2Slave):
         self._initialized = False  # exitInitializationMode was called
         self._terminated = False
         self._access = None  # value-reference tables (_build_access), built on first use
+        # the communication point the next doStep must start at (None: not known yet)
+        self._next_time_s: float | None = None
 
     @classmethod
     def parameter_ranges(cls) -> tuple[ParameterRange, ...]:
@@ -117,6 +119,12 @@ class GuardedSlave(Fmi2Slave):
         if self._error is None:
             self._error = reason
 
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        super().setup_experiment(start_time, stop_time, tolerance)
+        # FMI 2.0: the first doStep starts at the experiment's start time
+        if isinstance(start_time, (int, float)) and math.isfinite(start_time):
+            self._next_time_s = float(start_time)
+
     def exit_initialization_mode(self):
         self._initialized = True
         try:
@@ -137,11 +145,22 @@ class GuardedSlave(Fmi2Slave):
             self._fail(f"doStep at t={current_time!r} s: the communication point must be a "
                        "finite time")
             return False
+        expected = self._next_time_s
+        if expected is not None and not is_close_time(current_time, expected):
+            # as the Modelica Association's Reference FMUs: a gap, a jump or a step back
+            # without restoring an FMU state is the host's mistake, not a time to step from
+            self._fail(f"doStep at t={current_time!r} s: expected the communication point "
+                       f"{expected!r} s (the previous one plus its step; a host goes back only "
+                       f"by restoring an FMU state)")
+            return False
         try:
-            return self._step(current_time, step_size)
+            stepped = self._step(current_time, step_size)
         except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
             self._fail(f"step at t={current_time!r} s failed: {exc!r}")
             return False
+        if stepped:
+            self._next_time_s = current_time + step_size
+        return stepped
 
     # fmi2Get/Set{Real,Integer,Boolean,String}: pythonfmu's own raise on a host error (a value
     # reference that does not exist, another type, an output), which is fatal. These check the
@@ -310,10 +329,23 @@ class GuardedSlave(Fmi2Slave):
                                      f"{var.value_reference}): expected a {type(var).__name__}"
                                      f" value, got {value!r:.80}")
 
+    def _get_fmu_state(self):
+        state = super()._get_fmu_state()
+        state[_NEXT_TIME_KEY] = self._next_time_s
+        return state
+
     def _restore_state(self, state) -> None:
         """Restore a state of :meth:`_get_fmu_state` (subclasses restore their own part,
-        then call this for the registered variables)."""
+        then call this for the registered variables and the next communication point)."""
+        state = dict(state)
+        next_time_s = state.pop(_NEXT_TIME_KEY, None)  # absent from an older build's state
+        if next_time_s is not None and not (isinstance(next_time_s, (int, float))
+                                            and not isinstance(next_time_s, bool)
+                                            and math.isfinite(next_time_s)):
+            raise ValueError(f"{_NEXT_TIME_KEY}: expected a finite time or null, got "
+                             f"{next_time_s!r:.80}")
         super()._set_fmu_state(state)
+        self._next_time_s = None if next_time_s is None else float(next_time_s)
 
     def _configure(self) -> None:  # pragma: no cover - every FMU overrides it
         raise NotImplementedError
@@ -328,6 +360,15 @@ def _a(word: str) -> str:
 
 
 _BOOLS = (bool, np.bool_)
+_NEXT_TIME_KEY = "_next_time_s"
+TIME_RTOL = 1e-12
+"""Tolerance of the communication-point check, relative to max(1 s, |t|): the host's own
+t + h rounds by an ulp or two, never by this much."""
+
+
+def is_close_time(t_s: float, expected_s: float) -> bool:
+    """Whether a doStep's communication point ``t_s`` is the expected one, to rounding."""
+    return abs(t_s - expected_s) <= TIME_RTOL * max(1.0, abs(expected_s))
 _STATE_VALUE_TYPES = {Real: (int, float, np.integer, np.floating), Integer: (int, np.integer),
                       Boolean: _BOOLS, String: str}
 """Python types a state may hold for a variable of each FMI type."""

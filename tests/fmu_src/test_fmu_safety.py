@@ -276,3 +276,67 @@ def test_a_state_of_an_instance_with_other_estimator_settings_is_refused(built_f
     _restore(same, state_to_bytes(state))  # the same settings: restored
     assert not _errors(same), same.messages
     same.close()
+
+
+@pytest.mark.parametrize("name", FMUS)
+@pytest.mark.parametrize("t", [0.25, 0.1999, 0.1])  # ahead, a hair back, a step back
+def test_a_communication_point_other_than_the_expected_one_is_refused(built_fmus, name, t):
+    """After 200 steps of 1 ms the next doStep must start at 0.2 s (as the Reference FMUs
+    check it); a gap, a jump or a step back without restoring a state is the host's mistake."""
+    inst = _ready(built_fmus, name, n_steps=200)
+    with pytest.raises(Exception, match="discard"):
+        inst.fmu.doStep(t, STEP_S)
+    _assert_failed(inst, f"doStep at t={t!r} s: expected the communication point 0.2")
+
+
+@pytest.mark.parametrize("name", FMUS)
+def test_a_host_that_adds_up_its_steps_is_not_refused(built_fmus, name):
+    """t += h rounds differently from k * h; over 2000 steps the two differ by up to 1e-13 s,
+    and each communication point is within rounding of the previous one plus its step."""
+    inst = FmuInstance(built_fmus.fmus[name], instance_name=f"sum_{name}")
+    inst.instantiate()
+    inst.initialize({})
+    t = 0.0
+    for _ in range(2000):
+        inst.fmu.doStep(t, STEP_S)
+        t += STEP_S
+    assert t != 2000 * STEP_S and not _errors(inst), inst.messages
+    inst.close()
+
+
+@pytest.mark.parametrize("name", FMUS)
+def test_a_restored_state_brings_its_communication_point(built_fmus, name):
+    inst = _ready(built_fmus, name, n_steps=100)  # the next point is 0.1 s
+    state = inst.fmu.getFMUstate()
+    for k in range(100, 150):
+        inst.fmu.doStep(k * STEP_S, STEP_S)
+    inst.fmu.setFMUstate(state)  # back to 0.1 s, as a host that iterates a step does
+    inst.fmu.freeFMUstate(state)
+    inst.fmu.doStep(0.1, STEP_S)
+    assert not _errors(inst), inst.messages
+    # a state from a build without the key (older) leaves the next point open
+    old = _saved(inst)
+    del old["_next_time_s"]
+    _restore(inst, state_to_bytes(old))
+    inst.fmu.doStep(0.5, STEP_S)
+    assert not _errors(inst), inst.messages
+    _restore(inst, state_to_bytes({**old, "_next_time_s": "soon"}))
+    _assert_failed(inst, "_next_time_s: expected a finite time or null, got 'soon'")
+
+
+@pytest.mark.parametrize("name", FMUS)
+def test_the_first_step_starts_at_the_experiment_s_start_time(built_fmus, name):
+    for t0, first, ok in ((5.0, 5.0, True), (5.0, 0.0, False)):
+        inst = FmuInstance(built_fmus.fmus[name], instance_name=f"start_{name}")
+        inst.instantiate()
+        inst.fmu.setupExperiment(startTime=t0)
+        inst.fmu.enterInitializationMode()
+        inst.fmu.exitInitializationMode()
+        if ok:
+            inst.fmu.doStep(first, STEP_S)
+            assert not _errors(inst), inst.messages
+            inst.close()
+        else:
+            with pytest.raises(Exception, match="discard"):
+                inst.fmu.doStep(first, STEP_S)
+            _assert_failed(inst, "doStep at t=0.0 s: expected the communication point 5.0 s")
