@@ -51,6 +51,9 @@ def add_parser(parser: argparse.ArgumentParser) -> None:
                         help="pace the steps to the wall clock, FACTOR x real time (default "
                              "1; overrides [simulation] real_time_factor) and report missed "
                              "step deadlines")
+    parser.add_argument("--plot", action="store_true",
+                        help="also draw OUT/results.png: each tracking metric's signals, then "
+                             "every recorded signal over time")
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no table")
 
 
@@ -113,7 +116,12 @@ def run(args: argparse.Namespace) -> int:
         result = run_system(system, out_dir=args.out, stop_time_s=args.stop_time,
                             progress=not args.quiet, algorithm=args.algorithm,
                             real_time_factor=args.real_time)
+    written = [args.out / "results.csv", args.out / "metrics.json"]
+    if args.plot:
+        from cosim.results_plot import plot_run
+
+        written.append(plot_run(result, args.out / "results.png"))
     if not args.quiet:
         print(format_summary(result.metrics))
-        print(f"wrote {args.out / 'results.csv'} and {args.out / 'metrics.json'}")
+        print(f"wrote {', '.join(str(p) for p in written[:-1])} and {written[-1]}")
     return 0

@@ -66,3 +66,20 @@ def test_run_stop_time_override_and_bad_name_exit_code(write_system, tmp_path, c
     bad = write_system(SYS.replace('to = "dly.u"', 'to = "dly.v"'), name="bad.toml")
     assert main(["run", "--system", str(bad), "--out", str(out)]) == 2
     assert "unknown variable 'v'" in capsys.readouterr().err
+
+
+def test_run_plot_draws_the_tracking_metric_and_every_recorded_signal(write_system, tmp_path,
+                                                                      capsys):
+    from matplotlib import image
+
+    out = tmp_path / "run"
+    assert main(["run", "--system", str(write_system(SYS)), "--out", str(out), "--plot"]) == 0
+    assert f"and {out / 'results.png'}" in capsys.readouterr().out
+    png = image.imread(out / "results.png")
+    # one panel for the tracking metric, one per recorded signal: 3 panels at 1.5 in each
+    assert png.shape[0] == round((1.6 + 1.5 * 3) * 110) and png.shape[1] == 1100
+    assert png[..., :3].std() > 0.05  # something is drawn
+    assert not (tmp_path / "quiet" / "results.png").exists()
+    assert main(["run", "--system", str(write_system(SYS)), "--out", str(tmp_path / "quiet"),
+                 "--quiet"]) == 0
+    assert not (tmp_path / "quiet" / "results.png").exists()  # only when asked
