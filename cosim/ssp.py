@@ -340,7 +340,8 @@ def _system_document(root: ET.Element, root_dir: Path,
     if base_step is None:
         raise CosimValueError(
             "no step size: the SSP has no osp:FixedStepAlgorithm annotation on "
-            "ssd:DefaultExperiment; give one (pipcosim run --step-size S)")
+            "ssd:DefaultExperiment and no FixedStepMaster in the system's annotations; give "
+            "one (pipcosim run --step-size S)")
     for comp in sys_el.findall("ssd:Elements/ssd:Component", _NS):
         name = comp.get("name", "")
         what = f"component {name!r}"
@@ -394,11 +395,19 @@ def _system_document(root: ET.Element, root_dir: Path,
 
 
 def _osp_base_step(root: ET.Element) -> float | None:
+    """The base step an SSP names: the Open Simulation Platform's ``osp:FixedStepAlgorithm``,
+    else a ``FixedStepMaster stepSize`` in an annotation of the system (OMSimulator's
+    ``ssd:SimulationInformation``, carried as a vendor annotation in SSP 1.0), else None."""
     algo = root.find(f"ssd:DefaultExperiment/ssd:Annotations/ssc:Annotation"
                      f"[@type='{OSP_ANNOTATION}']/osp:Algorithm/osp:FixedStepAlgorithm", _NS)
-    if algo is None:
-        return None
-    return _float_attr(algo, "baseStepSize", "osp:FixedStepAlgorithm")
+    if algo is not None:
+        return _float_attr(algo, "baseStepSize", "osp:FixedStepAlgorithm")
+    for scope in (root.find("ssd:System/ssd:Annotations", _NS),
+                  root.find("ssd:DefaultExperiment/ssd:Annotations", _NS)):
+        for el in scope.iter() if scope is not None else ():
+            if el.tag.rsplit("}", 1)[-1] == "FixedStepMaster" and el.get("stepSize"):
+                return _float_attr(el, "stepSize", "FixedStepMaster")
+    return None
 
 
 def _float_attr(el: ET.Element | None, key: str, what: str,

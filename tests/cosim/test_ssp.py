@@ -197,6 +197,14 @@ def test_a_step_size_can_be_given_when_the_ssp_names_none(multirate, tmp_path):
     given = load_ssp(bare, tmp_path / "x", step_size_s=0.001)
     assert given.simulation == load_ssp(ssp, tmp_path / "y").simulation
     assert given.component("osc").step_multiple == 5
+    # OMSimulator's way: a FixedStepMaster in a vendor annotation of the system
+    oms = _edited(bare, tmp_path, lambda t: t.replace(
+        "</ssd:Connections>", '</ssd:Connections><ssd:Annotations><ssc:Annotation '
+        'type="org.openmodelica"><oms:SimulationInformation xmlns:oms="https://raw.githubusercont'
+        'ent.com/OpenModelica/OMSimulator/master/schema/oms"><oms:FixedStepMaster '
+        'description="oms-ma" stepSize="0.001" /></oms:SimulationInformation></ssc:Annotation>'
+        '</ssd:Annotations>', 1), name="oms.ssp")
+    assert load_ssp(oms, tmp_path / "z").simulation == given.simulation
 
 
 def test_parameter_values_from_an_ssv_file_in_the_archive(multirate, tmp_path):
