@@ -237,12 +237,26 @@ def validate_ssd(data: bytes) -> None:
     from fmpy.ssp.ssd import validate_tree
     from lxml import etree
 
+    refuse_dtd(data, SSD_NAME)
     try:
         root = etree.fromstring(data, etree.XMLParser(resolve_entities=False, no_network=True))
         validate_tree(root, "SystemStructureDescription.xsd")
     except Exception as exc:  # lxml syntax errors and fmpy's plain Exception alike
         raise CosimValueError(f"{SSD_NAME}: not a valid SSP 1.0 system structure: "
                               f"{str(exc).strip()[:600]}") from exc
+
+
+def refuse_dtd(data: bytes, what: str) -> None:
+    """Refuse XML with a document type declaration: SSP files need none, and its entities
+    are how XML bombs expand a small file into gigabytes.
+
+    Raises
+    ------
+    CosimValueError
+    """
+    if b"<!doctype" in data[:65536].lower() or b"<!entity" in data.lower():
+        raise CosimValueError(f"{what}: XML with a DOCTYPE or ENTITY declaration is refused "
+                              f"(SSP files have none)")
 
 
 # --------------------------------------------------------------------------- import
@@ -436,7 +450,16 @@ def _start_values(comp: ET.Element, root_dir: Path, what: str) -> dict[str, Any]
             ssv = root_dir / source
             if not ssv.is_file():
                 raise CosimValueError(f"{what}: parameter file {source!r} is not in the SSP")
-            pset = ET.fromstring(ssv.read_bytes())
+            if ssv.stat().st_size > MAX_SSD_BYTES:
+                raise CosimValueError(f"{what}: parameter file {source!r} is larger than "
+                                      f"{MAX_SSD_BYTES} bytes")
+            ssv_data = ssv.read_bytes()
+            refuse_dtd(ssv_data, source)
+            try:
+                pset = ET.fromstring(ssv_data)
+            except ET.ParseError as exc:
+                raise CosimValueError(f"{what}: parameter file {source!r} is not XML: "
+                                      f"{exc}") from None
             if pset.tag != _q("ssv", "ParameterSet"):
                 raise CosimValueError(f"{what}: {source!r} is not an ssv:ParameterSet")
             sets = [pset]

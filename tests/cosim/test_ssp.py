@@ -239,3 +239,16 @@ def test_a_system_whose_metric_has_no_samples_is_not_exported(multirate, tmp_pat
     with pytest.raises(CosimValueError, match=r"export-ssp: metrics\.follow: start_s = 0\.1 s "
                        "is at or after the stop time 0.05 s"):
         export_ssp(short, tmp_path / "short.ssp")
+
+
+def test_an_ssd_with_entity_declarations_is_refused(multirate, tmp_path):
+    """An XML bomb (entities that expand each other) never reaches a parser."""
+    ssp = export_ssp(multirate, tmp_path / "multi.ssp")
+    bomb = ('<?xml version="1.0"?>\n<!DOCTYPE lol [<!ENTITY a "aaaaaaaaaa">'
+            + "".join(f'<!ENTITY {c} "&{p};&{p};&{p};&{p};&{p};&{p};&{p};&{p};&{p};&{p};">'
+                      for p, c in zip("abcdefgh", "bcdefghi", strict=True))
+            + "]>\n")
+    bad = _edited(ssp, tmp_path, lambda t: bomb + t.split("?>", 1)[1].replace(
+        'name="multi"', 'name="&i;"', 1))
+    with pytest.raises(CosimValueError, match="DOCTYPE or ENTITY declaration is refused"):
+        load_ssp(bad, tmp_path / "x")
