@@ -205,3 +205,40 @@ def test_time_column_exact_over_an_hour_of_simulated_time(write_system, tmp_path
     # the FMU was told t = k * 0.01 exactly (correctly rounded), last call at k = 359_999
     assert float(rows[-1][1]) == 359_999 * 10_000_000 / 1e9
     assert float(rows[-1][2]) == 0.0
+
+
+COARSE_SOURCE = """
+[simulation]
+step_size_s = 0.001
+stop_time_s = 0.2
+algorithm = "{algorithm}"
+[components.osc]
+fmu = "{osc}"
+step_size_s = 0.005
+[components.cnt]
+fmu = "{counter}"
+[[connections]]
+from = "osc.x_m"
+to = "cnt.u"
+[record]
+signals = ["osc.x_m", "osc.n_steps", "cnt.acc"]
+"""
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_what_a_fine_component_sees_of_a_coarse_one(write_system, c_oscillator_fmu, algorithm):
+    """The C oscillator steps every 5 ms into the 1 ms counter, whose acc integrates what it
+    was given (ZOH). Gauss-Seidel: over base step j the counter holds the oscillator's output
+    of the end of its current step, t at ((j // 5) + 1) * 5; Jacobi: that of its last completed
+    step, as recorded in row j."""
+    text = (COARSE_SOURCE.replace("{osc}", c_oscillator_fmu.as_posix())
+            .replace("{algorithm}", algorithm))
+    r = run_system(write_system(text), progress=False)
+    x = r["osc.x_m"]  # row k: the value at the oscillator's last completed step <= t_k
+    k = r.step_index
+    np.testing.assert_array_equal(r["osc.n_steps"], k // 5)
+    j = np.arange(200)
+    seen = x[(j // 5 + 1) * 5] if algorithm == "gauss-seidel" else x[j]
+    np.testing.assert_allclose(r["cnt.acc"][1:], np.cumsum(seen) * 0.001, rtol=1e-12,
+                               atol=1e-15)
+    assert np.ptp(x) > 0.1  # it oscillates: the two readings differ
