@@ -951,6 +951,7 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
                 k = k_end
         except ComponentTerminated as exc:
             ended = exc
+            wait_ns += getattr(exc, "paced_wait_ns", 0)  # a paced run's wait in that chunk
         loop_ns = time.perf_counter_ns() - t_loop0
     finally:
         gc.unfreeze()

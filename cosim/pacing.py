@@ -60,7 +60,8 @@ def run_paced(loop: Callable[..., None], loop_args: tuple[Any, ...], k0: int, k1
     Returns
     -------
     int
-        Wall time spent waiting for the steps' starts (ns).
+        Wall time spent waiting for the steps' starts (ns); when a step raises, the exception
+        carries the wait so far as ``paced_wait_ns``.
     """
     slots, *rest = loop_args
     pc = time.perf_counter_ns
@@ -71,7 +72,11 @@ def run_paced(loop: Callable[..., None], loop_args: tuple[Any, ...], k0: int, k1
         if now < start:
             wait_until(start)
             waited += pc() - now
-        loop(slots, k, k + 1, *rest)
+        try:
+            loop(slots, k, k + 1, *rest)
+        except BaseException as exc:  # a step ended the run: the caller still needs the wait
+            exc.paced_wait_ns = waited  # type: ignore[attr-defined]
+            raise
         lateness_ns[k] = pc() - (t0_ns + int((k + 1) * period_ns))
     return waited
 

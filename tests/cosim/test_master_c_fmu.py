@@ -285,3 +285,13 @@ def test_a_campaign_names_the_scenarios_that_ended_early(write_system, c_oscilla
     assert "## Scenarios that ended early" in summary
     assert f"| {by_stop['0.2']['id']} | none  | osc | 0.2 |" in summary
     assert by_stop["0.0"]["id"] not in summary.split("## Scenarios that ended early")[1]
+
+
+def test_a_paced_run_ends_early_with_its_deadline_statistics(write_system, c_oscillator_fmu,
+                                                             tmp_path):
+    system = _alone(write_system, c_oscillator_fmu, tmp_path, stop="0.2", stop_at="0.05")
+    out = tmp_path / "out"
+    r = run_system(system, out_dir=out, progress=False, real_time_factor=10.0)
+    assert r.metrics["terminated"]["time_s"] == 0.05 and r.time_s[-1] == 0.05
+    assert r.metrics["real_time"]["n_steps"] == 50
+    assert len((out / "deadlines.csv").read_text().splitlines()) == 1 + 50
