@@ -308,6 +308,10 @@ def run_demo(out_dir: Path | str, duration_s: float = 60.0, seed: int = 0,
             "do_step_p99_us": {c: v["do_step"]["p99_us"] for c, v in m["components"].items()},
         }
         results[ctrl] = res
+        if ctrl == "pip":  # the closed loop for other tools, FMUs inside (cosim/ssp.py)
+            from cosim.ssp import export_ssp
+
+            runs[ctrl]["ssp"] = str(export_ssp(sys_path, sys_dir / f"prosthesis_{ctrl}.ssp"))
 
     # 5. report
     _stage("5/5 report and plots", progress)
@@ -387,7 +391,9 @@ def _report_md(s: dict[str, Any], table: str, training_report: str, files) -> st
         f"ramping {w['speed_start_mps']:g} -> {w['speed_end_mps']:g} m/s; 1 kHz "
         f"Gauss-Seidel master (`cosim.master.run_system`); actuator CAN latency "
         f"{w['can_latency_s'] * 1e3:g} ms, no jitter, no loss. System files `systems/`, "
-        "results `runs/<controller>/results.csv` and `metrics.json`.",
+        "results `runs/<controller>/results.csv` and `metrics.json`. The PIP's system with its "
+        "FMUs as one SSP archive for other tools: `systems/prosthesis_pip.ssp` "
+        "(`pipcosim run --system systems/prosthesis_pip.ssp --out DIR` runs it here).",
         "",
         f"## Results (tracking of the natural ankle angle, from t = {w['tracking_start_s']:g} s)",
         "",

@@ -38,3 +38,12 @@ def test_demo_quick(tmp_path):
     text = (out / "report.md").read_text()
     assert "| pip |" in text and "| baseline |" in text
     assert summary["controllers"]["pip"]["tracking"] == data["controllers"]["pip"]["tracking"]
+    # the PIP's closed loop as one SSP archive, which runs here as the system file did
+    from cosim.master import run_system
+    from cosim.ssp import load_ssp
+
+    ssp = out / "systems" / "prosthesis_pip.ssp"
+    assert data["controllers"]["pip"]["ssp"] == str(ssp) and "prosthesis_pip.ssp" in text
+    again = run_system(load_ssp(ssp, tmp_path / "ssp"), progress=False)
+    assert again.metrics["metrics"]["tracking"]["rmse"] == data["controllers"]["pip"][
+        "tracking"]["rmse"]
