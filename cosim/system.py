@@ -610,6 +610,10 @@ def load_system(path: Path | str) -> SystemConfig:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"system file not found: {path}")
+    if path.suffix.lower() == ".ssp":
+        raise CosimValueError(f"{path}: an SSP archive, not a system file (TOML); "
+                              f"`pipcosim run --system` reads it (cosim.ssp.load_ssp), other "
+                              f"commands need the system file it was exported from")
     data = read_toml(path)
     try:
         return parse_system(data, base_dir=path.resolve().parent, path=path.resolve())

@@ -252,3 +252,13 @@ def test_an_ssd_with_entity_declarations_is_refused(multirate, tmp_path):
         'name="multi"', 'name="&i;"', 1))
     with pytest.raises(CosimValueError, match="DOCTYPE or ENTITY declaration is refused"):
         load_ssp(bad, tmp_path / "x")
+
+
+def test_a_campaign_given_an_ssp_says_what_it_needs(multirate, tmp_path, capsys):
+    ssp = export_ssp(multirate, tmp_path / "multi.ssp")
+    spec = tmp_path / "campaign.toml"
+    spec.write_text(f'system = "{ssp.name}"\nstop_time_s = 0.2\n[grid]\n'
+                    '[grid.parameters]\n"src.amplitude" = [1.0, 2.0]\n')
+    assert main(["campaign", "--spec", str(spec), "--out", str(tmp_path / "o"), "--list"]) == 2
+    err = capsys.readouterr().err
+    assert "an SSP archive, not a system file (TOML)" in err and "Traceback" not in err
