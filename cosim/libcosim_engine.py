@@ -202,6 +202,7 @@ def run_ssp_with_libcosim(ssp_path: Path | str, quiet: bool = True) -> dict[str,
         log_output_level(CosimLogLevel.ERROR)
     with tempfile.TemporaryDirectory(prefix="pipcosim_ssp_") as tmp:
         system = load_ssp(ssp_path, tmp)
+        _check_comparable(system)
         infos = {c.name: read_fmu_info(c.fmu_path) for c in system.components}
         plan = check_system(system, infos)
         execution = CosimExecution.from_ssp_file(str(Path(ssp_path).resolve()))
@@ -212,3 +213,35 @@ def run_ssp_with_libcosim(ssp_path: Path | str, quiet: bool = True) -> dict[str,
             raise CosimRuntimeError(f"libcosim: components {missing} not found in {ssp_path}")
         return _observe_and_run(execution, slaves, infos, plan, system.simulation.n_steps,
                                 system.simulation.step_ns, [])
+
+
+def _check_comparable(system: SystemConfig) -> None:
+    """Refuse the multi-rate cases where libcosim and this master differ by design.
+
+    * libcosim does not shorten a component's last step to end at the stop time (this
+      master does): the stop time must be a whole number of every component's steps.
+    * libcosim passes a value along a connection only when the producer ends a step at the
+      moment the consumer starts one; this master's Jacobi mode gives the consumer the
+      producer's outputs of its last completed step. The two agree when one step multiple
+      divides the other, and not otherwise (a 3 ms component into a 2 ms one).
+
+    Raises
+    ------
+    CosimValueError
+    """
+    sim = system.simulation
+    multiple = {c.name: c.step_multiple for c in system.components}
+    for c in system.components:
+        if sim.n_steps % c.step_multiple:
+            raise CosimValueError(
+                f"libcosim cross-check: the stop time is not a whole number of component "
+                f"{c.name!r}'s steps; libcosim does not shorten its last step, this master "
+                f"does, so the two differ there by design")
+    for conn in system.connections:
+        a, b = multiple[conn.source_component], multiple[conn.target_component]
+        if a % b and b % a:
+            raise CosimValueError(
+                f"libcosim cross-check: {conn.source} (every {a} base steps) -> "
+                f"{conn.target} (every {b}): neither step divides the other, where libcosim "
+                f"passes the value only when both are at a communication point and this "
+                f"master's Jacobi mode passes the producer's last completed step")

@@ -104,6 +104,10 @@ class VariableInfo:
     variability: str
     min: float | int | None = None
     max: float | int | None = None
+    unit: str | None = None
+    """The unit the model description gives (on the variable or its declared type)."""
+    enumeration: bool = False
+    """Declared as an Enumeration (``type`` is then ``"Integer"``, as it is set and got)."""
 
 
 @dataclass(frozen=True)
@@ -165,11 +169,19 @@ def _read_fmu_info(path: Path) -> FmuInfo:
         low, high = (_declared_bound(v, key, vtype, path) for key in ("min", "max"))
         variables[v.name] = VariableInfo(v.name, int(v.valueReference), vtype,
                                          v.causality or "local", v.variability or "continuous",
-                                         low, high)
+                                         low, high, _unit_of(v), v.type == "Enumeration")
     cs = md.coSimulation
     return FmuInfo(Path(path), md.guid, cs.modelIdentifier, variables,
                    bool(cs.canHandleVariableCommunicationStepSize),
                    bool(cs.canBeInstantiatedOnlyOncePerProcess))
+
+
+def _unit_of(v: Any) -> str | None:
+    """The unit of fmpy's variable ``v``: its own, else its declared type's."""
+    unit = getattr(v, "unit", None)
+    if unit is None and getattr(v, "declaredType", None) is not None:
+        unit = getattr(v.declaredType, "unit", None)
+    return unit or None
 
 
 def _declared_bound(v: Any, key: str, vtype: str, path: Path) -> float | int | None:
@@ -819,9 +831,12 @@ def run_system(system: SystemConfig | Path | str, out_dir: Path | str | None = N
     tmp = Path(tempfile.mkdtemp(prefix="pipcosim_"))
     instances: dict[str, _Instance] = {}
     try:
-        for comp in system.components:
+        for i, comp in enumerate(system.components):
+            # the folder is named by position: a component's name is any text (from an SSP,
+            # say) and is only the FMI instance name; as a path, "/x" had escaped the temp
+            # folder, and a "(" in a pythonfmu FMU's resource path crashed the process
             instances[comp.name] = _Instance(comp.name, infos[comp.name], comp.step_multiple,
-                                             tmp / comp.name, logs)
+                                             tmp / f"component_{i}", logs)
         return _run(system, plan, instances, logs, all_transforms, out_dir, progress)
     finally:
         problems = []

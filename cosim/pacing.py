@@ -139,6 +139,8 @@ def deadline_stats(lateness_ns: np.ndarray, step_s: float, factor: float) -> dic
 
 def describe(stats: dict[str, Any]) -> str:
     """One line of :func:`deadline_stats`: late steps, late runs, lateness p50 / p99 / max."""
+    if not stats["n_steps"]:  # a run that an FMU ended at its first step
+        return "no step was paced"
     lat = stats["lateness_us"]
     return (f"{stats['missed']} of {stats['n_steps']} steps late "
             f"({100 * stats['missed_share']:.2f} %), {stats['late_runs']} late runs, the "

@@ -30,8 +30,10 @@ from __future__ import annotations
 
 import math
 import posixpath
-import shutil
+import re
+import urllib.parse
 import zipfile
+import zlib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -104,6 +106,7 @@ def export_ssp(system: SystemConfig | Path | str, out_path: Path | str) -> Path:
                               f"{out_path.name!r}")
     infos = {c.name: read_fmu_info(c.fmu_path) for c in system.components}
     check_system(system, infos)  # names and start-value types, as a run would check them
+    _check_exportable(system, infos)
     resources = _resource_names(system)
     ssd = _ssd_element(system, infos, resources)
     data = ET.tostring(ssd, encoding="utf-8", xml_declaration=True)
@@ -118,8 +121,48 @@ def export_ssp(system: SystemConfig | Path | str, out_path: Path | str) -> Path:
     return out_path
 
 
+def _check_exportable(system: SystemConfig, infos: Mapping[str, Any]) -> None:
+    """Refuse what the archive could not carry faithfully.
+
+    * Enumeration variables: their SSP form needs the enumeration's items, and libcosim
+      reads none (as Integers they do not match the FMU's variable and libcosim refuses the
+      archive).
+    * Non-finite Real start values: no number an SSP reader takes.
+    """
+    used = {c.source for c in system.connections} | {c.target for c in system.connections}
+    for comp in system.components:
+        names = set(comp.start) | {s.split(".", 1)[1] for s in used
+                                   if s.split(".", 1)[0] == comp.name}
+        for name in sorted(names):
+            v = infos[comp.name].variables[name]
+            if v.enumeration:
+                raise CosimValueError(
+                    f"export-ssp: components.{comp.name}: {name!r} is an Enumeration, which "
+                    f"this export does not write (libcosim reads no SSP enumeration either)")
+        for name, value in comp.start.items():
+            if isinstance(value, float) and not math.isfinite(value):
+                raise CosimValueError(
+                    f"export-ssp: components.{comp.name}.start.{name}: {value!r} is no value "
+                    f"an SSP can carry (a finite number is needed)")
+            if isinstance(value, str) and _XML_UNSAFE.search(value):
+                raise CosimValueError(
+                    f"export-ssp: components.{comp.name}.start.{name}: {value!r} holds a "
+                    f"character that XML 1.0 cannot carry (a control character)")
+        if _XML_UNSAFE.search(comp.name):
+            raise CosimValueError(f"export-ssp: component name {comp.name!r} holds a "
+                                  f"character that XML 1.0 cannot carry")
+
+
+_XML_UNSAFE = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]")
+"""Characters no XML 1.0 document may contain."""
+
+
 def _resource_names(system: SystemConfig) -> dict[Path, str]:
-    """``resources/<file>.fmu`` per distinct FMU file (a suffix where two files share a name)."""
+    """``resources/<file>.fmu`` per distinct FMU file (a suffix where two files share a name).
+
+    The names are archive paths; the SSD's ``source`` holds them as URI references
+    (:func:`_source_uri`).
+    """
     names: dict[Path, str] = {}
     taken: set[str] = set()
     for comp in system.components:
@@ -132,6 +175,11 @@ def _resource_names(system: SystemConfig) -> dict[Path, str]:
         names[path] = name
         taken.add(name)
     return names
+
+
+def _source_uri(archive_path: str) -> str:
+    """An archive path as the relative URI reference ``source`` is (``#`` -> ``%23``)."""
+    return urllib.parse.quote(archive_path, safe="/")
 
 
 def _ssd_element(system: SystemConfig, infos: Mapping[str, Any],
@@ -152,8 +200,9 @@ def _ssd_element(system: SystemConfig, infos: Mapping[str, Any],
         variables = infos[comp.name].variables
         el = ET.SubElement(elements, _q("ssd", "Component"),
                            {"name": comp.name, "type": FMU_TYPE,
-                            "source": resources[comp.fmu_path.resolve()]})
-        connectors = ET.SubElement(el, _q("ssd", "Connectors"))
+                            "source": _source_uri(resources[comp.fmu_path.resolve()])})
+        # the schema wants at least one connector in a Connectors element
+        connectors = ET.SubElement(el, _q("ssd", "Connectors")) if used[comp.name] else None
         for var in used[comp.name]:
             v = variables[var]
             kind = v.causality if v.causality in ("input", "output", "parameter",
@@ -268,9 +317,12 @@ def is_ssp(path: Path | str) -> bool:
     return path.suffix.lower() == ".ssp" or (path.is_dir() and (path / SSD_NAME).is_file())
 
 
-def load_ssp(path: Path | str, extract_dir: Path | str,
-             step_size_s: float | None = None) -> SystemConfig:
+def load_ssp(path: Path | str, extract_dir: Path | str, step_size_s: float | None = None,
+             stop_time_s: float | None = None) -> SystemConfig:
     """Read an SSP archive (or a folder holding ``SystemStructure.ssd``) as a system.
+
+    Only what the system uses is extracted: the SSD, the components' FMUs and the ``.ssv``
+    parameter files, each at most :data:`MAX_MEMBER_BYTES`.
 
     Parameters
     ----------
@@ -281,6 +333,8 @@ def load_ssp(path: Path | str, extract_dir: Path | str,
         the run is over).
     step_size_s : float or None
         Base step; overrides the SSP's (required when the SSP gives none).
+    stop_time_s : float or None
+        Stop time; overrides the SSP's (required when the SSP gives none).
 
     Returns
     -------
@@ -295,51 +349,114 @@ def load_ssp(path: Path | str, extract_dir: Path | str,
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"SSP not found: {path}")
-    root_dir = _unpack(path, Path(extract_dir))
-    data = (root_dir / SSD_NAME).read_bytes()
-    validate_ssd(data)
-    root = ET.fromstring(data)
-    where = f"{path}: {SSD_NAME}"
-    try:
-        doc = _system_document(root, root_dir, step_size_s)
-        return parse_system(doc, base_dir=root_dir, path=path.resolve())
-    except CosimValueError as exc:
-        raise CosimValueError(f"{where}: {exc}") from exc
+    with _Source(path, Path(extract_dir)) as source:
+        data = source.read_ssd()
+        validate_ssd(data)
+        root = ET.fromstring(data)
+        try:
+            doc, units = _system_document(root, source, step_size_s, stop_time_s)
+            system = parse_system(doc, base_dir=source.root, path=path.resolve())
+            _check_units(system, units)
+        except CosimValueError as exc:
+            raise CosimValueError(f"{path}: {SSD_NAME}: {exc}") from exc
+    return system
 
 
-def _unpack(path: Path, extract_dir: Path) -> Path:
-    if path.is_dir():
-        if not (path / SSD_NAME).is_file():
-            raise CosimValueError(f"{path}: a folder given as an SSP must hold {SSD_NAME}")
-        return path.resolve()
-    try:
-        archive = zipfile.ZipFile(path)
-    except zipfile.BadZipFile as exc:
-        raise CosimValueError(f"{path}: not an SSP archive (not a zip file)") from exc
-    with archive:
-        names = archive.namelist()
-        if SSD_NAME not in names:
+MAX_MEMBER_BYTES = 2**30
+"""Largest file extracted from an SSP archive (an FMU, a parameter file)."""
+MAX_ENTRIES = 10_000
+"""Most entries an SSP archive may list."""
+
+
+class _Source:
+    """The files of an SSP: a folder as it is, or an archive whose members are extracted
+    when the system names them (checked: no path outside the folder, bounded sizes)."""
+
+    def __init__(self, path: Path, extract_dir: Path) -> None:
+        self.path = path
+        self.archive: zipfile.ZipFile | None = None
+        if path.is_dir():
+            if not (path / SSD_NAME).is_file():
+                raise CosimValueError(f"{path}: a folder given as an SSP must hold {SSD_NAME}")
+            self.root = path.resolve()
+            return
+        try:
+            self.archive = zipfile.ZipFile(path)
+        except zipfile.BadZipFile as exc:
+            raise CosimValueError(f"{path}: not an SSP archive (not a zip file)") from exc
+        infos = self.archive.infolist()
+        if len(infos) > MAX_ENTRIES:
+            raise CosimValueError(f"{path}: the archive lists {len(infos)} entries, more than "
+                                  f"{MAX_ENTRIES}")
+        for info in infos:
+            if _unsafe(info.filename):
+                raise CosimValueError(f"{path}: unsafe path in the archive: {info.filename!r}")
+        self.members = {info.filename: info for info in infos}
+        if SSD_NAME not in self.members:
             raise CosimValueError(f"{path}: the archive has no {SSD_NAME} at its root")
-        if archive.getinfo(SSD_NAME).file_size > MAX_SSD_BYTES:
-            raise CosimValueError(f"{path}: {SSD_NAME} is larger than {MAX_SSD_BYTES} bytes")
         extract_dir.mkdir(parents=True, exist_ok=True)
-        for info in archive.infolist():
-            name = info.filename
-            parts = posixpath.normpath(name).split("/")
-            if name.startswith("/") or ".." in parts or ":" in parts[0]:
-                raise CosimValueError(f"{path}: unsafe path in the archive: {name!r}")
-            if info.is_dir():
-                continue
-            target = extract_dir / Path(*parts)
-            target.parent.mkdir(parents=True, exist_ok=True)
-            with archive.open(info) as src, target.open("wb") as dst:
-                shutil.copyfileobj(src, dst)
-    return extract_dir.resolve()
+        self.root = extract_dir.resolve()
+
+    def __enter__(self) -> _Source:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.archive is not None:
+            self.archive.close()
+
+    def read_ssd(self) -> bytes:
+        if self.archive is None:
+            ssd = self.root / SSD_NAME
+            if ssd.stat().st_size > MAX_SSD_BYTES:
+                raise CosimValueError(f"{ssd}: larger than {MAX_SSD_BYTES} bytes")
+            return ssd.read_bytes()
+        return self._read_member(SSD_NAME, MAX_SSD_BYTES)
+
+    def file(self, reference: str, what: str) -> Path:
+        """The local path of a file the SSD names by a relative URI reference (extracted)."""
+        name = urllib.parse.unquote(reference)
+        if "://" in reference or reference.startswith("file:") or _unsafe(name):
+            raise CosimValueError(f"{what}: {reference!r} must be a relative path inside the "
+                                  f"SSP (such as resources/model.fmu)")
+        local = self.root / Path(*posixpath.normpath(name).split("/"))
+        if self.archive is None:
+            if not local.is_file():
+                raise CosimValueError(f"{what}: {reference!r} is not in the SSP")
+            return local
+        if name not in self.members:
+            raise CosimValueError(f"{what}: {reference!r} is not in the SSP archive")
+        if not local.is_file():  # two components may share one FMU
+            local.parent.mkdir(parents=True, exist_ok=True)
+            local.write_bytes(self._read_member(name, MAX_MEMBER_BYTES))
+        return local
+
+    def _read_member(self, name: str, limit: int) -> bytes:
+        """A member's bytes, read no further than ``limit`` (a zip bomb stops there)."""
+        assert self.archive is not None
+        try:
+            with self.archive.open(self.members[name]) as src:
+                data = src.read(limit + 1)
+        except (zipfile.BadZipFile, zlib.error, OSError, EOFError) as exc:
+            raise CosimValueError(f"{self.path}: archive entry {name!r} is damaged: {exc}"
+                                  ) from None
+        if len(data) > limit:
+            raise CosimValueError(f"{self.path}: archive entry {name!r} is larger than "
+                                  f"{limit} bytes")
+        return data
 
 
-def _system_document(root: ET.Element, root_dir: Path,
-                     step_size_s: float | None) -> dict[str, Any]:
-    """The system-file document (as :func:`cosim.system.parse_system` takes it) of an SSD."""
+def _unsafe(name: str) -> bool:
+    """A path that could land outside the folder it is extracted to, on any system."""
+    parts = name.split("/")
+    return (not name or name.startswith("/") or "\\" in name or ".." in parts
+            or re.match(r"^[A-Za-z]:", name) is not None or "\0" in name)
+
+
+def _system_document(root: ET.Element, source: _Source, step_size_s: float | None,
+                     stop_time_s: float | None
+                     ) -> tuple[dict[str, Any], dict[tuple[str, str], str]]:
+    """The system-file document (as :func:`cosim.system.parse_system` takes it) of an SSD,
+    and the units its parameter values are given in, by (component, variable)."""
     sys_el = root.find("ssd:System", _NS)
     assert sys_el is not None  # the schema requires it
     if sys_el.find("ssd:Elements/ssd:System", _NS) is not None:
@@ -349,34 +466,48 @@ def _system_document(root: ET.Element, root_dir: Path,
         raise CosimValueError("signal dictionaries are not supported")
     extra = root.find(f"ssd:Annotations/ssc:Annotation[@type='{PIPCOSIM_ANNOTATION}']/"
                       "pc:System", _NS)
-    components: dict[str, Any] = {}
     base_step = step_size_s if step_size_s is not None else _osp_base_step(root)
     if base_step is None:
         raise CosimValueError(
             "no step size: the SSP has no osp:FixedStepAlgorithm annotation on "
             "ssd:DefaultExperiment and no FixedStepMaster in the system's annotations; give "
             "one (pipcosim run --step-size S)")
+    components: dict[str, Any] = {}
+    units: dict[tuple[str, str], str] = {}
     for comp in sys_el.findall("ssd:Elements/ssd:Component", _NS):
         name = comp.get("name", "")
         what = f"component {name!r}"
+        if name in components:
+            raise CosimValueError(f"{what}: two components have this name")
         ctype = comp.get("type", FMU_TYPE)
         if ctype != FMU_TYPE:
             raise CosimValueError(f"{what}: type {ctype!r} is not supported (only FMUs, "
                                   f"{FMU_TYPE!r})")
-        source = comp.get("source", "")
-        if "://" in source or source.startswith(("/", "file:")) or ".." in source.split("/"):
-            raise CosimValueError(f"{what}: source {source!r} must be a path inside the SSP "
-                                  f"(such as resources/{name}.fmu)")
         if comp.find("ssd:ParameterBindings/ssd:ParameterBinding/ssd:ParameterMapping",
                      _NS) is not None:
             raise CosimValueError(f"{what}: parameter mappings (.ssm) are not supported")
-        table: dict[str, Any] = {"fmu": str(root_dir / source),
-                                 "start": _start_values(comp, root_dir, what)}
+        fmu = source.file(comp.get("source", ""), f"{what}: source")
+        start: dict[str, Any] = {}
+        for var, value, unit in _bound_values(comp, source, what):
+            start[var] = value
+            if unit:
+                units[(name, var)] = unit
+        table: dict[str, Any] = {"fmu": str(fmu), "start": start}
         hint = comp.find(f"ssd:Annotations/ssc:Annotation[@type='{OSP_ANNOTATION}']/"
                          "osp:StepSizeHint", _NS)
         if hint is not None:
             table["step_size_s"] = _float_attr(hint, "value", f"{what}: osp:StepSizeHint")
         components[name] = table
+    # the system's own bindings name their parameters "<component>.<variable>"
+    for qualified, value, unit in _bound_values(sys_el, source, f"system {sys_el.get('name')!r}"):
+        comp_name, _, var = qualified.partition(".")
+        if comp_name not in components or not var:
+            raise CosimValueError(f"system parameter {qualified!r}: expected "
+                                  f"'<component>.<variable>' of a component "
+                                  f"({sorted(components)})")
+        components[comp_name]["start"][var] = value
+        if unit:
+            units[(comp_name, var)] = unit
     connections = []
     for c in sys_el.findall("ssd:Connections/ssd:Connection", _NS):
         ends = [c.get(k) for k in ("startElement", "startConnector", "endElement",
@@ -397,15 +528,17 @@ def _system_document(root: ET.Element, root_dir: Path,
     if start_t != 0.0:
         raise CosimValueError(f"ssd:DefaultExperiment startTime={start_t!r}: runs here start "
                               f"at 0")
-    stop_t = _float_attr(experiment, "stopTime", "ssd:DefaultExperiment")
+    stop_t = (stop_time_s if stop_time_s is not None else
+              _float_attr(experiment, "stopTime", "ssd:DefaultExperiment"))
     if stop_t is None:
-        raise CosimValueError("ssd:DefaultExperiment has no stopTime")
+        raise CosimValueError("no stop time: ssd:DefaultExperiment has no stopTime; give "
+                              "one (pipcosim run --stop-time S)")
     simulation: dict[str, Any] = {"step_size_s": base_step, "stop_time_s": stop_t}
     doc: dict[str, Any] = {"simulation": simulation, "components": components,
                            "connections": connections}
     if extra is not None:
         _read_pipcosim_settings(extra, doc)
-    return doc
+    return doc, units
 
 
 def _osp_base_step(root: ET.Element) -> float | None:
@@ -437,66 +570,79 @@ def _float_attr(el: ET.Element | None, key: str, what: str,
     return value
 
 
-def _start_values(comp: ET.Element, root_dir: Path, what: str) -> dict[str, Any]:
-    """Start values from inline parameter sets and from ``.ssv`` files in the SSP."""
-    values: dict[str, Any] = {}
-    for binding in comp.findall("ssd:ParameterBindings/ssd:ParameterBinding", _NS):
+def _bound_values(element: ET.Element, source: _Source, what: str):
+    """(name, value, unit) of every parameter an element's bindings give: inline parameter
+    sets and ``.ssv`` files, each name with the binding's ``prefix`` prepended (SSP 1.0)."""
+    for binding in element.findall("ssd:ParameterBindings/ssd:ParameterBinding", _NS):
         prefix = binding.get("prefix", "")
-        source = binding.get("source")
-        if source is not None:
-            if "://" in source or source.startswith("/") or ".." in source.split("/"):
-                raise CosimValueError(f"{what}: parameter file {source!r} must be inside the "
-                                      f"SSP")
-            ssv = root_dir / source
-            if not ssv.is_file():
-                raise CosimValueError(f"{what}: parameter file {source!r} is not in the SSP")
+        reference = binding.get("source")
+        if reference is not None:
+            ssv = source.file(reference, f"{what}: parameter file")
             if ssv.stat().st_size > MAX_SSD_BYTES:
-                raise CosimValueError(f"{what}: parameter file {source!r} is larger than "
+                raise CosimValueError(f"{what}: parameter file {reference!r} is larger than "
                                       f"{MAX_SSD_BYTES} bytes")
             ssv_data = ssv.read_bytes()
-            refuse_dtd(ssv_data, source)
+            refuse_dtd(ssv_data, reference)
             try:
                 pset = ET.fromstring(ssv_data)
             except ET.ParseError as exc:
-                raise CosimValueError(f"{what}: parameter file {source!r} is not XML: "
+                raise CosimValueError(f"{what}: parameter file {reference!r} is not XML: "
                                       f"{exc}") from None
             if pset.tag != _q("ssv", "ParameterSet"):
-                raise CosimValueError(f"{what}: {source!r} is not an ssv:ParameterSet")
+                raise CosimValueError(f"{what}: {reference!r} is not an ssv:ParameterSet")
             sets = [pset]
         else:
             sets = binding.findall("ssd:ParameterValues/ssv:ParameterSet", _NS)
         for pset in sets:
             for p in pset.findall("ssv:Parameters/ssv:Parameter", _NS):
-                name = p.get("name", "")
-                if prefix and name.startswith(prefix):
-                    name = name[len(prefix):]
-                values[name] = _parameter_value(p, f"{what}: parameter {name!r}")
-    return values
+                name = prefix + p.get("name", "")
+                value, unit = _parameter_value(p, f"{what}: parameter {name!r}")
+                yield name, value, unit
 
 
-def _parameter_value(p: ET.Element, what: str) -> Any:
+def _check_units(system: SystemConfig, units: Mapping[tuple[str, str], str]) -> None:
+    """A parameter value given in a unit must be in its FMU variable's unit: this master
+    converts no units."""
+    from cosim.master import read_fmu_info
+
+    for (comp_name, var), unit in units.items():
+        v = read_fmu_info(system.component(comp_name).fmu_path).variables.get(var)
+        if v is not None and v.unit != unit:
+            raise CosimValueError(
+                f"component {comp_name!r}: parameter {var!r} is given in {unit!r}, its FMU "
+                f"variable is in {v.unit!r}; no units are converted here, so give it in "
+                f"the FMU's unit")
+
+
+def _parameter_value(p: ET.Element, what: str) -> tuple[Any, str | None]:
+    """The value of an ``ssv:Parameter`` and the unit it is given in (None: none given)."""
     for vtype in ("Real", "Integer", "Boolean", "String"):
         el = p.find(f"ssv:{vtype}", _NS)
         if el is None:
             continue
-        text = el.get("value")
-        if text is None:
-            raise CosimValueError(f"{what}: ssv:{vtype} has no value")
-        if vtype == "Real":
-            return _float_attr(el, "value", what)
-        if vtype == "Integer":
-            try:
-                return int(text)
-            except ValueError:
-                raise CosimValueError(f"{what}: {text!r} is not an integer") from None
-        if vtype == "Boolean":
-            if text not in ("true", "false", "1", "0"):
-                raise CosimValueError(f"{what}: {text!r} is not a boolean")
-            return text in ("true", "1")
-        return text
+        return _typed_value(el, vtype, what), el.get("unit")
     kinds = [child.tag.split("}")[-1] for child in p]
     raise CosimValueError(f"{what}: only Real, Integer, Boolean and String values are "
                           f"supported, got {kinds}")
+
+
+def _typed_value(el: ET.Element, vtype: str, what: str) -> Any:
+    """The ``value`` attribute of an ``ssv:Real`` / ``Integer`` / ``Boolean`` / ``String``."""
+    text = el.get("value")
+    if text is None:
+        raise CosimValueError(f"{what}: ssv:{vtype} has no value")
+    if vtype == "Real":
+        return _float_attr(el, "value", what)
+    if vtype == "Integer":
+        try:
+            return int(text)
+        except ValueError:
+            raise CosimValueError(f"{what}: {text!r} is not an integer") from None
+    if vtype == "Boolean":
+        if text not in ("true", "false", "1", "0"):
+            raise CosimValueError(f"{what}: {text!r} is not a boolean")
+        return text in ("true", "1")
+    return text
 
 
 def _read_pipcosim_settings(extra: ET.Element, doc: dict[str, Any]) -> None:

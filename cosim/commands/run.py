@@ -109,7 +109,8 @@ def run(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory(prefix="pipcosim_ssp_") as tmp:
         system = args.system
         if is_ssp(system):
-            system = load_ssp(system, tmp, step_size_s=args.step_size)
+            system = load_ssp(system, tmp, step_size_s=args.step_size,
+                              stop_time_s=args.stop_time)
         elif args.step_size is not None:
             raise CosimValueError("--step-size: only for an SSP (a system file gives "
                                   "[simulation] step_size_s)")

@@ -295,3 +295,13 @@ def test_a_paced_run_ends_early_with_its_deadline_statistics(write_system, c_osc
     assert r.metrics["terminated"]["time_s"] == 0.05 and r.time_s[-1] == 0.05
     assert r.metrics["real_time"]["n_steps"] == 50
     assert len((out / "deadlines.csv").read_text().splitlines()) == 1 + 50
+
+
+def test_a_paced_run_ended_at_its_first_step_reports_it(write_system, c_oscillator_fmu,
+                                                        tmp_path, capsys):
+    system = _alone(write_system, c_oscillator_fmu, tmp_path, stop="0.1", stop_at="0.0001")
+    assert main(["run", "--system", str(system), "--out", str(tmp_path / "o"),
+                 "--real-time", "10"]) == 0
+    text = capsys.readouterr()
+    assert "no step was paced" in text.out and "Traceback" not in text.err
+    assert "ended by component 'osc' at t=0 s" in text.out

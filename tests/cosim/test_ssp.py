@@ -168,7 +168,16 @@ OSP_ALGORITHM = re.compile(r"<ssd:Annotations><ssc:Annotation type=\"com.opensim
      "connection src.y -> osc.force_N: ['LinearTransformation'] are not supported"),
     (lambda t: t.replace('source="resources/CosimtestCounter.fmu"',
                          'source="http://example.org/c.fmu"'),
-     "component 'cnt': source 'http://example.org/c.fmu' must be a path inside the SSP"),
+     "component 'cnt': source: 'http://example.org/c.fmu' must be a relative path inside the "
+     "SSP"),
+    (lambda t: t.replace('source="resources/CosimtestCounter.fmu"',
+                         'source="C:/Windows/evil.fmu"'),
+     "source: 'C:/Windows/evil.fmu' must be a relative path inside the SSP"),
+    (lambda t: t.replace('source="resources/CosimtestCounter.fmu"',
+                         'source="..\\..\\evil.fmu"'),
+     "must be a relative path inside the SSP"),
+    (lambda t: t.replace('<ssd:Component name="cnt"', '<ssd:Component name="osc"'),
+     "component 'osc': two components have this name"),
     (lambda t: t.replace('<ssd:Component name="cnt"', '<ssd:System name="sub"><ssd:Elements>'
                          '<ssd:Component name="inner" source="resources/CosimtestCounter.fmu"'
                          ' /></ssd:Elements></ssd:System><ssd:Component name="cnt"'),
@@ -262,3 +271,219 @@ def test_a_campaign_given_an_ssp_says_what_it_needs(multirate, tmp_path, capsys)
     assert main(["campaign", "--spec", str(spec), "--out", str(tmp_path / "o"), "--list"]) == 2
     err = capsys.readouterr().err
     assert "an SSP archive, not a system file (TOML)" in err and "Traceback" not in err
+
+
+def _one_component(write_system, c_oscillator_fmu, name="osc", extra=""):
+    return write_system(f"""
+[simulation]
+step_size_s = 0.001
+stop_time_s = 0.05
+[components."{name}"]
+fmu = "{c_oscillator_fmu.as_posix()}"
+{extra}
+""", "one.toml")
+
+
+def test_a_component_without_connections_or_values_is_exported(write_system, c_oscillator_fmu,
+                                                                tmp_path):
+    """No empty ssd:Connectors element, which the schema refuses."""
+    ssp = export_ssp(_one_component(write_system, c_oscillator_fmu), tmp_path / "one.ssp")
+    with zipfile.ZipFile(ssp) as z:
+        assert b"Connectors" not in z.read(SSD_NAME)
+    assert run_system(load_ssp(ssp, tmp_path / "x"), progress=False)["osc.n_steps"][-1] == 50
+
+
+@pytest.mark.parametrize("name", ["src(1)", "a <b> & 'c'"])
+def test_a_component_name_is_never_a_path(write_system, cosim_fmus, tmp_path, name):
+    """A name is only the instance name: a pythonfmu FMU extracted under a folder named
+    "src(1)" had crashed the process (segmentation fault)."""
+    system = write_system(f"""
+[simulation]
+step_size_s = 0.001
+stop_time_s = 0.01
+[components."{name}"]
+fmu = "{cosim_fmus['source'].as_posix()}"
+""")
+    r = run_system(system, progress=False)
+    assert r[f"{name}.y_int"][-1] == 10
+
+
+def test_an_absolute_component_name_in_an_ssp_stays_inside_the_temp_folder(multirate,
+                                                                           tmp_path):
+    target = tmp_path / "escaped"
+    ssp = export_ssp(multirate, tmp_path / "multi.ssp")
+    bad = _edited(ssp, tmp_path, lambda t: t.replace('"osc"', f'"{target}"').replace(
+        '"osc.', f'"{target}.'))
+    system = load_ssp(bad, tmp_path / "x")
+    assert str(target) in [c.name for c in system.components]
+    run_system(system, progress=False)
+    assert not target.exists()
+
+
+def test_parameter_bindings_as_other_tools_write_them(multirate, tmp_path):
+    """SSP 1.0: a binding's prefix is prepended to the names of its values; the system's own
+    bindings name '<component>.<variable>'; values in another unit than the FMU's are
+    refused (no unit conversion here)."""
+    ssp = export_ssp(multirate, tmp_path / "multi.ssp")
+    osc_binding = re.compile(r'(<ssd:Component name="osc".*?)<ssd:ParameterBindings>.*?'
+                             r'</ssd:ParameterBindings>', re.S)
+
+    def edit(t, system_binding, component_binding=""):
+        t = osc_binding.sub(lambda m: m.group(1) + component_binding, t, count=1)
+        return t.replace("<ssd:Elements>", system_binding + "<ssd:Elements>", 1)
+
+    def binding(prefix, names_values, unit=""):
+        params = "".join(f'<ssv:Parameter name="{n}"><ssv:Real value="{v}"{unit} />'
+                         f"</ssv:Parameter>" for n, v in names_values)
+        pre = f' prefix="{prefix}"' if prefix else ""
+        return (f"<ssd:ParameterBindings><ssd:ParameterBinding{pre}><ssd:ParameterValues>"
+                f'<ssv:ParameterSet version="1.0" name="p"><ssv:Parameters>{params}'
+                f"</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues>"
+                f"</ssd:ParameterBinding></ssd:ParameterBindings>")
+
+    cases = {
+        "system": (binding("", [("osc.x0_m", 0.2), ("osc.mass_kg", 2.0)]), ""),
+        "system_prefix": (binding("osc.", [("x0_m", 0.2), ("mass_kg", 2.0)]), ""),
+        "component_prefix": ("", binding("x0_", [("m", 0.2)]) + ""),
+    }
+    for case, (sys_b, comp_b) in cases.items():
+        edited = _edited(ssp, tmp_path, lambda t, a=sys_b, b=comp_b: edit(t, a, b),
+                         name=f"{case}.ssp")
+        start = dict(load_ssp(edited, tmp_path / case).component("osc").start)
+        assert start["x0_m"] == 0.2, case
+        assert start.get("mass_kg", 2.0) == 2.0 and "m" not in start, case
+    unknown = _edited(ssp, tmp_path, lambda t: edit(t, binding("", [("nosuch.x0_m", 0.2)])),
+                      name="unknown.ssp")
+    with pytest.raises(CosimValueError, match="system parameter 'nosuch.x0_m': expected "
+                       "'<component>.<variable>' of a component"):
+        load_ssp(unknown, tmp_path / "u")
+    in_m = _edited(ssp, tmp_path, lambda t: edit(t, "", binding("", [("x0_m", 0.2)],
+                                                                ' unit="m"')), name="m.ssp")
+    assert load_ssp(in_m, tmp_path / "m").component("osc").start["x0_m"] == 0.2
+    in_mm = _edited(ssp, tmp_path, lambda t: edit(t, "", binding("", [("x0_m", 200.0)],
+                                                                 ' unit="mm"')), name="mm.ssp")
+    with pytest.raises(CosimValueError, match="parameter 'x0_m' is given in 'mm', its FMU "
+                       "variable is in 'm'; no units are converted here"):
+        load_ssp(in_mm, tmp_path / "mm")
+
+
+def test_only_what_the_system_uses_is_extracted_and_within_bounds(multirate, tmp_path,
+                                                                 monkeypatch):
+    import cosim.ssp as ssp_module
+
+    ssp = export_ssp(multirate, tmp_path / "multi.ssp")
+    with zipfile.ZipFile(ssp, "a", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("documentation/zeros.bin", bytes(50_000_000))  # 50 kB compressed
+    load_ssp(ssp, tmp_path / "x")
+    assert not (tmp_path / "x" / "documentation").exists()
+    monkeypatch.setattr(ssp_module, "MAX_MEMBER_BYTES", 100_000)
+    with pytest.raises(CosimValueError, match=r"archive entry 'resources/\S+\.fmu' is larger "
+                       "than 100000 bytes"):
+        load_ssp(ssp, tmp_path / "y")
+    monkeypatch.setattr(ssp_module, "MAX_ENTRIES", 3)
+    with pytest.raises(CosimValueError, match="the archive lists 5 entries, more than 3"):
+        load_ssp(ssp, tmp_path / "z")
+
+
+def test_a_damaged_archive_entry_is_named(multirate, tmp_path, capsys):
+    ssp = export_ssp(multirate, tmp_path / "multi.ssp")
+    with zipfile.ZipFile(ssp) as z:
+        info = z.getinfo("resources/cosimtest_oscillator.fmu")
+        offset = info.header_offset + 30 + len(info.filename) + len(info.extra) + 100
+    data = bytearray(ssp.read_bytes())
+    data[offset] ^= 0xFF
+    ssp.write_bytes(bytes(data))
+    assert main(["run", "--system", str(ssp), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "archive entry 'resources/cosimtest_oscillator.fmu' is damaged" in err
+    assert "Traceback" not in err
+
+
+def test_what_an_ssp_cannot_carry_is_refused_at_export(write_system, c_oscillator_fmu,
+                                                       tmp_path):
+    import math
+
+    from cosim.master import read_fmu_info
+
+    system = load_system(_one_component(write_system, c_oscillator_fmu))
+    with pytest.raises(CosimValueError, match=r"start\.x0_m: inf is no value an SSP can "
+                       "carry"):
+        export_ssp(system.__class__(**{**system.__dict__, "components": (
+            system.components[0].__class__(name="osc", fmu_path=c_oscillator_fmu,
+                                           start={"x0_m": math.inf}),)}), tmp_path / "i.ssp")
+    ctl = _one_component(write_system, c_oscillator_fmu,
+                         extra='start = { trace_path = "a\\u0001b" }')  # TOML's escape
+    with pytest.raises(CosimValueError, match="holds a character that XML 1.0 cannot carry"):
+        export_ssp(ctl, tmp_path / "c.ssp")
+    # an Enumeration variable: the C FMU's gain declared as one
+    enum_fmu = tmp_path / "enum.fmu"
+    with zipfile.ZipFile(c_oscillator_fmu) as src, zipfile.ZipFile(enum_fmu, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "modelDescription.xml":
+                data = data.replace(b"<DefaultExperiment", b'<TypeDefinitions><SimpleType '
+                                    b'name="GainKind"><Enumeration><Item name="one" value="1"/>'
+                                    b'<Item name="two" value="2"/></Enumeration></SimpleType>'
+                                    b"</TypeDefinitions><DefaultExperiment").replace(
+                    b'causality="input" variability="discrete"><Integer start="1"/>',
+                    b'causality="input" variability="discrete"><Enumeration '
+                    b'declaredType="GainKind" start="1"/>')
+            dst.writestr(item, data)
+    assert read_fmu_info(enum_fmu).variables["gain"].enumeration
+    system = _one_component(write_system, enum_fmu, extra="start = { gain = 2 }")
+    with pytest.raises(CosimValueError, match="components.osc: 'gain' is an Enumeration, which "
+                       "this export does not write"):
+        export_ssp(system, tmp_path / "e.ssp")
+
+
+def test_an_fmu_file_name_that_needs_quoting_travels(write_system, c_oscillator_fmu, tmp_path):
+    import shutil
+
+    odd = tmp_path / "my source#1.fmu"
+    shutil.copy(c_oscillator_fmu, odd)
+    ssp = export_ssp(_one_component(write_system, odd), tmp_path / "odd.ssp")
+    with zipfile.ZipFile(ssp) as z:
+        assert "resources/my source#1.fmu" in z.namelist()
+        assert b'source="resources/my%20source%231.fmu"' in z.read(SSD_NAME)
+    assert load_ssp(ssp, tmp_path / "x").component("osc").fmu_path.name == "my source#1.fmu"
+    pytest.importorskip("libcosimpy")
+    from cosim.libcosim_engine import run_ssp_with_libcosim
+
+    assert run_ssp_with_libcosim(ssp)["osc.n_steps"][-1] == 50
+
+
+def test_an_ssp_without_a_stop_time_runs_with_one_given(multirate, tmp_path, capsys):
+    ssp = export_ssp(multirate, tmp_path / "multi.ssp")
+    bare = _edited(ssp, tmp_path, lambda t: re.sub(r' stopTime="[^"]*"', "", t, count=1))
+    with pytest.raises(CosimValueError, match="no stop time: ssd:DefaultExperiment has no "
+                       "stopTime"):
+        load_ssp(bare, tmp_path / "x")
+    assert main(["run", "--system", str(bare), "--out", str(tmp_path / "o"), "--quiet",
+                 "--stop-time", "0.2"]) == 0
+    assert (tmp_path / "o" / "results.csv").read_text().splitlines()[-1].startswith("0.2,")
+
+
+@pytest.mark.parametrize("change, needle", [
+    (("step_size_s = 0.005\n", "step_size_s = 0.003\n"),
+     "neither step divides the other"),
+    (("stop_time_s = 0.4\n", "stop_time_s = 0.402\n"),
+     "libcosim does not shorten its last step"),
+])
+def test_the_libcosim_cross_check_refuses_what_differs_by_design(write_system,
+                                                                 c_oscillator_fmu, tmp_path,
+                                                                 change, needle):
+    pytest.importorskip("libcosimpy")
+    from cosim.libcosim_engine import run_ssp_with_libcosim
+
+    text = MULTIRATE.replace("{osc}", c_oscillator_fmu.as_posix()).replace(*change, 1)
+    if "0.003" in change[1]:  # a 3 ms oscillator into a 2 ms counter
+        text = text.replace('[components.cnt]\nfmu = "{counter}"',
+                            '[components.cnt]\nfmu = "{counter}"\nstep_size_s = 0.002')
+        text = text.replace("stop_time_s = 0.4", "stop_time_s = 0.396")
+    if "0.402" in change[1]:  # the C FMU takes no shortened step: make the counter coarse
+        text = text.replace("step_size_s = 0.005\n", "").replace(
+            '[components.cnt]\nfmu = "{counter}"',
+            '[components.cnt]\nfmu = "{counter}"\nstep_size_s = 0.004')
+    ssp = export_ssp(write_system(text, "x.toml"), tmp_path / "x.ssp")
+    with pytest.raises(CosimValueError, match=needle):
+        run_ssp_with_libcosim(ssp)
