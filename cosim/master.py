@@ -21,7 +21,8 @@ Stepping semantics (tested in ``tests/cosim/test_master_timing.py``)
   set from the outputs at ``t_k``, then all due components step; every connection adds one
   communication step. This is what libcosim's fixed-step algorithm does.
 * Row ``k`` of the results holds every recorded variable as read after all doSteps that end at
-  ``t_k`` (row 0: after initialisation).
+  ``t_k`` (row 0: after initialisation). With a record interval of ``r`` base steps the rows
+  are ``k = 0, r, 2r, ...`` and the stop time (a last row between two record points).
 
 Fault hook
 ----------
@@ -910,7 +911,8 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
     # recording: every step copies each recorded instance's get arrays into a row of a
     # preallocated buffer (one numpy slice assignment each); columns are assembled afterwards
     rec_m = system.record.interval_multiple
-    n_rows = n_steps // rec_m + 1
+    # a row every rec_m steps, and the final state when the stop time falls between two
+    n_rows = n_steps // rec_m + 1 + (1 if n_steps % rec_m else 0)
     rec_bufs = []
     for name in plan.order:
         inst = instances[name]
@@ -985,13 +987,14 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
         print(f"note: {ended} (fmi2Discard with fmi2Terminated); results end there",
               file=sys.stderr)
         n_steps = ended.k
-        n_rows = n_steps // rec_m + 1
+        n_rows = n_steps // rec_m + 1  # rows up to the last record point (not the end point:
+        # in Gauss-Seidel order the components before the ending one are already past it)
         stop_s = n_steps * step_ns / 1e9
         lateness_ns = lateness_ns[:n_steps]
     values = np.full((n_rows, len(plan.signals)), np.nan)
     for _view, buf, idx, cols in rec_bufs:
         values[:, cols] = buf[:n_rows, idx]
-    step_index = np.arange(n_rows, dtype=np.int64) * rec_m
+    step_index = np.minimum(np.arange(n_rows, dtype=np.int64) * rec_m, n_steps)
     time_s = step_index * step_ns / 1e9
     metrics = _metrics(system, plan, instances, loop_ns, setup_ns, stop_s, time_s, values,
                        wait_ns)
@@ -1154,6 +1157,9 @@ def _loop_gauss_seidel(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs, publis
             row = (k + 1) // rec_m
             for view, buf in rec_pairs:
                 buf[row] = view
+        elif k + 1 == n_steps:  # the final state, between two record points
+            for view, buf in rec_pairs:
+                buf[-1] = view
 
 
 def _loop_jacobi(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs, publish):
@@ -1200,6 +1206,9 @@ def _loop_jacobi(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs, publish):
             row = (k + 1) // rec_m
             for view, buf in rec_pairs:
                 buf[row] = view
+        elif k + 1 == n_steps:  # the final state, between two record points
+            for view, buf in rec_pairs:
+                buf[-1] = view
 
 
 def _metrics(system: SystemConfig, plan: Plan, instances: Mapping[str, _Instance],

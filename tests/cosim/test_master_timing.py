@@ -242,3 +242,17 @@ def test_what_a_fine_component_sees_of_a_coarse_one(write_system, c_oscillator_f
     np.testing.assert_allclose(r["cnt.acc"][1:], np.cumsum(seen) * 0.001, rtol=1e-12,
                                atol=1e-15)
     assert np.ptp(x) > 0.1  # it oscillates: the two readings differ
+
+
+def test_the_final_state_is_recorded_when_the_stop_time_falls_between_record_points(
+        write_system, tmp_path):
+    text = ONE.replace("stop_time_s = 3600.0", "stop_time_s = 0.1").replace(
+        "interval_s = 1.0", "interval_s = 0.03")  # rows at 0, 0.03, 0.06, 0.09 and 0.1
+    r = run_system(write_system(text), out_dir=tmp_path / "out", progress=False)
+    np.testing.assert_array_equal(r.step_index, [0, 3, 6, 9, 10])
+    # the counter's last doStep started at 0.09 s: its output is the final state
+    np.testing.assert_allclose(r["cnt.last_time_s"], [-1.0, 0.02, 0.05, 0.08, 0.09],
+                               atol=1e-12)
+    with open(tmp_path / "out" / "results.csv", newline="") as fh:
+        times = [row[0] for row in list(csv.reader(fh))[1:]]
+    assert times == ["0", "0.03", "0.06", "0.09", "0.1"]
