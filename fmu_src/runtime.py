@@ -6,7 +6,9 @@ script, so it may be imported by host code and tests as well).
 
 from __future__ import annotations
 
+import ctypes
 import math
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -132,9 +134,11 @@ class GuardedSlave(Fmi2Slave):
         except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
             self._error = f"initialization failed: {exc}"
             self.log(str(exc), Fmi2Status.error)
+        pin_scipy_uarray()
 
     def terminate(self):
         self._terminated = True
+        pin_scipy_uarray()
 
     def do_step(self, current_time, step_size):
         if self._error is not None or self._terminated:
@@ -364,6 +368,28 @@ _NEXT_TIME_KEY = "_next_time_s"
 TIME_RTOL = 1e-12
 """Tolerance of the communication-point check, relative to max(1 s, |t|): the host's own
 t + h rounds by an ulp or two, never by this much."""
+
+
+_UARRAY_PINNED: list[object] = []
+
+
+def pin_scipy_uarray() -> None:
+    """Keep scipy's ``_uarray`` exception type alive through interpreter finalization.
+
+    scipy's ``_uarray`` extension (loaded with ``scipy.interpolate``, ``scipy.signal``, which
+    the plant models import) frees its ``BackendNotImplementedError`` type at module cleanup,
+    and finalization then releases it once more: a use-after-free (valgrind) that crashed a C
+    host embedding these FMUs at exit (GaitSource 6 of 6 runs, AnkleActuator 2 of 6). One
+    extra reference, never released, makes the second release harmless; in a Python host it
+    keeps one type object alive, which it is anyway.
+    """
+    if _UARRAY_PINNED:
+        return
+    module = sys.modules.get("scipy._lib._uarray._uarray")
+    exc_type = getattr(module, "BackendNotImplementedError", None)
+    if exc_type is not None:
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(exc_type))
+        _UARRAY_PINNED.append(exc_type)
 
 
 def is_close_time(t_s: float, expected_s: float) -> bool:

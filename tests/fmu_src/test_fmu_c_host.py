@@ -86,3 +86,35 @@ def test_c_host_gives_the_same_outputs_as_fmpy(built_fmus, tmp_path, step_thread
     assert c_out.shape == py_out.shape == (3000, len(out_names))
     np.testing.assert_allclose(c_out, py_out, rtol=0, atol=1e-9)
     assert np.ptp(c_out[:, out_names.index("phase_pct")]) > 50  # it really walked
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
+@pytest.mark.skipif(libpython() is None, reason="this Python has no shared libpython")
+@pytest.mark.parametrize("name", ["GaitSource", "AnkleActuator", "BaselineController"])
+def test_every_fmu_lets_a_c_host_exit_cleanly(built_fmus, tmp_path, name):
+    """200 steps, terminate, free, exit: scipy's _uarray module (imported by the plant models)
+    had freed an exception type twice when the embedded interpreter finalized, so a C host
+    crashed at exit (GaitSource 6 of 6 runs, AnkleActuator 2 of 6; the PipController's run
+    is the test above). Three runs each."""
+    from fmpy import extract, read_model_description
+
+    fmu = built_fmus.fmus[name]
+    exe = tmp_path / "host"
+    subprocess.run(["gcc", "-O1", "-Wall", "-Werror", "-I", str(fmpy_include()), "-o",
+                    str(exe), str(HERE / "c_host" / "host.c"), "-ldl", "-lpthread"], check=True)
+    md = read_model_description(str(fmu))
+    inputs = [v for v in md.modelVariables if v.causality == "input"]
+    outputs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    csv = tmp_path / "inputs.csv"
+    rows = np.zeros((200, max(len(inputs), 1)))
+    np.savetxt(csv, rows, delimiter=",", fmt="%g",
+               header=",".join(v.name for v in inputs) or "none", comments="")
+    unzip = Path(extract(str(fmu), str(tmp_path / "fmu")))
+    for _ in range(3):
+        result = subprocess.run(
+            [str(exe), str(unzip), md.coSimulation.modelIdentifier, md.guid, str(csv), "0.001",
+             ",".join(str(v.valueReference) for v in inputs),
+             ",".join(str(v.valueReference) for v in outputs)],
+            env=host_environment(), capture_output=True, text=True, timeout=120)
+        assert result.returncode == 0, (result.returncode, result.stderr[-2000:])
+        assert len(result.stdout.splitlines()) == 200
