@@ -109,6 +109,10 @@ class VariableInfo:
     """The unit the model description gives (on the variable or its declared type)."""
     enumeration: bool = False
     """Declared as an Enumeration (``type`` is then ``"Integer"``, as it is set and got)."""
+    bound_error: str | None = None
+    """Why a declared ``min`` / ``max`` could not be read (then both are None): refused only
+    when the variable is given a start value, so one malformed bound does not refuse the
+    whole FMU."""
 
 
 @dataclass(frozen=True)
@@ -167,10 +171,16 @@ def _read_fmu_info(path: Path) -> FmuInfo:
     variables = {}
     for v in md.modelVariables:
         vtype = "Integer" if v.type == "Enumeration" else v.type
-        low, high = (_declared_bound(v, key, vtype, path) for key in ("min", "max"))
+        try:
+            low, high = (_declared_bound(v, key, vtype, path) for key in ("min", "max"))
+            bound_error = None
+        except CosimValueError as exc:  # an error only for a variable that is given a value
+            low = high = None
+            bound_error = str(exc)
         variables[v.name] = VariableInfo(v.name, int(v.valueReference), vtype,
                                          v.causality or "local", v.variability or "continuous",
-                                         low, high, _unit_of(v), v.type == "Enumeration")
+                                         low, high, _unit_of(v), v.type == "Enumeration",
+                                         bound_error)
     cs = md.coSimulation
     return FmuInfo(Path(path), md.guid, cs.modelIdentifier, variables,
                    bool(cs.canHandleVariableCommunicationStepSize),
@@ -267,6 +277,8 @@ def _check_declared_range(value: Any, v: VariableInfo, what: str) -> None:
     CosimValueError
         Naming the setting ``what``, the value and the declared range (NaN is in no range).
     """
+    if v.bound_error is not None:
+        raise CosimValueError(f"{what}: {v.bound_error}")
     if v.type not in ("Real", "Integer") or (v.min is None and v.max is None):
         return
     low = -np.inf if v.min is None else v.min
@@ -418,10 +430,12 @@ def check_system(system: SystemConfig, infos: Mapping[str, FmuInfo],
     start_values: dict[str, dict[str, Any]] = {}
     overrides = dict(start_overrides or {})
     for comp in system.components:
-        merged = {**dict(comp.start), **dict(overrides.pop(comp.name, {}))}
+        from_faults = dict(overrides.pop(comp.name, {}))
+        merged = {**dict(comp.start), **from_faults}
         coerced = {}
         for name, value in merged.items():
-            what = f"components.{comp.name}.start.{name}"
+            what = (f"{comp.name}.{name} (the value a [[faults]] entry sets)"
+                    if name in from_faults else f"components.{comp.name}.start.{name}")
             v = _lookup(infos, f"{comp.name}.{name}", what)
             if v.causality not in ("parameter", "input") or v.variability == "constant":
                 raise CosimValueError(

@@ -27,6 +27,7 @@ The result is validated with :func:`fmpy.validation.validate_fmu`; problems rais
 from __future__ import annotations
 
 import importlib.util
+import math
 import shutil
 import sys
 import tempfile
@@ -155,8 +156,10 @@ def _bound_text(value: float, kind: str, what: str) -> str:
 def _declare_range(svs_by_name: dict[str, ET.Element], r) -> None:
     """Write one range as ``min`` / ``max`` on its parameter's type element.
 
-    An open bound (``low_open`` / ``high_open``) is declared as its value: FMI's min/max are
-    closed, and the FMU itself still refuses the bound at initialization.
+    FMI's min/max are closed, so an open bound (``low_open`` / ``high_open``) is declared as
+    the nearest value inside it (the next double, or the next integer): the declared range is
+    then exactly what the FMU accepts, and a master refuses the bound before the run (it had
+    been declared as the bound itself, which the FMU then refused at initialization).
 
     Raises
     ------
@@ -171,8 +174,13 @@ def _declare_range(svs_by_name: dict[str, ET.Element], r) -> None:
     if element is None or sv.get("causality") != "parameter":
         raise FmuBuildError(f"{what}: expected a Real or Integer parameter of that name in "
                             "the model description")
-    element.set("min", _bound_text(r.low, element.tag, what))
-    element.set("max", _bound_text(r.high, element.tag, what))
+    low, high = r.low, r.high
+    if r.low_open:
+        low = low + 1 if element.tag == "Integer" else math.nextafter(low, math.inf)
+    if r.high_open:
+        high = high - 1 if element.tag == "Integer" else math.nextafter(high, -math.inf)
+    element.set("min", _bound_text(low, element.tag, what))
+    element.set("max", _bound_text(high, element.tag, what))
     start = element.get("start")
     value = None if start is None else (float(start) if element.tag == "Real" else int(start))
     if value is not None and not r.contains(value):

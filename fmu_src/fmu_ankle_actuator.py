@@ -133,6 +133,7 @@ class AnkleActuator(GuardedSlave):
         # at rest after reset: initial angle, unloaded spring, no current, ambient temperature
         self._take({"ankle_angle_deg": 0.0, "spring_torque_Nm": 0.0, "motor_current_A": 0.0,
                     "motor_temperature_C": params.ambient_C})
+        self._record_built_with()
 
     def _take(self, result) -> None:
         out = self._out
@@ -170,6 +171,7 @@ class AnkleActuator(GuardedSlave):
         state = dict(state)
         act, out = state.pop("_aa")
         super()._restore_state(state)
+        self._check_built_with()  # the model was built from the initialization's values
         if act is not None and self._act is not None:
             self._act.set_state(act)
         self._out[:] = out

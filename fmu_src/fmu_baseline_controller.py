@@ -26,6 +26,7 @@ from fmu_src.runtime import (
     FmuParameterError,
     ParameterRange,
     require,
+    require_int32,
 )
 
 TRAJECTORY_RESOURCE = "baseline_trajectory.npz"
@@ -208,6 +209,7 @@ class BaselineController(CommandLimitedSlave):
         out, status, t_hs, duration, armed, last = state.pop("_bc")
         super()._restore_state(state)
         self._out[:] = out
+        require_int32(status, "the state's status word")
         self._status, self._t_hs, self._duration, self._armed = status, t_hs, duration, armed
         self._check_parameters()
         require(isinstance(duration, (int, float)) and 0.0 < duration < math.inf, _FMU,

@@ -19,6 +19,7 @@ from pythonfmu import Boolean, DefaultExperiment, Fmi2Causality, Fmi2Variability
 
 from fmu_src.runtime import (
     COMMUNICATION_STEP_S,
+    MAX_SAMPLES_PER_STEP,
     GuardedSlave,
     ParameterRange,
     require,
@@ -180,6 +181,11 @@ class GaitSource(GuardedSlave):
         except ValueError as exc:
             raise ValueError(f"{_FMU}: invalid gait parameters: {exc}") from exc
         self._check_range("precompute_s")
+        # the cost is per sample: an hour at 1 kHz took 490 MB, at 100 kHz it would be 49 GB
+        max_s = MAX_SAMPLES_PER_STEP * float(self.sample_period_s)
+        require(self.precompute_s <= max_s, _FMU, "precompute_s",
+                f"at most {MAX_SAMPLES_PER_STEP} samples of sample_period_s="
+                f"{self.sample_period_s!r} s, that is <= {max_s:g} s", self.precompute_s)
         if self.precompute_s > 0.0:
             until_s = float(self.precompute_s)
             if self._stop_time_s is not None:
@@ -189,6 +195,7 @@ class GaitSource(GuardedSlave):
         self._row_index = np.array([names.index(name) for name in _REAL_OUT])
         self._step_size_s = math.nan
         self._take(*self._stream.advance(1))
+        self._record_built_with()
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         super().setup_experiment(start_time, stop_time, tolerance)
@@ -228,6 +235,7 @@ class GaitSource(GuardedSlave):
         state = dict(state)
         stream, out, event = state.pop("_gs")
         super()._restore_state(state)
+        self._check_built_with()  # the model was built from the initialization's values
         if stream is not None and self._stream is not None:
             self._stream.set_state(stream)
         self._out[:] = out

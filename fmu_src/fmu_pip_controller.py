@@ -26,6 +26,7 @@ from fmu_src.runtime import (
     CommandLimitedSlave,
     ParameterRange,
     fallback_weight,
+    require_int32,
     substeps,
 )
 from pip_model.input_screen import FROZEN as _SCREEN_FROZEN
@@ -301,8 +302,7 @@ class PipController(CommandLimitedSlave):
         self._check_parameters()
         # What the estimator and the command path are built from: a restored state must
         # carry the same values (it cannot rebuild them mid-run).
-        self._built_with = {r.name: float(getattr(self, r.name))
-                            for r in self._estimator_ranges()}
+        self._record_built_with([r.name for r in self._estimator_ranges()])
         self._estimator = self._pip.start_estimator(
             sample_period_s=float(self.sample_period_s),
             lookahead_s=float(self.lookahead_s) + float(self.cmd_smoothing_s),
@@ -451,26 +451,6 @@ class PipController(CommandLimitedSlave):
         state["_pc_frozen"] = None if self._frozen is None else self._frozen.copy()
         return state
 
-    def _check_built_with(self) -> None:
-        """Refuse restored parameters other than those the estimator was built with.
-
-        Raises
-        ------
-        ValueError
-            Naming the first parameter that differs (a state of an instance initialized with
-            other settings: restore it into one initialized like it).
-        """
-        built = getattr(self, "_built_with", None)
-        if built is None:  # not initialized: nothing is built yet
-            return
-        for name, value in built.items():
-            restored = float(getattr(self, name))
-            if not restored == value:
-                raise ValueError(
-                    f"the state has {name} = {restored!r}, this instance was initialized with "
-                    f"{value!r}: a state restores into an instance initialized with the same "
-                    "settings")
-
     def _restore_state(self, state):
         state = dict(state)
         arrays = state.pop("_pc_arrays")
@@ -484,7 +464,8 @@ class PipController(CommandLimitedSlave):
         super()._restore_state(state)
         self._in[:], self._out[:] = arrays[0], arrays[3]
         self._mean_ch, self._sd_ch = arrays[1].copy(), arrays[2].copy()
-        self._status = arrays[4]
+        require_int32(arrays[4], "the state's status word")
+        self._status = int(arrays[4])
         if est_state is not None and self._estimator is not None:
             self._estimator.set_state({k: np.array(v, copy=True) for k, v in est_state.items()})
         self._check_built_with()  # equal to the values initialization checked

@@ -95,6 +95,11 @@ class GuardedSlave(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._error = None  # why initialization (or a step) failed; then doStep is refused
+        # an initialization or restore failure: no later state restore makes the instance
+        # usable again (a failed step or host call is undone by restoring a healthy state)
+        self._sticky_error = False
+        self._carried_error: str | None = None  # the restored state's own error
+        self._built_with: dict[str, object] | None = None  # see _record_built_with
         self._initialized = False  # exitInitializationMode was called
         self._terminated = False
         self._access = None  # value-reference tables (_build_access), built on first use
@@ -108,7 +113,7 @@ class GuardedSlave(Fmi2Slave):
         depends on another parameter (``cmd_min_deg < cmd_max_deg``) is checked apart."""
         return ()
 
-    def _fail(self, reason: str) -> None:
+    def _fail(self, reason: str, sticky: bool = False) -> None:
         """Log ``reason`` at fmi2Error status and refuse every later doStep (fmi2Discard).
 
         Parameters
@@ -116,10 +121,15 @@ class GuardedSlave(Fmi2Slave):
         reason : str
             What failed, in words that complete "cannot step, ..." (the first failure is the
             one reported by later doSteps).
+        sticky : bool
+            Not undone by restoring a state (an initialization or restore failure). A failed
+            step or host call is: FMI 2.0's answer to a discarded doStep is to restore the
+            state from before it and retry.
         """
         self.log(f"{self.FMU_NAME}: {reason}", Fmi2Status.error)
         if self._error is None:
             self._error = reason
+        self._sticky_error = self._sticky_error or sticky
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         super().setup_experiment(start_time, stop_time, tolerance)
@@ -133,6 +143,7 @@ class GuardedSlave(Fmi2Slave):
             self._configure()
         except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
             self._error = f"initialization failed: {exc}"
+            self._sticky_error = True
             self.log(str(exc), Fmi2Status.error)
         pin_scipy_uarray()
 
@@ -305,7 +316,10 @@ class GuardedSlave(Fmi2Slave):
             self._check_state_layout(state)
             self._restore_state(state)
         except Exception as exc:  # noqa: BLE001 - reported through the FMI logger instead
-            self._fail(f"the FMU state could not be restored: {exc!r}")
+            self._fail(f"the FMU state could not be restored: {exc!r}", sticky=True)
+            return
+        if not self._sticky_error:  # the instance is as healthy as it was in that state
+            self._error = self._carried_error
 
     def _check_state_layout(self, state) -> None:
         """Refuse a state with keys this FMU's own state (:meth:`_get_fmu_state`) does not
@@ -332,16 +346,23 @@ class GuardedSlave(Fmi2Slave):
                     raise ValueError(f"variable {var.name} (value reference "
                                      f"{var.value_reference}): expected a {type(var).__name__}"
                                      f" value, got {value!r:.80}")
+                if type(var) is Integer:  # fmi2GetInteger would wrap it or fail
+                    require_int32(value, f"variable {var.name}")
 
     def _get_fmu_state(self):
         state = super()._get_fmu_state()
         state[_NEXT_TIME_KEY] = self._next_time_s
+        state[_ERROR_KEY] = self._error
         return state
 
     def _restore_state(self, state) -> None:
         """Restore a state of :meth:`_get_fmu_state` (subclasses restore their own part,
         then call this for the registered variables and the next communication point)."""
         state = dict(state)
+        carried = state.pop(_ERROR_KEY, None)  # absent from an older build's state
+        if carried is not None and not isinstance(carried, str):
+            raise ValueError(f"{_ERROR_KEY}: expected a text or null, got {carried!r:.80}")
+        self._carried_error = None if carried is None else carried[:2000]
         next_time_s = state.pop(_NEXT_TIME_KEY, None)  # absent from an older build's state
         if next_time_s is not None and not (isinstance(next_time_s, (int, float))
                                             and not isinstance(next_time_s, bool)
@@ -350,6 +371,37 @@ class GuardedSlave(Fmi2Slave):
                              f"{next_time_s!r:.80}")
         super()._set_fmu_state(state)
         self._next_time_s = None if next_time_s is None else float(next_time_s)
+
+    def _record_built_with(self, names: list[str] | None = None) -> None:
+        """Remember the parameters the FMU's model was built from at initialization
+        (default: every fixed parameter); a restored state must carry the same
+        (:meth:`_check_built_with`)."""
+        if names is None:
+            names = [v.name for v in self.vars.values()
+                     if v.causality == Fmi2Causality.parameter
+                     and v.variability == Fmi2Variability.fixed]
+        self._built_with = {name: getattr(self, name) for name in names}
+
+    def _check_built_with(self) -> None:
+        """Refuse restored parameters other than those the model was built with.
+
+        Raises
+        ------
+        ValueError
+            Naming the first parameter that differs (a state of an instance initialized with
+            other settings: restore it into one initialized like it).
+        """
+        if self._built_with is None:  # not initialized: nothing is built yet
+            return
+        for name, value in self._built_with.items():
+            restored = getattr(self, name)
+            if not (restored == value and type(restored) is type(value)
+                    or isinstance(value, float) and isinstance(restored, int)
+                    and not isinstance(restored, bool) and float(restored) == value):
+                raise ValueError(
+                    f"the state has {name} = {restored!r}, this instance was initialized with "
+                    f"{value!r}: a state restores into an instance initialized with the same "
+                    "settings")
 
     def _configure(self) -> None:  # pragma: no cover - every FMU overrides it
         raise NotImplementedError
@@ -365,6 +417,15 @@ def _a(word: str) -> str:
 
 _BOOLS = (bool, np.bool_)
 _NEXT_TIME_KEY = "_next_time_s"
+_ERROR_KEY = "_error_at_save"
+INT32_RANGE = (-(2**31), 2**31 - 1)
+
+
+def require_int32(value: object, what: str) -> None:
+    """Raise ValueError unless ``value`` is an int that an fmi2Integer (a C int) holds."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
+            or not INT32_RANGE[0] <= int(value) <= INT32_RANGE[1]:
+        raise ValueError(f"{what}: expected a 32-bit integer, got {value!r:.80}")
 TIME_RTOL = 1e-12
 """Tolerance of the communication-point check, relative to max(1 s, |t|): the host's own
 t + h rounds by an ulp or two, never by this much."""
@@ -499,7 +560,7 @@ def require(condition: bool, fmu: str, name: str, expected: str, got: object) ->
         raise FmuParameterError(f"{fmu}: parameter {name} must be {expected}, got {got!r}")
 
 
-INT32_MAX = 2**31 - 1
+INT32_MAX = INT32_RANGE[1]
 """Largest fmi2Integer (a C int)."""
 SEED_RANGE = (0, INT32_MAX)
 """Range of the Integer seeds: non-negative, up to the type's own limit."""

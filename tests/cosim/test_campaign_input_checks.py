@@ -138,9 +138,10 @@ def test_a_connect_timeout_that_is_not_a_positive_time_is_refused(write_system, 
      "components.gait.start.subject_seed: expected a value in [0, 2147483647] (the variable's "
      "declared range, from the FMU's model description), got -1"),
     ('faults = [{ signal = "act", kind = "can_latency", latency_s = 20.0 }]',
-     "components.act.start.can_latency_s: expected a value in [0.0, 10.0]"),
+     "act.can_latency_s (the value a [[faults]] entry sets): expected a value in [0.0, 10.0]"),
     ('[grid.parameters]\n"act.can_loss_probability" = [0.1, 1.5]',
-     "components.act.start.can_loss_probability: expected a value in [0.0, 1.0]"),
+     "components.act.start.can_loss_probability: expected a value in [0.0, "
+     "0.9999999999999999]"),
 ])
 def test_start_values_outside_declared_ranges_are_refused_before_a_worker_starts(
         write_plant_system, tmp_path, capsys, grid, needle):

@@ -88,13 +88,28 @@ def test_the_declared_bounds_themselves_pass(other_system):
         "angle": -1.5, "count": 5, "gain": 0.0, "u": 1000.0}
 
 
-def test_a_bound_that_is_not_a_number_is_named(tmp_path):
+def _write_system(tmp_path, fmu, start: str):
+    path = tmp_path / "system.toml"
+    path.write_text(f'[simulation]\nstep_size_s = 0.01\nstop_time_s = 0.1\n'
+                    f'[components.c]\nfmu = "{fmu.name}"\nstart = {{ {start} }}\n',
+                    encoding="utf-8")
+    return path
+
+
+def test_a_bound_that_is_not_a_number_is_named_when_the_variable_gets_a_value(tmp_path):
+    """One malformed bound refuses only a start value of that variable, not the FMU."""
     fmu = tmp_path / "bad.fmu"
     with zipfile.ZipFile(fmu, "w") as zf:
         zf.writestr("modelDescription.xml", OTHER_XML.replace('min="1"', 'min="one"'))
-    with pytest.raises(CosimValueError, match=r"variable 'count': min='one' in the model "
-                                              r"description is not an integer"):
-        read_fmu_info(fmu)
+    info = read_fmu_info(fmu)
+    assert "variable 'count': min='one' in the model description is not an integer" in \
+        info.variables["count"].bound_error
+    system = load_system(_write_system(tmp_path, fmu, "angle = 1.0"))
+    check_system(system, {"c": info})  # count is not given a value: fine
+    system = load_system(_write_system(tmp_path, fmu, "count = 3"))
+    with pytest.raises(CosimValueError, match=r"components\.c\.start\.count: .*variable "
+                       r"'count': min='one' in the model description is not an integer"):
+        check_system(system, {"c": info})
 
 
 def test_the_plant_system_with_valid_start_values_passes(write_plant_system):
@@ -111,6 +126,8 @@ def test_the_plant_system_with_valid_start_values_passes(write_plant_system):
                                     "FMU's model description), got 3.0"),
     ("subject_seed = 1", "can_latency_s = 20.0",
      "components.act.start.can_latency_s: expected a value in [0.0, 10.0]"),
+    ("subject_seed = 1", "spring_stiffness_Nm_per_rad = 0.0",  # (0, 1e5]: the next double
+     "components.act.start.spring_stiffness_Nm_per_rad: expected a value in [5e-324, "),
 ])
 def test_our_fmus_start_values_are_checked_before_instantiation(tmp_path, write_plant_system,
                                                                 gait, act, needle):

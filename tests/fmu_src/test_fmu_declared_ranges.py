@@ -1,6 +1,7 @@
 """Declared parameter ranges: each FMU's model description carries, as ``min`` / ``max``, its
-table of parameter ranges (the class's ``parameter_ranges()``), and the FMU accepts and refuses
-a start value at those same bounds (an open bound is declared closed and refused by the FMU)."""
+table of parameter ranges (the class's ``parameter_ranges()``), and the FMU accepts every
+declared value and refuses the nearest one beyond (an open bound is declared as the nearest
+value inside it, FMI's min/max being closed)."""
 
 from __future__ import annotations
 
@@ -57,11 +58,21 @@ def test_each_model_description_declares_its_fmus_table(built_fmus):
         assert sorted(declared) == sorted(r.name for r in table), name
         for r in table:
             kind, low, high = declared[r.name]
-            assert (low, high) == (r.low, r.high), (name, r.name)
             assert kind == ("Integer" if isinstance(r.low, int) else "Real"), (name, r.name)
+            assert (low, high) == (_inside(r.low, r.low_open, "low", kind),
+                                   _inside(r.high, r.high_open, "high", kind)), (name, r.name)
     assert _declared(built_fmus.fmus["GaitSource"])["subject_seed"] == ("Integer", 0, INT32_MAX)
     assert _declared(built_fmus.fmus["AnkleActuator"])["can_loss_probability"] == \
-        ("Real", 0.0, 1.0)  # [0, 1) in the FMU: declared closed
+        ("Real", 0.0, math.nextafter(1.0, 0.0))  # [0, 1) in the FMU
+
+
+def _inside(bound, is_open: bool, side: str, kind: str):
+    """The declared value of a bound: itself, or for an open one the nearest value inside."""
+    if not is_open:
+        return bound
+    if kind == "Integer":
+        return bound + (1 if side == "low" else -1)
+    return math.nextafter(bound, math.inf if side == "low" else -math.inf)
 
 
 def _outcome(path: Path, start: dict) -> list[str]:
@@ -88,21 +99,19 @@ def _outside(value: float, side: str, kind: str) -> float | None:
 
 @pytest.mark.parametrize("name", sorted(FMU_SCRIPTS))
 def test_the_fmu_refuses_exactly_outside_its_declared_ranges(built_fmus, name):
-    """At each declared closed bound the range check passes (the FMU initializes, unless a
-    relation refuses it); at an open bound, and at the nearest value beyond any bound, the
-    FMU refuses the parameter naming its range."""
+    """At each declared bound the range check passes (the FMU initializes, unless a relation
+    refuses it); at the nearest value beyond it (for an open bound: the bound itself) the FMU
+    refuses the parameter naming its range."""
     path = built_fmus.fmus[name]
     declared = _declared(path)
     for r in _table(name):
         kind, low, high = declared[r.name]
         refusal = f"{name}: parameter {r.name} must be {r.expected()}"
-        for side, bound, is_open in (("low", low, r.low_open), ("high", high, r.high_open)):
+        for side, bound in (("low", low), ("high", high)):
             start = {**COMPANIONS.get((name, r.name), {}), r.name: bound}
             errors = _outcome(path, start)
             case = (r.name, side, bound, errors)
-            if is_open:
-                assert any(refusal in m for m in errors), case
-            elif (name, r.name, side) in UNREACHABLE:
+            if (name, r.name, side) in UNREACHABLE:
                 assert errors and not any(refusal in m for m in errors), case
             else:
                 assert errors == [], case

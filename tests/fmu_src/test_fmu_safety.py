@@ -340,3 +340,83 @@ def test_the_first_step_starts_at_the_experiment_s_start_time(built_fmus, name):
             with pytest.raises(Exception, match="discard"):
                 inst.fmu.doStep(first, STEP_S)
             _assert_failed(inst, "doStep at t=0.0 s: expected the communication point 5.0 s")
+
+
+@pytest.mark.parametrize("name", FMUS)
+def test_a_discarded_step_is_retried_after_restoring_the_state_before_it(built_fmus, name):
+    """FMI 2.0's answer to fmi2Discard from doStep: restore the state taken before the step
+    and try again (another step size, the right communication point)."""
+    inst = _ready(built_fmus, name, n_steps=100)
+    before = inst.fmu.getFMUstate()
+    with pytest.raises(Exception, match="discard"):
+        inst.fmu.doStep(0.5, STEP_S)  # the wrong communication point (0.1 s expected)
+    with pytest.raises(Exception, match="discard"):
+        inst.fmu.doStep(0.1, STEP_S)  # refused since
+    inst.fmu.setFMUstate(before)
+    inst.fmu.doStep(0.1, STEP_S)  # the retry
+    inst.fmu.doStep(0.101, STEP_S)
+    inst.fmu.freeFMUstate(before)
+    inst.close()
+
+
+def test_a_retry_with_another_step_size_after_a_refused_one(built_fmus):
+    inst = _ready(built_fmus, "GaitSource", n_steps=10)
+    before = inst.fmu.getFMUstate()
+    with pytest.raises(Exception, match="discard"):
+        inst.fmu.doStep(0.01, 0.0015)  # not a multiple of the 1 ms sample period
+    inst.fmu.setFMUstate(before)
+    inst.fmu.doStep(0.01, 0.001)
+    inst.fmu.freeFMUstate(before)
+    inst.close()
+
+
+@pytest.mark.parametrize("name", ["GaitSource", "PipController"])
+def test_a_failed_restore_is_not_undone_by_a_later_one(built_fmus, name):
+    inst = _ready(built_fmus, name, n_steps=10)
+    good = inst.fmu.getFMUstate()
+    _restore(inst, b"not a state")
+    inst.fmu.setFMUstate(good)  # a half-restored instance stays refused
+    inst.fmu.freeFMUstate(good)
+    _assert_failed(inst, "could not be restored", t=0.01)
+
+
+@pytest.mark.parametrize("name, key, value", [
+    ("GaitSource", "subject_seed", 2**40),
+    ("AnkleActuator", "seed", 2**31),
+    ("PipController", "status", -(2**31) - 1),
+])
+def test_a_state_integer_beyond_32_bits_is_refused(built_fmus, name, key, value):
+    """fmi2GetInteger would have wrapped it (2**31 read back as -2**31) or raised in the
+    host."""
+    inst = _ready(built_fmus, name, n_steps=10)
+    state = _saved(inst)
+    state[key] = value
+    _restore(inst, state_to_bytes(state))
+    _assert_failed(inst, f"variable {key}: expected a 32-bit integer, got {value}")
+
+
+@pytest.mark.parametrize("name, start, key, value", [
+    ("AnkleActuator", {}, "can_latency_s", 0.004),
+    ("AnkleActuator", {}, "internal_step_s", -1.0),
+    ("GaitSource", {}, "speed_mps", 50.0),
+    ("GaitSource", {}, "sample_period_s", 0.5),
+])
+def test_a_plant_refuses_a_state_of_an_instance_set_up_otherwise(built_fmus, name, start, key,
+                                                                 value):
+    """The plant's model was built from its parameters at initialization: a state carrying
+    others (or out of range) had been restored, its parameters reading back values the plant
+    did not use."""
+    inst = _ready(built_fmus, name, start, n_steps=10)
+    state = _saved(inst)
+    state[key] = value
+    _restore(inst, state_to_bytes(state))
+    _assert_failed(inst, f"the state has {key} = {value!r}, this instance was initialized with")
+
+
+def test_precompute_is_bounded_in_samples_not_only_seconds(built_fmus):
+    """Both in range, together 360 million samples: an hour and 47 GB at initialization."""
+    inst = FmuInstance(built_fmus.fmus["GaitSource"], instance_name="precompute")
+    inst.instantiate()
+    inst.initialize({"sample_period_s": 1e-5, "precompute_s": 3600.0})
+    _assert_failed(inst, "precompute_s must be at most 3600000 samples of sample_period_s=1e-05 "
+                         "s, that is <= 36 s, got 3600.0")
