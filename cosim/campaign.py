@@ -656,6 +656,20 @@ def _read_record(path: Path) -> dict[str, Any] | None:
         return None  # missing or half-written by a crashed older version: run it again
 
 
+def _refuse_once_per_process(scenarios: Sequence[Mapping[str, Any]]) -> None:
+    """Worker threads share one process: refuse FMUs that declare
+    ``canBeInstantiatedOnlyOncePerProcess`` (two scenarios would run them at once)."""
+    from cosim.master import read_fmu_info
+
+    for path in sorted({sc["system_path"] for sc in scenarios}):
+        for comp in load_system(path).components:
+            if read_fmu_info(comp.fmu_path).once_per_process:
+                raise CosimValueError(
+                    f"campaign: {comp.fmu_path.name} (component {comp.name!r}) declares "
+                    f"canBeInstantiatedOnlyOncePerProcess, and worker threads share one "
+                    f"process: run the workers as processes, or one worker")
+
+
 def run_campaign(spec: CampaignSpec | Path | str, out_dir: Path | str, *,
                  scheduler: str | None = None, workers: int | None = None,
                  processes: bool = True, progress: bool = True, retry_errors: bool = False,
@@ -705,6 +719,8 @@ def run_campaign(spec: CampaignSpec | Path | str, out_dir: Path | str, *,
     # once, not on every worker; without shipping, a scheduler's workers may see FMUs that
     # this machine does not
     check_scenarios(scenarios, spec, missing_fmus_ok=remote and not ship)
+    if not processes and (workers or 2) > 1 and not remote:
+        _refuse_once_per_process(scenarios)
     done: dict[str, dict[str, Any]] = {}
     todo = []
     for sc in scenarios:

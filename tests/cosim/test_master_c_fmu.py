@@ -305,3 +305,22 @@ def test_a_paced_run_ended_at_its_first_step_reports_it(write_system, c_oscillat
     text = capsys.readouterr()
     assert "no step was paced" in text.out and "Traceback" not in text.err
     assert "ended by component 'osc' at t=0 s" in text.out
+
+
+def test_a_threaded_campaign_refuses_an_fmu_allowed_once_per_process(write_system,
+                                                                     c_oscillator_fmu,
+                                                                     tmp_path):
+    from cosim.campaign import run_campaign
+
+    fmu = _with_flag(c_oscillator_fmu, tmp_path, 'canBeInstantiatedOnlyOncePerProcess="true"')
+    write_system(ALONE.replace("{osc}", fmu.as_posix()).replace("{stop}", "0.05")
+                 .replace("{osc_step}", "0.001").replace("{stop_at}", "0.0")
+                 .replace("{term}", "true").replace('trace_path = "{trace}", ', ""))
+    spec = tmp_path / "campaign.toml"
+    spec.write_text('system = "system.toml"\nstop_time_s = 0.05\n[grid]\n'
+                    '[grid.parameters]\n"osc.mass_kg" = [1.0, 2.0]\n')
+    with pytest.raises(CosimValueError, match="declares canBeInstantiatedOnlyOncePerProcess, "
+                       "and worker threads share one process"):
+        run_campaign(spec, tmp_path / "two", workers=2, processes=False, progress=False)
+    res = run_campaign(spec, tmp_path / "one", workers=1, processes=False, progress=False)
+    assert res.n_error == 0 and res.n_executed == 2
