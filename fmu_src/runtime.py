@@ -161,7 +161,9 @@ class GuardedSlave(Fmi2Slave):
                        "finite time")
             return False
         expected = self._next_time_s
-        if expected is not None and not is_close_time(current_time, expected):
+        # within rounding of the expected point (TIME_RTOL)
+        if expected is not None and abs(current_time - expected) > TIME_RTOL * (
+                abs(expected) if abs(expected) > 1.0 else 1.0):
             # as the Modelica Association's Reference FMUs: a gap, a jump or a step back
             # without restoring an FMU state is the host's mistake, not a time to step from
             self._fail(f"doStep at t={current_time!r} s: expected the communication point "
@@ -453,9 +455,6 @@ def pin_scipy_uarray() -> None:
         _UARRAY_PINNED.append(exc_type)
 
 
-def is_close_time(t_s: float, expected_s: float) -> bool:
-    """Whether a doStep's communication point ``t_s`` is the expected one, to rounding."""
-    return abs(t_s - expected_s) <= TIME_RTOL * max(1.0, abs(expected_s))
 _STATE_VALUE_TYPES = {Real: (int, float, np.integer, np.floating), Integer: (int, np.integer),
                       Boolean: _BOOLS, String: str}
 """Python types a state may hold for a variable of each FMI type."""
