@@ -88,6 +88,7 @@ def run_with_libcosim(system: SystemConfig | str, stop_time_s: float | None = No
         raise CosimValueError("libcosim cross-check: [[faults]] are not supported")
     infos = {c.name: read_fmu_info(c.fmu_path) for c in system.components}
     plan = check_system(system, infos)
+    _refuse_unit_conversions(plan)
     if quiet:
         log_output_level(CosimLogLevel.ERROR)
 
@@ -205,6 +206,7 @@ def run_ssp_with_libcosim(ssp_path: Path | str, quiet: bool = True) -> dict[str,
         _check_comparable(system)
         infos = {c.name: read_fmu_info(c.fmu_path) for c in system.components}
         plan = check_system(system, infos)
+        _refuse_unit_conversions(plan)
         execution = CosimExecution.from_ssp_file(str(Path(ssp_path).resolve()))
         slaves = {c.name: execution.slave_index_from_instance_name(c.name)
                   for c in system.components}
@@ -245,3 +247,10 @@ def _check_comparable(system: SystemConfig) -> None:
                 f"{conn.target} (every {b}): neither step divides the other, where libcosim "
                 f"passes the value only when both are at a communication point and this "
                 f"master's Jacobi mode passes the producer's last completed step")
+
+
+def _refuse_unit_conversions(plan: Any) -> None:
+    """libcosim converts no units: a system that needs a conversion would differ there."""
+    if plan.unit_conversions:
+        raise CosimValueError(f"libcosim cross-check: connections {sorted(plan.unit_conversions)} "
+                              f"convert units here, which libcosim does not")

@@ -127,6 +127,9 @@ class FmuInfo:
     """``canHandleVariableCommunicationStepSize``: False forbids a shortened last step."""
     once_per_process: bool = False
     """``canBeInstantiatedOnlyOncePerProcess``: True forbids a second instance in a run."""
+    units: Mapping[str, tuple[tuple[int, ...], float, float]] = field(default_factory=dict)
+    """``<UnitDefinitions>``: unit name -> (SI base-unit exponents kg m s A K mol cd rad,
+    factor, offset), with ``value_SI = factor * value + offset``."""
 
     def outputs(self) -> list[str]:
         """Names of the output variables, in model-description order."""
@@ -182,9 +185,18 @@ def _read_fmu_info(path: Path) -> FmuInfo:
                                          low, high, _unit_of(v), v.type == "Enumeration",
                                          bound_error)
     cs = md.coSimulation
+    units = {}
+    for u in md.unitDefinitions or ():
+        b = u.baseUnit
+        if b is not None:
+            units[u.name] = (tuple(int(getattr(b, k)) for k in _BASE_UNITS), float(b.factor),
+                             float(b.offset))
     return FmuInfo(Path(path), md.guid, cs.modelIdentifier, variables,
                    bool(cs.canHandleVariableCommunicationStepSize),
-                   bool(cs.canBeInstantiatedOnlyOncePerProcess))
+                   bool(cs.canBeInstantiatedOnlyOncePerProcess), units)
+
+
+_BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 
 def _unit_of(v: Any) -> str | None:
@@ -310,7 +322,10 @@ class Plan:
     start_values : mapping component -> {variable: value}
         Start values after fault overrides, coerced to the variable types.
     notes : tuple of str
-        Human-readable remarks (cycles broken, ...).
+        Human-readable remarks (cycles broken, units converted, ...).
+    unit_conversions : mapping ``"a.x->b.y"`` -> (factor, offset)
+        Real connections between variables of different but compatible units: the target
+        gets ``factor * value + offset`` (from the model descriptions' unit definitions).
     """
 
     order: tuple[str, ...]
@@ -318,6 +333,7 @@ class Plan:
     signals: tuple[str, ...]
     start_values: Mapping[str, Mapping[str, Any]]
     notes: tuple[str, ...] = ()
+    unit_conversions: Mapping[str, tuple[float, float]] = field(default_factory=dict)
 
 
 def gauss_seidel_order(names: Sequence[str], edges: Sequence[tuple[str, str]]
@@ -370,6 +386,32 @@ def _fault_plan(system: SystemConfig) -> tuple[dict[str, list[Transform]],
         overrides = {k: dict(v) for k, v in
                      dict(faults_mod.build_start_overrides(system.faults, system)).items()}
     return transforms, overrides
+
+
+def _unit_conversion(c: Any, src: VariableInfo, dst: VariableInfo, src_info: FmuInfo,
+                     dst_info: FmuInfo) -> tuple[float, float] | None:
+    """The (factor, offset) that takes a Real connection's value from its source's unit to
+    its target's, or None when no conversion is needed (same unit, or either undeclared).
+
+    Raises
+    ------
+    CosimValueError
+        The units measure different quantities, or one is not defined in its model
+        description (so no conversion can be derived).
+    """
+    if src.type != "Real" or src.unit is None or dst.unit is None or src.unit == dst.unit:
+        return None
+    a, b = src_info.units.get(src.unit), dst_info.units.get(dst.unit)
+    where = f"connection {c.source} -> {c.target}: {src.unit!r} -> {dst.unit!r}"
+    if a is None or b is None:
+        missing = src.unit if a is None else dst.unit
+        raise CosimValueError(f"{where}: the units differ and {missing!r} has no definition "
+                              f"in its FMU's <UnitDefinitions>, so no conversion can be made")
+    if a[0] != b[0]:
+        raise CosimValueError(f"{where}: the units measure different quantities (SI exponents "
+                              f"kg m s A K mol cd rad {a[0]} and {b[0]})")
+    # value_SI = f_a * x + o_a = f_b * y + o_b
+    return a[1] / b[1], (a[2] - b[2]) / b[1]
 
 
 def check_capabilities(system: SystemConfig, infos: Mapping[str, FmuInfo]) -> None:
@@ -448,6 +490,7 @@ def check_system(system: SystemConfig, infos: Mapping[str, FmuInfo],
     if overrides:
         raise CosimValueError(f"fault start overrides name unknown components {sorted(overrides)}")
 
+    conversions: dict[str, tuple[float, float]] = {}
     for c in system.connections:
         src = _lookup(infos, c.source, "connections.from", ("output",))
         dst = _lookup(infos, c.target, "connections.to", ("input",))
@@ -456,6 +499,10 @@ def check_system(system: SystemConfig, infos: Mapping[str, FmuInfo],
                 f"connection {c.source} -> {c.target}: types differ or unsupported "
                 f"({src.type} -> {dst.type}); Real, Integer and Boolean must match"
             )
+        conversion = _unit_conversion(c, src, dst, infos[c.source_component],
+                                      infos[c.target_component])
+        if conversion is not None:
+            conversions[f"{c.source}->{c.target}"] = conversion
 
     for m in system.metrics:  # named as the metric's setting, before they join the record
         keys = ("actual", "reference") if hasattr(m, "reference") else ("input", "output")
@@ -485,8 +532,13 @@ def check_system(system: SystemConfig, infos: Mapping[str, FmuInfo],
     if broken:
         notes.append("cycle in the connections broken (these inputs see the value of the "
                      f"previous communication point): {', '.join(broken)}")
+    for key, (factor, offset) in conversions.items():
+        src_var, dst_var = (k.split(".", 1) for k in key.split("->"))
+        notes.append(f"units converted on {key}: {infos[src_var[0]].variables[src_var[1]].unit}"
+                     f" -> {infos[dst_var[0]].variables[dst_var[1]].unit} (x {factor:.12g}"
+                     f"{f' + {offset:.12g}' if offset else ''})")
     return Plan(order=tuple(order), broken_connections=broken, signals=tuple(signals),
-                start_values=start_values, notes=tuple(notes))
+                start_values=start_values, notes=tuple(notes), unit_conversions=conversions)
 
 
 # --------------------------------------------------------------------------- instances
@@ -835,6 +887,9 @@ def run_system(system: SystemConfig | Path | str, out_dir: Path | str | None = N
     all_transforms: dict[str, list[Transform]] = {k: list(v) for k, v in fault_transforms.items()}
     for key, fs in dict(transforms or {}).items():
         all_transforms.setdefault(key, []).extend(fs)
+    for key, (factor, offset) in plan.unit_conversions.items():
+        # last: faults and given transforms act in the source's unit
+        all_transforms.setdefault(key, []).append(_linear(factor, offset))
     conn_keys = {c.source for c in system.connections} | {
         f"{c.source}->{c.target}" for c in system.connections}
     stray = sorted(set(all_transforms) - conn_keys)
@@ -1033,6 +1088,14 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
                               step_ns, ["step_lateness_s"], (lateness_ns / 1e9)[:, None])
         write_json_atomic(out / "metrics.json", metrics)
     return result
+
+
+def _linear(factor: float, offset: float) -> Transform:
+    """The connection transform ``value -> factor * value + offset`` (a unit conversion)."""
+    def convert(k: int, t_s: float, value: float) -> float:
+        return factor * value + offset
+
+    return convert
 
 
 def _copy_inputs(copies, k: int, t_s: float) -> None:

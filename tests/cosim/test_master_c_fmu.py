@@ -324,3 +324,83 @@ def test_a_threaded_campaign_refuses_an_fmu_allowed_once_per_process(write_syste
         run_campaign(spec, tmp_path / "two", workers=2, processes=False, progress=False)
     res = run_campaign(spec, tmp_path / "one", workers=1, processes=False, progress=False)
     assert res.n_error == 0 and res.n_executed == 2
+
+
+def _with_force_unit(fmu, tmp_path, unit: str, definition: str = ""):
+    """A copy of the C FMU whose input force_N is declared in ``unit`` (defined by
+    ``definition``, a <Unit> element, when not already in the description)."""
+    import zipfile
+
+    copy = tmp_path / f"force_in_{unit}.fmu"
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(copy, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "modelDescription.xml":
+                data = data.replace(b'<Real unit="N" start="0"/>',
+                                    f'<Real unit="{unit}" start="0"/>'.encode())
+                data = data.replace(b"</UnitDefinitions>",
+                                    definition.encode() + b"</UnitDefinitions>")
+            dst.writestr(item, data)
+    return copy
+
+
+TWO = """
+[simulation]
+step_size_s = 0.001
+stop_time_s = 0.3
+[components.a]
+fmu = "{osc}"
+[components.b]
+fmu = "{osc_b}"
+start = { x0_m = 0.0 }
+[[connections]]
+from = "a.x_m"
+to = "b.force_N"
+"""
+
+
+def test_connections_convert_between_compatible_units(write_system, c_oscillator_fmu,
+                                                      tmp_path):
+    """a.x_m is in m; b's input is declared in m (no conversion) or in mm (x 1000): b's
+    response, linear in its input, is then 1000 times larger. The master converts from the
+    model descriptions' unit definitions and says so in the run's notes."""
+    same = _with_force_unit(c_oscillator_fmu, tmp_path, "m")
+    milli = _with_force_unit(c_oscillator_fmu, tmp_path, "mm",
+                             '<Unit name="mm"><BaseUnit m="1" factor="0.001"/></Unit>')
+    osc = c_oscillator_fmu.as_posix()
+    r_m = run_system(write_system(TWO.replace("{osc}", osc).replace("{osc_b}", same.as_posix()),
+                                  "m.toml"), progress=False)
+    r_mm = run_system(write_system(TWO.replace("{osc}", osc).replace("{osc_b}",
+                                                                     milli.as_posix()),
+                                   "mm.toml"), progress=False)
+    assert r_m.plan.unit_conversions == {}
+    assert r_mm.plan.unit_conversions == {"a.x_m->b.force_N": (pytest.approx(1000.0), 0.0)}
+    assert "units converted on a.x_m->b.force_N: m -> mm (x 1000)" in r_mm.metrics["notes"]
+    assert np.ptp(r_m["b.x_m"]) > 1e-4
+    np.testing.assert_allclose(r_mm["b.x_m"], 1000.0 * r_m["b.x_m"], rtol=1e-9, atol=1e-15)
+
+
+def test_a_connection_between_different_quantities_is_refused(write_system, c_oscillator_fmu,
+                                                              tmp_path):
+    from cosim.master import check_system, read_fmu_info
+    from cosim.system import load_system
+
+    osc = c_oscillator_fmu.as_posix()
+    with pytest.raises(CosimValueError, match=r"connection a\.x_m -> b\.force_N: 'm' -> 'N': "
+                       "the units measure different quantities"):
+        run_system(write_system(TWO.replace("{osc}", osc).replace("{osc_b}", osc)),
+                   progress=False)
+    undefined = _with_force_unit(c_oscillator_fmu, tmp_path, "furlong")
+    with pytest.raises(CosimValueError, match="'furlong' has no definition in its FMU's "
+                       "<UnitDefinitions>"):
+        run_system(write_system(TWO.replace("{osc}", osc).replace("{osc_b}",
+                                                                  undefined.as_posix())),
+                   progress=False)
+    offset = _with_force_unit(c_oscillator_fmu, tmp_path, "cm_from_half",
+                              '<Unit name="cm_from_half"><BaseUnit m="1" factor="0.01" '
+                              'offset="0.5"/></Unit>')
+    system = load_system(write_system(TWO.replace("{osc}", osc).replace(
+        "{osc_b}", offset.as_posix()), "off.toml"))
+    plan = check_system(system, {c.name: read_fmu_info(c.fmu_path) for c in system.components})
+    factor, shift = plan.unit_conversions["a.x_m->b.force_N"]
+    assert (factor, shift) == (pytest.approx(100.0), pytest.approx(-50.0))  # 0.01 y + 0.5 = x
