@@ -70,6 +70,13 @@ def _alone(write_system, c_oscillator_fmu, tmp_path, stop="0.5", osc_step="0.001
     return write_system(text)
 
 
+def _untraced_system(write_system, fmu, stop: str):
+    """``system.toml``: the oscillator alone, no trace, never ending the run itself."""
+    return write_system(ALONE.replace("{osc}", fmu.as_posix()).replace("{stop}", stop)
+                        .replace("{osc_step}", "0.001").replace("{stop_at}", "0.0")
+                        .replace("{term}", "true").replace('trace_path = "{trace}", ', ""))
+
+
 def _trace(tmp_path) -> list[str]:
     return (tmp_path / "trace.txt").read_text().splitlines()
 
@@ -220,18 +227,23 @@ def test_a_discarded_step_without_terminated_is_an_error(write_system, c_oscilla
     assert _trace(tmp_path)[-2:] == ["fmi2Terminate", "fmi2FreeInstance"]
 
 
-def _with_flag(fmu, tmp_path, attribute: str):
-    """A copy of ``fmu`` whose <CoSimulation> element also declares ``attribute``."""
+def _edited_fmu(fmu, copy, edit):
+    """A copy of ``fmu`` at ``copy`` whose modelDescription.xml went through ``edit``."""
     import zipfile
 
-    copy = tmp_path / "flagged.fmu"
     with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(copy, "w") as dst:
         for item in src.infolist():
             data = src.read(item)
             if item.filename == "modelDescription.xml":
-                data = data.replace(b"<CoSimulation ", f"<CoSimulation {attribute} ".encode())
+                data = edit(data)
             dst.writestr(item, data)
     return copy
+
+
+def _with_flag(fmu, tmp_path, attribute: str):
+    """A copy of ``fmu`` whose <CoSimulation> element also declares ``attribute``."""
+    return _edited_fmu(fmu, tmp_path / "flagged.fmu", lambda d: d.replace(
+        b"<CoSimulation ", f"<CoSimulation {attribute} ".encode()))
 
 
 TWICE = """
@@ -268,9 +280,7 @@ def test_a_campaign_names_the_scenarios_that_ended_early(write_system, c_oscilla
 
     from cosim.campaign import run_campaign
 
-    write_system(ALONE.replace("{osc}", c_oscillator_fmu.as_posix()).replace("{stop}", "0.5")
-                 .replace("{osc_step}", "0.001").replace("{stop_at}", "0.0")
-                 .replace("{term}", "true").replace("trace_path = \"{trace}\", ", ""))
+    _untraced_system(write_system, c_oscillator_fmu, "0.5")
     spec = tmp_path / "campaign.toml"
     spec.write_text('system = "system.toml"\nstop_time_s = 0.5\n[grid]\n'
                     '[grid.parameters]\n"osc.stop_at_s" = [0.0, 0.2]\n')
@@ -313,9 +323,7 @@ def test_a_threaded_campaign_refuses_an_fmu_allowed_once_per_process(write_syste
     from cosim.campaign import run_campaign
 
     fmu = _with_flag(c_oscillator_fmu, tmp_path, 'canBeInstantiatedOnlyOncePerProcess="true"')
-    write_system(ALONE.replace("{osc}", fmu.as_posix()).replace("{stop}", "0.05")
-                 .replace("{osc_step}", "0.001").replace("{stop_at}", "0.0")
-                 .replace("{term}", "true").replace('trace_path = "{trace}", ', ""))
+    _untraced_system(write_system, fmu, "0.05")
     spec = tmp_path / "campaign.toml"
     spec.write_text('system = "system.toml"\nstop_time_s = 0.05\n[grid]\n'
                     '[grid.parameters]\n"osc.mass_kg" = [1.0, 2.0]\n')
@@ -329,19 +337,9 @@ def test_a_threaded_campaign_refuses_an_fmu_allowed_once_per_process(write_syste
 def _with_force_unit(fmu, tmp_path, unit: str, definition: str = ""):
     """A copy of the C FMU whose input force_N is declared in ``unit`` (defined by
     ``definition``, a <Unit> element, when not already in the description)."""
-    import zipfile
-
-    copy = tmp_path / f"force_in_{unit}.fmu"
-    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(copy, "w") as dst:
-        for item in src.infolist():
-            data = src.read(item)
-            if item.filename == "modelDescription.xml":
-                data = data.replace(b'<Real unit="N" start="0"/>',
-                                    f'<Real unit="{unit}" start="0"/>'.encode())
-                data = data.replace(b"</UnitDefinitions>",
-                                    definition.encode() + b"</UnitDefinitions>")
-            dst.writestr(item, data)
-    return copy
+    return _edited_fmu(fmu, tmp_path / f"force_in_{unit}.fmu", lambda d: d.replace(
+        b'<Real unit="N" start="0"/>', f'<Real unit="{unit}" start="0"/>'.encode()).replace(
+        b"</UnitDefinitions>", definition.encode() + b"</UnitDefinitions>"))
 
 
 TWO = """
