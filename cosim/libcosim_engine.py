@@ -9,8 +9,12 @@ Findings about libcosimpy 0.0.6 (see ``tests/cosim/test_master_libcosim.py``):
   algorithm: at every communication point all slaves step in parallel and outputs are
   transferred to inputs after the step, i.e. **Jacobi**: every connection adds one
   communication step. Compare with our master's ``algorithm = "jacobi"``.
-* The C API exported by libcosimpy has no per-slave step size (decimation factor), so only
-  systems where every component steps at the base step are supported here.
+* The C API exported by libcosimpy has no per-slave step size (decimation factor), so
+  :func:`run_with_libcosim` supports only systems where every component steps at the base
+  step; :func:`run_ssp_with_libcosim` lets libcosim read an SSP archive itself, whose
+  ``osp:StepSizeHint`` gives each component its own step.
+* An FMU refusing a call during libcosim's initialization aborts the process
+  (``terminate called after throwing an instance of 'cosim::error'``), not an error return.
 * Time-series observers record Real and Integer variables only (no Boolean), sample 0 is the
   value after initialisation. ``CosimObserver.time_series_real_samples`` trims its result by
   counting step numbers equal to 0, which drops a sample whenever step 0 is included; this
