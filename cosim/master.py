@@ -592,7 +592,8 @@ class _Logs:
 
         logger, allocate, free = _log_callbacks()
         self.messages: dict[str, deque[str]] = {}
-        self.last_status: dict[str, int] = {}  # status of each instance's newest message
+        self.k = -1  # the base step being run (set by the stepping loops)
+        self.error_k: dict[str, int] = {}  # the base step of each instance's newest error
         self.key = next(_LOG_KEYS)
         self.callbacks = fmi2CallbackFunctions()
         self.callbacks.logger = logger
@@ -612,7 +613,8 @@ class _Logs:
         label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
         text = (message or b"").decode("utf-8", "replace")
         self.messages.setdefault(name, deque(maxlen=_N_LOG)).append(f"[{label}] {text}")
-        self.last_status[name] = status
+        if status >= FMI2_ERROR:
+            self.error_k[name] = self.k
 
     def last(self, name: str) -> list[str]:
         return list(self.messages.get(name, ()))
@@ -1012,7 +1014,7 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
     factor = sim.real_time_factor
     wait_ns = 0  # paced runs: wall time spent waiting for a step's start
     lateness_ns = np.zeros(n_steps if factor else 0, dtype=np.int64)
-    loop_args = (slots, n_steps, step_ns, rec_m, rec_pairs, publish)
+    loop_args = (slots, n_steps, step_ns, rec_m, rec_pairs, publish, logs)
     # The objects that exist now (FMUs, modules, buffers) live through the run: moved out of
     # the collector's generations, a full collection no longer scans them. Without it one
     # stalled a step by 100-120 ms in a 20 s paced run of the 3-FMU system. No collection
@@ -1031,7 +1033,7 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
                     wait_ns += pacing.run_paced(loop, loop_args, k, k_end, t_loop0,
                                                 step_ns / factor, lateness_ns)
                 else:
-                    loop(slots, k, k_end, n_steps, step_ns, rec_m, rec_pairs, publish)
+                    loop(slots, k, k_end, n_steps, step_ns, rec_m, rec_pairs, publish, logs)
                 if bar is not None:
                     bar.update(k_end - k)
                 k = k_end
@@ -1179,9 +1181,10 @@ def _do_step_failed(inst: _Instance, k: int, t_s: float, h_s: float,
         from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
 
         # pythonfmu reports every do_step that returns False as fmi2Discard with fmi2Terminated
-        # true, also a failed one (measured with pythonfmu 0.7), so a step whose newest log
-        # message is an error failed, whatever the flag says.
-        logged_error = inst.logs.last_status.get(inst.name, 0) >= FMI2_ERROR
+        # true, also a failed one (measured with pythonfmu 0.7), so a step in which the FMU
+        # logged an error failed, whatever the flag says (an error it logged at an earlier
+        # step and carried on from does not count)
+        logged_error = inst.logs.error_k.get(inst.name) == k
         if not logged_error and _status_kind(inst, "getBooleanStatus", fmi2Terminated):
             return ComponentTerminated(inst.name, k, t_s, _status_kind(
                 inst, "getRealStatus", fmi2LastSuccessfulTime))
@@ -1192,12 +1195,13 @@ def _do_step_failed(inst: _Instance, k: int, t_s: float, h_s: float,
     return _status_error(inst, "fmi2DoStep", t_s, status, f" (step {h_s!r} s)")
 
 
-def _loop_gauss_seidel(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs, publish):
+def _loop_gauss_seidel(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs, publish, logs):
     """Gauss-Seidel steps ``k0 <= k < k1``: per component in order set, doStep, get."""
     pc = time.perf_counter_ns
     memmove = ctypes.memmove
     for k in range(k0, k1):
         t_s = k * step_ns / 1e9
+        logs.k = k
         for m, plain, with_tr, sets, gets, do_step, c, _, append, acc, inst in slots:
             if k % m:
                 continue
@@ -1239,12 +1243,13 @@ def _loop_gauss_seidel(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs, publis
                 buf[-1] = view
 
 
-def _loop_jacobi(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs, publish):
+def _loop_jacobi(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs, publish, logs):
     """Jacobi steps ``k0 <= k < k1``: all copies and sets, then all doSteps, then all gets."""
     pc = time.perf_counter_ns
     memmove = ctypes.memmove
     for k in range(k0, k1):
         t_s = k * step_ns / 1e9
+        logs.k = k
         due = [slot for slot in slots if k % slot[0] == 0]
         for _m, plain, with_tr, *_rest in due:
             for src, si, dst, di in plain:

@@ -47,7 +47,7 @@ def run_paced(loop: Callable[..., None], loop_args: tuple[Any, ...], k0: int, k1
     loop : callable
         ``loop(slots, k_start, k_end, *rest)``, the master's stepping loop.
     loop_args : tuple
-        ``(slots, n_steps, step_ns, rec_m, rec_pairs, publish)`` for ``loop``.
+        ``(slots, n_steps, step_ns, rec_m, rec_pairs, publish, logs)`` for ``loop``.
     k0, k1 : int
         Steps to run.
     t0_ns : int

@@ -402,3 +402,15 @@ def test_a_connection_between_different_quantities_is_refused(write_system, c_os
     plan = check_system(system, {c.name: read_fmu_info(c.fmu_path) for c in system.components})
     factor, shift = plan.unit_conversions["a.x_m->b.force_N"]
     assert (factor, shift) == (pytest.approx(100.0), pytest.approx(-50.0))  # 0.01 y + 0.5 = x
+
+
+def test_an_error_logged_at_an_earlier_step_does_not_make_a_later_end_a_failure(
+        write_system, c_oscillator_fmu, tmp_path):
+    """Only an error logged in the discarded step itself marks it failed (pythonfmu's
+    rule); the oscillator logs one at 0.1 s, carries on, and ends the simulation at 0.25 s."""
+    system = _alone(write_system, c_oscillator_fmu, tmp_path, stop_at="0.25")
+    text = system.read_text().replace("terminate_on_stop = true",
+                                      "terminate_on_stop = true, log_error_at_s = 0.1")
+    system.write_text(text)
+    r = run_system(system, progress=False)
+    assert r.metrics["terminated"]["time_s"] == 0.25 and r.time_s[-1] == 0.25

@@ -10,6 +10,9 @@
  * (when > 0) doStep stops there and returns fmi2Discard, with fmi2Terminated true in
  * fmi2GetBooleanStatus (or false when terminate_on_stop is false: a plain failed step).
  *
+ * log_error_at_s (when > 0): the first doStep at or after it logs a message at fmi2Error
+ * status and still returns fmi2OK (an FMU that reports a problem and carries on).
+ *
  * trace_path (String parameter): when not empty, every FMI call is appended to that file, one
  * name per line (fmi2DoStep as "fmi2DoStep <t> <h>"), so a test can check the host's call
  * sequence against the FMI 2.0 state machine.
@@ -26,7 +29,7 @@
 #define H_INTERNAL_S 1e-4
 
 enum { VR_TIME, VR_FORCE, VR_MASS, VR_STIFFNESS, VR_DAMPING, VR_X0, VR_X, VR_V, VR_STOP_AT,
-       N_REAL };
+       VR_LOG_ERROR_AT, N_REAL };
 enum { VR_N_STEPS = 0, VR_GAIN = 1, N_INT };
 enum { VR_MOVING_RIGHT = 0, VR_REVERSE = 1, VR_TERMINATE_ON_STOP = 2, N_BOOL };
 enum { VR_TRACE = 0, N_STRING };
@@ -41,6 +44,7 @@ typedef struct {
     double first_step_s;
     double last_successful_s;
     fmi2Boolean terminated;
+    fmi2Boolean logged_error;
     int mode; /* 0 instantiated, 1 initialization, 2 stepping, 3 terminated */
 } Osc;
 
@@ -290,6 +294,11 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_pr
         log_error(o, "the communication step must be a whole number of 1e-4 s");
         return fmi2Error;
     }
+    double log_at = o->r[VR_LOG_ERROR_AT];
+    if (log_at > 0.0 && t >= log_at - 1e-9 && !o->logged_error) {
+        o->logged_error = fmi2True;
+        log_error(o, "log_error_at_s reached (the FMU carries on)");
+    }
     double stop = o->r[VR_STOP_AT];
     for (long j = 0; j < n; j++) {
         double tj = t + (double)j * H_INTERNAL_S;
@@ -298,7 +307,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_pr
             o->last_successful_s = tj;
             outputs(o);
             o->terminated = o->b[VR_TERMINATE_ON_STOP];
-            if (o->cb.logger)
+            if (!o->terminated && o->cb.logger)  /* a failed step says why; an end need not */
                 o->cb.logger(o->cb.componentEnvironment, o->name, fmi2Discard, "stop",
                              "stop_at_s reached");
             return fmi2Discard;

@@ -32,6 +32,7 @@
     <!-- 13 --><ScalarVariable name="reverse" valueReference="1" causality="input" variability="discrete"><Boolean start="false"/></ScalarVariable>
     <!-- 14 --><ScalarVariable name="terminate_on_stop" valueReference="2" causality="parameter" variability="fixed"><Boolean start="true"/></ScalarVariable>
     <!-- 15 --><ScalarVariable name="trace_path" valueReference="0" causality="parameter" variability="fixed"><String start=""/></ScalarVariable>
+    <!-- 16 --><ScalarVariable name="log_error_at_s" valueReference="9" causality="parameter" variability="fixed" description="log an error at this time and carry on (0 = never)"><Real unit="s" start="0" min="0"/></ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
