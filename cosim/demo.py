@@ -346,8 +346,9 @@ def run_demo(out_dir: Path | str, duration_s: float = 60.0, seed: int = 0,
                                    encoding="utf-8")
     if progress:
         print("\n" + table, flush=True)
-        print(f"\nwrote {out / 'report.md'}, {out / 'summary.json'}"
-              f" ({summary['wall_time_s']:.0f} s in all)", flush=True)
+        print(f"\nwrote {out / 'report.md'}, {out / 'summary.json'}, and the PIP's closed loop "
+              f"for other tools: {runs['pip'].get('ssp')} ({summary['wall_time_s']:.0f} s in "
+              f"all)", flush=True)
     return summary
 
 

@@ -522,6 +522,10 @@ def _system_document(root: ET.Element, source: _Source, step_size_s: float | Non
                 raise CosimValueError(f"connection {ends[0]}.{ends[1]} -> {ends[2]}."
                                       f"{ends[3]}: {kinds} are not supported (connections "
                                       f"copy values unchanged here)")
+        if c.get("suppressUnitConversion") in ("true", "1"):
+            raise CosimValueError(f"connection {ends[0]}.{ends[1]} -> {ends[2]}.{ends[3]}: "
+                                  f"suppressUnitConversion is not supported (this master "
+                                  f"converts between the FMUs' declared units)")
         connections.append({"from": f"{ends[0]}.{ends[1]}", "to": f"{ends[2]}.{ends[3]}"})
     experiment = root.find("ssd:DefaultExperiment", _NS)
     start_t = _float_attr(experiment, "startTime", "ssd:DefaultExperiment", 0.0)

@@ -178,6 +178,9 @@ OSP_ALGORITHM = re.compile(r"<ssd:Annotations><ssc:Annotation type=\"com.opensim
      "must be a relative path inside the SSP"),
     (lambda t: t.replace('<ssd:Component name="cnt"', '<ssd:Component name="osc"'),
      "component 'osc': two components have this name"),
+    (lambda t: t.replace('endConnector="force_N" />',
+                         'endConnector="force_N" suppressUnitConversion="true" />', 1),
+     "connection src.y -> osc.force_N: suppressUnitConversion is not supported"),
     (lambda t: t.replace('<ssd:Component name="cnt"', '<ssd:System name="sub"><ssd:Elements>'
                          '<ssd:Component name="inner" source="resources/CosimtestCounter.fmu"'
                          ' /></ssd:Elements></ssd:System><ssd:Component name="cnt"'),
