@@ -491,6 +491,7 @@ def check_system(system: SystemConfig, infos: Mapping[str, FmuInfo],
         raise CosimValueError(f"fault start overrides name unknown components {sorted(overrides)}")
 
     conversions: dict[str, tuple[float, float]] = {}
+    conversion_notes: list[str] = []
     for c in system.connections:
         src = _lookup(infos, c.source, "connections.from", ("output",))
         dst = _lookup(infos, c.target, "connections.to", ("input",))
@@ -502,7 +503,11 @@ def check_system(system: SystemConfig, infos: Mapping[str, FmuInfo],
         conversion = _unit_conversion(c, src, dst, infos[c.source_component],
                                       infos[c.target_component])
         if conversion is not None:
-            conversions[f"{c.source}->{c.target}"] = conversion
+            key = f"{c.source}->{c.target}"
+            conversions[key] = conversion
+            factor, offset = conversion
+            conversion_notes.append(f"units converted on {key}: {src.unit} -> {dst.unit} "
+                                    f"(x {factor:.12g}{f' + {offset:.12g}' if offset else ''})")
 
     for m in system.metrics:  # named as the metric's setting, before they join the record
         keys = ("actual", "reference") if hasattr(m, "reference") else ("input", "output")
@@ -532,11 +537,7 @@ def check_system(system: SystemConfig, infos: Mapping[str, FmuInfo],
     if broken:
         notes.append("cycle in the connections broken (these inputs see the value of the "
                      f"previous communication point): {', '.join(broken)}")
-    for key, (factor, offset) in conversions.items():
-        src_var, dst_var = (k.split(".", 1) for k in key.split("->"))
-        notes.append(f"units converted on {key}: {infos[src_var[0]].variables[src_var[1]].unit}"
-                     f" -> {infos[dst_var[0]].variables[dst_var[1]].unit} (x {factor:.12g}"
-                     f"{f' + {offset:.12g}' if offset else ''})")
+    notes.extend(conversion_notes)
     return Plan(order=tuple(order), broken_connections=broken, signals=tuple(signals),
                 start_values=start_values, notes=tuple(notes), unit_conversions=conversions)
 
@@ -755,14 +756,6 @@ class _Instance:
         self.pub_arrays = (self.get_arrays if self.multiple == 1 else
                            {t: type(a)() for t, a in self.get_arrays.items()})
 
-    def publish(self) -> None:
-        """Make the outputs read after the last doStep visible (a coarse component's at the
-        end of its step)."""
-        for vtype, raw in self.get_arrays.items():
-            pub = self.pub_arrays[vtype]
-            if pub is not raw:
-                ctypes.memmove(pub, raw, ctypes.sizeof(raw))
-
 
 # --------------------------------------------------------------------------- result
 
@@ -973,9 +966,14 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
     for name in plan.order:
         inst = instances[name]
         inst.call("fmi2ExitInitializationMode", 0.0, inst.fmu.exitInitializationMode)
+    # coarse components: (multiple, (published, read, bytes) per type), published at the end
+    # of each of their steps (_end_step), before the row of that time is recorded
+    publish = tuple((inst.multiple, tuple((inst.pub_arrays[t], raw, ctypes.sizeof(raw))
+                                          for t, raw in inst.get_arrays.items()))
+                    for inst in (instances[n] for n in plan.order) if inst.multiple > 1)
     for name in plan.order:
         _get_all(instances[name], 0.0)
-        instances[name].publish()
+    _end_step(-1, n_steps, 0, (), publish)  # the initial outputs: every coarse one published
     for inst in instances.values():
         inst.get_ns = inst.set_ns = inst.n_get = inst.n_set = 0
 
@@ -1000,11 +998,6 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
                 buf[0] = view
                 rec_bufs.append((view, buf, np.asarray(idx), np.asarray(cols)))
     rec_pairs = [(view, buf) for view, buf, _, _ in rec_bufs]
-    # coarse components: (multiple, (published, read, bytes) per type), published at the end
-    # of each of their steps, before the row of that time is recorded
-    publish = tuple((inst.multiple, tuple((inst.pub_arrays[t], raw, ctypes.sizeof(raw))
-                                          for t, raw in inst.get_arrays.items()))
-                    for inst in (instances[n] for n in plan.order) if inst.multiple > 1)
     setup_ns = time.perf_counter_ns() - t_setup0
 
     slots = [_slot(instances[n], copies[n]) for n in plan.order]
@@ -1058,8 +1051,7 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
         print(f"note: {ended} (fmi2Discard with fmi2Terminated); results end there",
               file=sys.stderr)
         n_steps = ended.k
-        n_rows = n_steps // rec_m + 1  # rows up to the last record point (not the end point:
-        # in Gauss-Seidel order the components before the ending one are already past it)
+        n_rows = n_steps // rec_m + 1  # up to the last record point, whose rows are complete
         stop_s = n_steps * step_ns / 1e9
         lateness_ns = lateness_ns[:n_steps]
     values = np.full((n_rows, len(plan.signals)), np.nan)
@@ -1195,10 +1187,30 @@ def _do_step_failed(inst: _Instance, k: int, t_s: float, h_s: float,
     return _status_error(inst, "fmi2DoStep", t_s, status, f" (step {h_s!r} s)")
 
 
+def _end_step(k: int, n_steps: int, rec_m: int, rec_pairs, publish) -> None:
+    """After the doSteps of base step ``k``: publish the coarse components whose step ends
+    at ``t_k+1`` (or at the stop time), then record the row of ``t_k+1`` when it is one.
+    ``k = -1``: after initialization, publish every coarse component (``rec_m = 0``: no row).
+    """
+    for m, pairs in publish:
+        if (k + 1) % m == 0 or k + 1 == n_steps:
+            for pub, raw, size in pairs:
+                ctypes.memmove(pub, raw, size)
+    if not rec_m:
+        return
+    if rec_m == 1 or (k + 1) % rec_m == 0:
+        row = (k + 1) // rec_m
+        for view, buf in rec_pairs:
+            buf[row] = view
+    elif k + 1 == n_steps:  # the final state, between two record points
+        for view, buf in rec_pairs:
+            buf[-1] = view
+
+
 def _loop_gauss_seidel(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs, publish, logs):
     """Gauss-Seidel steps ``k0 <= k < k1``: per component in order set, doStep, get."""
     pc = time.perf_counter_ns
-    memmove = ctypes.memmove
+    end_step = _end_step
     for k in range(k0, k1):
         t_s = k * step_ns / 1e9
         logs.k = k
@@ -1230,23 +1242,13 @@ def _loop_gauss_seidel(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs, publis
                 acc[0] += pc() - t0
                 if status > 1:
                     raise _status_error(inst, fname, t_s, status)
-        for m, pairs in publish:
-            if (k + 1) % m == 0 or k + 1 == n_steps:
-                for pub, raw, size in pairs:
-                    memmove(pub, raw, size)
-        if rec_m == 1 or (k + 1) % rec_m == 0:
-            row = (k + 1) // rec_m
-            for view, buf in rec_pairs:
-                buf[row] = view
-        elif k + 1 == n_steps:  # the final state, between two record points
-            for view, buf in rec_pairs:
-                buf[-1] = view
+        end_step(k, n_steps, rec_m, rec_pairs, publish)
 
 
 def _loop_jacobi(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs, publish, logs):
     """Jacobi steps ``k0 <= k < k1``: all copies and sets, then all doSteps, then all gets."""
     pc = time.perf_counter_ns
-    memmove = ctypes.memmove
+    end_step = _end_step
     for k in range(k0, k1):
         t_s = k * step_ns / 1e9
         logs.k = k
@@ -1280,17 +1282,7 @@ def _loop_jacobi(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs, publish, log
                 acc[0] += pc() - t0
                 if status > 1:
                     raise _status_error(inst, fname, t_s, status)
-        for m, pairs in publish:
-            if (k + 1) % m == 0 or k + 1 == n_steps:
-                for pub, raw, size in pairs:
-                    memmove(pub, raw, size)
-        if rec_m == 1 or (k + 1) % rec_m == 0:
-            row = (k + 1) // rec_m
-            for view, buf in rec_pairs:
-                buf[row] = view
-        elif k + 1 == n_steps:  # the final state, between two record points
-            for view, buf in rec_pairs:
-                buf[-1] = view
+        end_step(k, n_steps, rec_m, rec_pairs, publish)
 
 
 def _metrics(system: SystemConfig, plan: Plan, instances: Mapping[str, _Instance],

@@ -129,11 +129,9 @@ def _check_exportable(system: SystemConfig, infos: Mapping[str, Any]) -> None:
       archive).
     * Non-finite Real start values: no number an SSP reader takes.
     """
-    used = {c.source for c in system.connections} | {c.target for c in system.connections}
+    used = _connectors(system)
     for comp in system.components:
-        names = set(comp.start) | {s.split(".", 1)[1] for s in used
-                                   if s.split(".", 1)[0] == comp.name}
-        for name in sorted(names):
+        for name in used[comp.name]:
             v = infos[comp.name].variables[name]
             if v.enumeration:
                 raise CosimValueError(
@@ -151,6 +149,18 @@ def _check_exportable(system: SystemConfig, infos: Mapping[str, Any]) -> None:
         if _XML_UNSAFE.search(comp.name):
             raise CosimValueError(f"export-ssp: component name {comp.name!r} holds a "
                                   f"character that XML 1.0 cannot carry")
+
+
+def _connectors(system: SystemConfig) -> dict[str, list[str]]:
+    """Per component, the variables the archive names: those given a value, then those
+    connected (each once, in that order)."""
+    used: dict[str, list[str]] = {c.name: list(c.start) for c in system.components}
+    for c in system.connections:
+        for comp, var in ((c.source_component, c.source_variable),
+                          (c.target_component, c.target_variable)):
+            if var not in used[comp]:
+                used[comp].append(var)
+    return used
 
 
 _XML_UNSAFE = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]")
@@ -189,12 +199,7 @@ def _ssd_element(system: SystemConfig, infos: Mapping[str, Any],
     root = ET.Element(_q("ssd", "SystemStructureDescription"),
                       {"version": "1.0", "name": name, "generationTool": "pipcosim"})
     sys_el = ET.SubElement(root, _q("ssd", "System"), {"name": name})
-    used: dict[str, list[str]] = {c.name: list(c.start) for c in system.components}
-    for c in system.connections:
-        for comp, var in ((c.source_component, c.source_variable),
-                          (c.target_component, c.target_variable)):
-            if var not in used[comp]:
-                used[comp].append(var)
+    used = _connectors(system)
     elements = ET.SubElement(sys_el, _q("ssd", "Elements"))
     for comp in system.components:
         variables = infos[comp.name].variables

@@ -39,6 +39,7 @@ from pathlib import Path
 
 from fmu_src.errors import FmuBuildError
 from fmu_src.exit_patch import drop_unload_finalizer
+from fmu_src.runtime import INT32_RANGE
 from fmu_src.units import UnitSpec, unit_for_name
 
 _XSD_SPECIAL = {"nan": "NaN", "inf": "INF", "-inf": "-INF"}
@@ -147,7 +148,7 @@ def _bound_text(value: float, kind: str, what: str) -> str:
     if kind == "Real":
         return repr(float(value))
     if isinstance(value, bool) or not float(value).is_integer() \
-            or not -(2**31) <= value <= 2**31 - 1:
+            or not INT32_RANGE[0] <= value <= INT32_RANGE[1]:
         raise FmuBuildError(f"{what}: an Integer's bound must be a 32-bit integer, got "
                             f"{value!r}")
     return str(int(value))

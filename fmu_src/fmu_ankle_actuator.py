@@ -118,8 +118,7 @@ class AnkleActuator(GuardedSlave):
         from plant_models.actuator import AnkleActuator as Plant
         from plant_models.actuator_params import ActuatorParameters
 
-        for r in PARAMETER_RANGES:
-            r.check(_FMU, getattr(self, r.name))
+        self._check_ranges(PARAMETER_RANGES)
         try:
             params = ActuatorParameters(
                 spring_stiffness_Nm_per_rad=float(self.spring_stiffness_Nm_per_rad))

@@ -145,8 +145,7 @@ class BaselineController(CommandLimitedSlave):
     def _check_parameters(self) -> None:
         """Refuse a parameter outside its documented range (at initialization and for a
         restored state), naming it, its range and its value."""
-        for r in PLAYBACK_RANGES:
-            r.check(_FMU, getattr(self, r.name))
+        self._check_ranges(PLAYBACK_RANGES)
 
     def _configure(self):
         self._check_parameters()

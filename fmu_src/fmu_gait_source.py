@@ -149,7 +149,7 @@ class GaitSource(GuardedSlave):
 
     def _check_range(self, name: str) -> None:
         """Refuse the parameter ``name`` outside its range in :data:`PARAMETER_RANGES`."""
-        _RANGE_OF[name].check(_FMU, getattr(self, name))
+        self._check_ranges((_RANGE_OF[name],))
 
     def _configure(self):
         from plant_models.gait import GaitStream, SpeedProfile

@@ -270,8 +270,7 @@ class PipController(CommandLimitedSlave):
         """Refuse a parameter outside its documented range (at initialization), naming it,
         its range and its value; a restored state must then carry these same values
         (:meth:`_check_built_with`)."""
-        for r in self._estimator_ranges():
-            r.check(_FMU, getattr(self, r.name))
+        self._check_ranges(self._estimator_ranges())
 
     @classmethod
     def parameter_ranges(cls) -> tuple[ParameterRange, ...]:

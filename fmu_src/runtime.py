@@ -113,6 +113,12 @@ class GuardedSlave(Fmi2Slave):
         depends on another parameter (``cmd_min_deg < cmd_max_deg``) is checked apart."""
         return ()
 
+    def _check_ranges(self, ranges) -> None:
+        """Refuse a parameter outside its :class:`ParameterRange`, naming it, its range and
+        its value (:class:`FmuParameterError`)."""
+        for r in ranges:
+            r.check(self.FMU_NAME, getattr(self, r.name))
+
     def _fail(self, reason: str, sticky: bool = False) -> None:
         """Log ``reason`` at fmi2Error status and refuse every later doStep (fmi2Discard).
 
@@ -428,6 +434,8 @@ def require_int32(value: object, what: str) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
             or not INT32_RANGE[0] <= int(value) <= INT32_RANGE[1]:
         raise ValueError(f"{what}: expected a 32-bit integer, got {value!r:.80}")
+
+
 TIME_RTOL = 1e-12
 """Tolerance of the communication-point check, relative to max(1 s, |t|): the host's own
 t + h rounds by an ulp or two, never by this much."""
@@ -581,7 +589,7 @@ class ParameterRange:
         Text after the bounds in the refusal (``" s"``, ``" s (0 = off)"``).
     low_open, high_open : bool
         The bound itself is refused too. The model description can only say ``min`` /
-        ``max`` (closed), so the build declares the bound's value.
+        ``max`` (closed), so the build declares the nearest value inside the bound.
     wording : str
         What the refusal says was expected; a template of ``interval`` (``"[0, 1)"``),
         ``low``, ``high`` and ``unit``.
