@@ -257,7 +257,7 @@ def _check_comparable(system: SystemConfig) -> None:
 
 def _refuse_uncompared_kinds(system: SystemConfig, infos) -> None:
     """libcosim runs co-simulation FMUs only: a model-exchange component would be compared
-    with nothing; FMI 3.0 components are not compared either."""
+    with nothing; FMI 3.0 components are not compared either, nor interpolated inputs."""
     exchange = [c.name for c in system.components
                 if component_interface(c, infos[c.name]) == "model-exchange"]
     if exchange:
@@ -267,6 +267,11 @@ def _refuse_uncompared_kinds(system: SystemConfig, infos) -> None:
     if fmi3:
         raise CosimValueError(f"libcosim cross-check: components {fmi3} are FMI 3.0 FMUs; the "
                               f"cross-check compares FMI 2.0 co-simulation FMUs only")
+    interpolating = [c.name for c in system.components if c.input_interpolation != "hold"]
+    if interpolating:
+        raise CosimValueError(f"libcosim cross-check: components {interpolating} are given input "
+                              f"derivatives here (input_interpolation), which libcosim does not "
+                              f"set; their inputs would differ")
 
 
 def _refuse_unit_conversions(plan: Any) -> None:

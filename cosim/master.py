@@ -79,6 +79,7 @@ from cosim.errors import CosimRuntimeError, CosimValueError
 from cosim.file_versions import FileVersion, file_version
 from cosim.fmi3_slave import SUPPORTED_TYPES as SUPPORTED_FMI3_TYPES
 from cosim.fmi3_slave import Fmi3Slave, fmi3_function_name
+from cosim.input_lines import InputLines, newest_sample_step
 from cosim.metrics import configured_metrics, timing_stats_us
 from cosim.model_exchange import DEFAULT_RELATIVE_TOLERANCE, ModelExchangeInfo, ModelExchangeStepper
 from cosim.outpaths import check_output_dir
@@ -146,6 +147,9 @@ class FmuInfo:
     """``"2.0"``, or ``"3.0"`` (co-simulation, through :class:`cosim.fmi3_slave.Fmi3Slave`)."""
     model_exchange: ModelExchangeInfo | None = None
     """Its ``<ModelExchange>`` interface, when it has one."""
+    can_interpolate_inputs: bool = False
+    """``canInterpolateInputs`` of an FMI 2.0 ``<CoSimulation>``: it takes input derivatives
+    (``fmi2SetRealInputDerivatives``)."""
 
     def outputs(self) -> list[str]:
         """Names of the output variables, in model-description order."""
@@ -240,7 +244,8 @@ def _read_fmu_info(path: Path) -> FmuInfo:
     return FmuInfo(Path(path), md.guid, cs.modelIdentifier, variables,
                    bool(cs.canHandleVariableCommunicationStepSize),
                    bool(cs.canBeInstantiatedOnlyOncePerProcess), units,
-                   model_exchange=me_info)
+                   model_exchange=me_info,
+                   can_interpolate_inputs=bool(cs.canInterpolateInputs))
 
 
 def component_interface(comp: ComponentConfig, info: FmuInfo) -> str:
@@ -638,8 +643,48 @@ def check_system(system: SystemConfig, infos: Mapping[str, FmuInfo],
         notes.append("cycle in the connections broken (these inputs see the value of the "
                      f"previous communication point): {', '.join(broken)}")
     notes.extend(conversion_notes)
+    interpolated = interpolated_connections(system, infos)
+    if interpolated:
+        notes.append("inputs given a line over each step (input_interpolation = "
+                     f"\"linear\"): {', '.join(f'{c.source}->{c.target}' for c in interpolated)}")
     return Plan(order=tuple(order), broken_connections=broken, signals=tuple(signals),
                 start_values=start_values, notes=tuple(notes), unit_conversions=conversions)
+
+
+def interpolated_connections(system: SystemConfig, infos: Mapping[str, FmuInfo]) -> list:
+    """The connections whose target is given a line: into a continuous Real input of a
+    component with ``input_interpolation = "linear"``.
+
+    Raises
+    ------
+    CosimValueError
+        Such a component is an FMI 3.0 FMU, a co-simulation FMU that does not declare
+        ``canInterpolateInputs`` (a model-exchange one the master integrates itself), or no
+        connection reaches a continuous Real input of it.
+    """
+    chosen = []
+    for comp in system.components:
+        if comp.input_interpolation == "hold":
+            continue
+        info = infos[comp.name]
+        what = f"components.{comp.name}.input_interpolation"
+        if info.fmi_version != "2.0":
+            raise CosimValueError(f"{what}: input derivatives are given to FMI 2.0 FMUs "
+                                  f"(fmi2SetRealInputDerivatives); this component is an FMI "
+                                  f"{info.fmi_version} FMU")
+        exchange = component_interface(comp, info) == "model-exchange"
+        if not exchange and not info.can_interpolate_inputs:
+            raise CosimValueError(
+                f"{what}: its FMU does not declare canInterpolateInputs=\"true\", so it would "
+                f"ignore input derivatives; use \"hold\" ({info.path.name})")
+        mine = [c for c in system.connections if c.target_component == comp.name
+                and info.variables[c.target_variable].type == "Real"
+                and info.variables[c.target_variable].variability == "continuous"]
+        if not mine:
+            raise CosimValueError(f"{what}: no connection reaches a continuous Real input of "
+                                  f"{comp.name!r}, so there is nothing to interpolate")
+        chosen.extend(mine)
+    return chosen
 
 
 # --------------------------------------------------------------------------- instances
@@ -758,6 +803,7 @@ class _Instance:
         self.pub_arrays: dict[str, Any] = {}
         self.set_arrays: dict[str, Any] = {}
         self.dostep_ns = array.array("q")
+        self.interpolated_inputs = 0  # inputs given a line over each step
         self.get_ns = 0
         self.set_ns = 0
         self.n_get = 0
@@ -1079,6 +1125,13 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
     # connection copy lists per target: (src values, src index, dst values, dst index, transforms)
     copies: dict[str, list[tuple[Any, int, Any, int, tuple[Transform, ...]]]] = {
         n: [] for n in instances}
+    # interpolated connections: set at initialization as the others, given a line in the loop
+    interpolated = {id(c) for c in interpolated_connections(
+        system, {n: inst.info for n, inst in instances.items()})}
+    line_args: dict[str, list[tuple]] = {n: [] for n in instances}
+    loop_copies: dict[str, list[tuple[Any, int, Any, int, tuple[Transform, ...]]]] = {
+        n: [] for n in instances}
+    position = {n: i for i, n in enumerate(plan.order)}
     for c in system.connections:
         src = instances[c.source_component]
         dst = instances[c.target_component]
@@ -1090,6 +1143,21 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
         # Jacobi: those of the source's last communication point, as libcosim passes them
         src_vals = (src.pub_arrays if sim.algorithm == "jacobi" else src.get_arrays)[vtype]
         copies[c.target_component].append((src_vals, si, dvals, di, tr))
+        if id(c) not in interpolated:
+            loop_copies[c.target_component].append((src_vals, si, dvals, di, tr))
+            continue
+        newest = partial(newest_sample_step, source_multiple=src.multiple, n_steps=n_steps,
+                         algorithm=sim.algorithm, source_stepped_first=position[
+                             c.source_component] < position[c.target_component])
+        line_args[c.target_component].append(
+            (src_vals, si, dvals, di, tr, dst.info.variables[c.target_variable].value_reference,
+             newest))
+    lines = {n: InputLines(args, step_ns / 1e9, (
+        instances[n].me.set_real_input_derivatives if instances[n].me is not None
+        else instances[n].fmu._functions["fmi2SetRealInputDerivatives"]))
+        for n, args in line_args.items() if args}
+    for n, line_set in lines.items():
+        instances[n].interpolated_inputs = line_set.n
 
     # initialisation inside init mode: every component's outputs read once (from its start
     # values), then one pass of connection values in stepping order; so a connection that
@@ -1120,6 +1188,8 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
     for name in plan.order:
         _get_all(instances[name], 0.0)
     _end_step(-1, n_steps, 0, (), publish)  # the initial outputs: every coarse one published
+    for line_set in lines.values():  # each line's first sample: its source's initial output
+        line_set.take_initial()
     for inst in instances.values():
         inst.get_ns = inst.set_ns = inst.n_get = inst.n_set = 0
 
@@ -1146,7 +1216,7 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
     rec_pairs = [(view, buf) for view, buf, _, _ in rec_bufs]
     setup_ns = time.perf_counter_ns() - t_setup0
 
-    slots = [_slot(instances[n], copies[n]) for n in plan.order]
+    slots = [_slot(instances[n], loop_copies[n], lines.get(n)) for n in plan.order]
     loop = _loop_jacobi if sim.algorithm == "jacobi" else _loop_gauss_seidel
     bar = _progress(n_steps, progress)
     loop_ns = 0
@@ -1189,7 +1259,9 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
         acc = slot[-2]
         n_calls = len(inst.dostep_ns)
         inst.get_ns, inst.set_ns = acc[0], acc[1]
-        inst.n_get, inst.n_set = n_calls * len(inst.get_io), n_calls * len(inst.set_io)
+        # fmi2SetRealInputDerivatives counts as a set call (its time is in set_ns)
+        inst.n_get = n_calls * len(inst.get_io)
+        inst.n_set = n_calls * (len(inst.set_io) + (slot[7] is not None))
 
     if ended is not None:
         # The run ends at t_k, the last communication point every component reached (in
@@ -1279,8 +1351,9 @@ def _publish_now(inst: _Instance) -> None:
             ctypes.memmove(inst.pub_arrays[vtype], raw, ctypes.sizeof(raw))
 
 
-def _slot(inst: _Instance, copies) -> tuple:
-    """Everything the inner loop needs of one instance, as one flat tuple."""
+def _slot(inst: _Instance, copies, lines: InputLines | None = None) -> tuple:
+    """Everything the inner loop needs of one instance, as one flat tuple (``lines``: its
+    interpolated connections, or None)."""
     plain = tuple((src, si, dst, di) for src, si, dst, di, tr in copies if not tr)
     casts = {ctypes.c_double: float, ctypes.c_int: int}
     with_tr = tuple((src, si, dst, di, tr, casts[dst._type_]) for src, si, dst, di, tr
@@ -1288,8 +1361,18 @@ def _slot(inst: _Instance, copies) -> tuple:
     sets = tuple((fn, vrs, n, vals, fname) for vrs, vals, n, fn, fname in inst.set_io)
     gets = tuple((fn, vrs, n, vals, fname) for vrs, vals, n, fn, fname in inst.get_io)
     do_step = inst.me.do_step if inst.me is not None else inst.fmu._functions["fmi2DoStep"]
-    return (inst.multiple, plain, with_tr, sets, gets, do_step, inst.fmu.component, None,
+    return (inst.multiple, plain, with_tr, sets, gets, do_step, inst.fmu.component, lines,
             inst.dostep_ns.append, [0, 0], inst)
+
+
+def _set_derivatives(lines: InputLines, c: Any, acc: list, inst: _Instance, t_s: float) -> None:
+    """``fmi2SetRealInputDerivatives`` of a component's interpolated inputs (its time counts
+    as set time)."""
+    t0 = time.perf_counter_ns()
+    status = lines.fn(c, lines.vrs, lines.n, lines.orders, lines.derivatives)
+    acc[1] += time.perf_counter_ns() - t0
+    if status > 1:
+        raise _status_error(inst, "fmi2SetRealInputDerivatives", t_s, status)
 
 
 def _status_error(inst: _Instance, fname: str, t_s: float, status: int,
@@ -1380,7 +1463,7 @@ def _loop_gauss_seidel(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs, publis
     for k in range(k0, k1):
         t_s = k * step_ns / 1e9
         logs.k = k
-        for m, plain, with_tr, sets, gets, do_step, c, _, append, acc, inst in slots:
+        for m, plain, with_tr, sets, gets, do_step, c, lines, append, acc, inst in slots:
             if k % m:
                 continue
             for src, si, dst, di in plain:
@@ -1390,12 +1473,16 @@ def _loop_gauss_seidel(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs, publis
                 for f in tr:
                     v = f(k, t_s, v)
                 dst[di] = cast(v)
+            if lines is not None:
+                lines.update(k, t_s)
             for fn, vrs, n, vals, fname in sets:
                 t0 = pc()
                 status = fn(c, vrs, n, vals)
                 acc[1] += pc() - t0
                 if status > 1:
                     raise _status_error(inst, fname, t_s, status)
+            if lines is not None:
+                _set_derivatives(lines, c, acc, inst, t_s)
             h_s = min(m, n_steps - k) * step_ns / 1e9
             t0 = pc()
             status = do_step(c, t_s, h_s, 1)
@@ -1420,7 +1507,7 @@ def _loop_jacobi(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs, publish, log
         t_s = k * step_ns / 1e9
         logs.k = k
         due = [slot for slot in slots if k % slot[0] == 0]
-        for _m, plain, with_tr, *_rest in due:
+        for _m, plain, with_tr, _s, _g, _d, _c, lines, *_rest in due:
             for src, si, dst, di in plain:
                 dst[di] = src[si]
             for src, si, dst, di, tr, cast in with_tr:
@@ -1428,13 +1515,17 @@ def _loop_jacobi(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs, publish, log
                 for f in tr:
                     v = f(k, t_s, v)
                 dst[di] = cast(v)
-        for _m, _p, _w, sets, _g, _d, c, _, _a, acc, inst in due:
+            if lines is not None:
+                lines.update(k, t_s)
+        for _m, _p, _w, sets, _g, _d, c, lines, _a, acc, inst in due:
             for fn, vrs, n, vals, fname in sets:
                 t0 = pc()
                 status = fn(c, vrs, n, vals)
                 acc[1] += pc() - t0
                 if status > 1:
                     raise _status_error(inst, fname, t_s, status)
+            if lines is not None:
+                _set_derivatives(lines, c, acc, inst, t_s)
         for m, _p, _w, _s, _g, do_step, c, _, append, _acc, inst in due:
             h_s = min(m, n_steps - k) * step_ns / 1e9
             t0 = pc()
@@ -1466,6 +1557,7 @@ def _metrics(system: SystemConfig, plan: Plan, instances: Mapping[str, _Instance
             "fmi_version": inst.info.fmi_version,
             "interface": inst.interface,
             "step_multiple": inst.multiple,
+            "interpolated_inputs": inst.interpolated_inputs,
             "do_step": timing_stats_us(d),
             "get_total_us": inst.get_ns / 1e3,
             "set_total_us": inst.set_ns / 1e3,

@@ -9,9 +9,13 @@ the same loops.
 Semantics of one communication step ``t_k -> t_k + h``:
 
 * The inputs set at ``t_k`` are held over the step (zero-order hold, as a co-simulation FMU
-  holds them), so a changed input is a discontinuity at ``t_k``: it is set in event mode and
-  followed by the event iteration (``fmi2NewDiscreteStates`` until no new discrete states are
-  needed) and an integrator restart. FMI 2.0 requires event mode for a discrete input; for a
+  holds them), unless the component's ``input_interpolation`` is ``"linear"``: then each
+  interpolated input follows the line the master gives
+  (:meth:`ModelExchangeStepper.set_real_input_derivatives`, called as
+  ``fmi2SetRealInputDerivatives``), set at every time the model is evaluated at. A changed
+  input is a discontinuity at ``t_k``: it is set in event mode and followed by the event
+  iteration (``fmi2NewDiscreteStates`` until no new discrete states are needed) and an
+  integrator restart. FMI 2.0 requires event mode for a discrete input; for a
   continuous one it is what lets the model react to the jump (an event indicator that changed
   sign with the input, say, which no root finding after the jump can see).
 * CVode (SUNDIALS, BDF, dense linear solver, as shipped with fmpy) integrates with the stop
@@ -124,6 +128,8 @@ def _solver_class():
             def set_time(t):
                 self.t_set_s = t
                 stepper.raw("fmi2SetTime", t, t)
+                if stepper.line_inputs is not None:
+                    stepper.set_line_inputs(t)
 
             super().__init__(
                 nx=info.n_states, nz=info.n_event_indicators,
@@ -266,6 +272,13 @@ class ModelExchangeStepper:
         self.terminated_at_s: float | None = None
         """When the FMU asked to end the simulation (an event inside a step, or its start)."""
         self._solver = None
+        self.line_inputs: tuple[Any, int, Any, Any, Any] | None = None
+        """Interpolated inputs over the current step: (value references, n, values at its
+        start, derivatives, values now), or None when every input is held."""
+        self._line_t0_s = 0.0
+        self._real_set: tuple[Any, Any] | None = None  # the last fmi2SetReal's (vrs, values)
+        self._line_positions: list[int] | None = None
+        self._inputs_moved = False  # interpolated inputs left their set values in the step
         self.counts = {"state_events": 0, "time_events": 0, "step_events": 0,
                        "input_events": 0, "integrator_restarts": 0,
                        "completed_integrator_steps": 0}
@@ -286,9 +299,15 @@ class ModelExchangeStepper:
         follows in :meth:`do_step`)."""
         raw = self._functions[function]
         last: list[bytes | None] = [None]
+        real = function == "fmi2SetReal"
 
         def set_values(c: Any, vrs: Any, n: int, vals: Any) -> int:
             now = bytes(vals)
+            if real:
+                self._real_set = (vrs, vals)
+                if self._inputs_moved:  # the FMU's inputs are the lines' ends, not these
+                    last[0] = None
+                    self._inputs_moved = False
             if now == last[0]:
                 return 0
             if self.mode == "continuous-time":
@@ -301,6 +320,34 @@ class ModelExchangeStepper:
             return status
 
         return set_values
+
+    def set_real_input_derivatives(self, c: Any, vrs: Any, n: int, orders: Any,
+                                   values: Any) -> int:
+        """Called as ``fmi2SetRealInputDerivatives`` after the step's ``fmi2SetReal``: the
+        inputs ``vrs`` follow ``value + values[j] * (t - t_k)`` over the step from ``t_k``
+        (first derivatives only). Returns 0 (fmi2OK); a value reference the master did not
+        set raises."""
+        del c, orders  # the master sets first derivatives only
+        set_vrs, set_values = self._real_set
+        if self._line_positions is None:
+            where = {int(vr): i for i, vr in enumerate(set_vrs)}
+            self._line_positions = [where[int(vr)] for vr in vrs]
+            self.line_inputs = (vrs, n, (ctypes.c_double * n)(), values,
+                                (ctypes.c_double * n)())
+        _vrs, _n, base, _d, _now = self.line_inputs
+        for j, i in enumerate(self._line_positions):
+            base[j] = set_values[i]
+        self._line_t0_s = self.t_s
+        return 0
+
+    def set_line_inputs(self, t_s: float) -> None:
+        """Set the interpolated inputs to their lines' values at ``t_s``."""
+        vrs, n, base, derivatives, now = self.line_inputs
+        dt = t_s - self._line_t0_s
+        for j in range(n):
+            now[j] = base[j] + derivatives[j] * dt
+        self.raw("fmi2SetReal", t_s, vrs, n, now)
+        self._inputs_moved = True
 
     def _call_checked(self, function: str, t_s: float | None, *args: Any) -> None:
         try:

@@ -15,8 +15,9 @@ Mapping of our system file (``cosim.system``):
   values -> an inline ``ssv:ParameterSet`` typed by the FMU's model description, its own step
   -> ``osp:StepSizeHint``; a connector for every variable that is connected or given a value;
   its ``interface`` -> SSP's ``implementation`` (``CoSimulation`` / ``ModelExchange``; none
-  given: ``any``, the importing tool chooses) and a model-exchange component's
-  ``relative_tolerance`` -> the pipcosim annotation.
+  given: ``any``, the importing tool chooses); a model-exchange component's
+  ``relative_tolerance`` and a co-simulation component's ``input_interpolation`` -> the
+  pipcosim annotation.
 * ``[[connections]]`` -> ``ssd:Connection``.
 * What SSP has no element for (``[record]``, ``[metrics]``, ``algorithm``,
   ``real_time_factor``) travels in an annotation of type :data:`PIPCOSIM_ANNOTATION`, which
@@ -279,10 +280,13 @@ def _ssd_element(system: SystemConfig, infos: Mapping[str, Any],
                          threshold=_number_text(m.threshold))
         ET.SubElement(extra, _q("pc", "Metric"), attrs)
     for comp in system.components:
+        attrs = {}
         if comp.relative_tolerance is not None:
-            ET.SubElement(extra, _q("pc", "Integration"), {
-                "component": comp.name,
-                "relative_tolerance": _number_text(comp.relative_tolerance)})
+            attrs["relative_tolerance"] = _number_text(comp.relative_tolerance)
+        if comp.input_interpolation != "hold":
+            attrs["input_interpolation"] = comp.input_interpolation
+        if attrs:
+            ET.SubElement(extra, _q("pc", "Integration"), {"component": comp.name, **attrs})
     return root
 
 
@@ -1054,5 +1058,8 @@ def _read_pipcosim_settings(extra: ET.Element, doc: dict[str, Any]) -> None:
         if name not in doc["components"]:
             raise CosimValueError(f"pc:Integration: no component {name!r} in the system "
                                   f"({sorted(doc['components'])})")
-        doc["components"][name]["relative_tolerance"] = _float_attr(
-            el, "relative_tolerance", f"pc:Integration {name!r}")
+        tol = _float_attr(el, "relative_tolerance", f"pc:Integration {name!r}")
+        if tol is not None:
+            doc["components"][name]["relative_tolerance"] = tol
+        if el.get("input_interpolation") is not None:
+            doc["components"][name]["input_interpolation"] = el.get("input_interpolation")

@@ -31,6 +31,12 @@ else:  # pragma: no cover
 ALGORITHMS = ("gauss-seidel", "jacobi")
 INTERFACES = ("co-simulation", "model-exchange")
 """``[components.NAME] interface``: the FMI interface of the FMU that the master uses."""
+INPUT_INTERPOLATIONS = ("hold", "linear")
+"""``[components.NAME] input_interpolation``: what a component is given of its connected
+continuous Real inputs over a step: the value at the step's start, held (FMI's default), or a
+line through the last two outputs of each source that reached it: for a co-simulation FMU
+the value and the line's slope (``fmi2SetRealInputDerivatives``; the FMU must declare
+``canInterpolateInputs``), a model-exchange one is set to the line wherever it is evaluated."""
 MAX_REAL_TIME_FACTOR = 1000.0
 METRIC_KINDS = ("tracking", "latency")
 StartValue = float | int | bool | str
@@ -160,6 +166,9 @@ class ComponentConfig:
     relative_tolerance : float or None
         Model exchange only: the integrator's relative tolerance (None:
         :data:`cosim.model_exchange.DEFAULT_RELATIVE_TOLERANCE`).
+    input_interpolation : {"hold", "linear"}
+        Hold each connected continuous Real input over a step, or give it a line
+        (:data:`INPUT_INTERPOLATIONS`, :mod:`cosim.input_lines`).
     """
 
     name: str
@@ -168,6 +177,7 @@ class ComponentConfig:
     start: Mapping[str, StartValue] = field(default_factory=dict)
     interface: str | None = None
     relative_tolerance: float | None = None
+    input_interpolation: str = "hold"
 
     def __post_init__(self) -> None:
         if not self.name or "." in self.name:
@@ -201,6 +211,9 @@ class ComponentConfig:
                     f"components.{self.name}.relative_tolerance: only a model-exchange "
                     f"component is integrated by the master (interface is 'co-simulation')")
             object.__setattr__(self, "relative_tolerance", float(tol))
+        if self.input_interpolation not in INPUT_INTERPOLATIONS:
+            raise CosimValueError(f"components.{self.name}.input_interpolation: expected one of "
+                                  f"{list(INPUT_INTERPOLATIONS)}, got {self.input_interpolation!r}")
         object.__setattr__(self, "start", _frozen_mapping(self.start))
         object.__setattr__(self, "fmu_path", Path(self.fmu_path))
 
@@ -524,8 +537,8 @@ def parse_system(data: Mapping[str, Any], base_dir: Path | str = ".",
     for name, ct in _table(data.get("components", {}), "components").items():
         what = f"components.{name}"
         ct = _table(ct, what)
-        _reject_unknown(ct, {"fmu", "step_size_s", "start", "interface", "relative_tolerance"},
-                        what)
+        _reject_unknown(ct, {"fmu", "step_size_s", "start", "interface", "relative_tolerance",
+                             "input_interpolation"}, what)
         if not isinstance(ct.get("fmu"), str):
             raise CosimValueError(f"{what}.fmu: expected the path of an .fmu file")
         fmu_path = Path(ct["fmu"])
@@ -537,7 +550,8 @@ def parse_system(data: Mapping[str, Any], base_dir: Path | str = ".",
         comps.append(ComponentConfig(name=name, fmu_path=fmu_path, step_multiple=multiple,
                                      start=_table(ct.get("start", {}), f"{what}.start"),
                                      interface=ct.get("interface"),
-                                     relative_tolerance=ct.get("relative_tolerance")))
+                                     relative_tolerance=ct.get("relative_tolerance"),
+                                     input_interpolation=ct.get("input_interpolation", "hold")))
 
     conns = []
     raw_conns = data.get("connections", [])

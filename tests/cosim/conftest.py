@@ -135,6 +135,13 @@ def c_fmi3_fmu(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def c_integrator_fmu(tmp_path_factory) -> Path:
+    """The C co-simulation test FMU that takes input derivatives (an exact integrator of its
+    interpolated input, and a polynomial source): ``tests/cosim/c_fmus/cosimtest_integrator.c``."""
+    return _c_fmu("cosimtest_integrator", tmp_path_factory.mktemp("c_integrator_fmus"))
+
+
+@pytest.fixture(scope="session")
 def c_clock_fmu(tmp_path_factory) -> Path:
     """The C model-exchange test FMU without continuous states or event indicators (time
     events only): ``tests/cosim/c_fmus/cosimtest_clock.c``."""

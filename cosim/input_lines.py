@@ -1,0 +1,132 @@
+"""Interpolated inputs: a co-simulation FMU given a line, not a held value, over each step.
+
+FMI 2.0 holds an input constant over a communication step unless the FMU declares
+``canInterpolateInputs`` and the host sets derivatives with ``fmi2SetRealInputDerivatives``;
+then the FMU uses ``u(t) = u(t_c) + du * (t - t_c)`` over the step from ``t_c``. Held inputs
+cost a first-order error in the coupling: a signal passed one step late (Jacobi, or a
+feedback connection in Gauss-Seidel order) or one step early (a Gauss-Seidel connection from a
+component stepped before, whose newest output is of the step's end) is off by about
+``h/2 * du/dt`` on average over the step. A line through the last two output samples of the
+source that reached the component makes that second order:
+
+* when the newest sample is of the step's end or later (a Gauss-Seidel connection from a
+  component stepped before), the line interpolates between the samples and the FMU is given
+  the value the line has at ``t_c``, not the newest sample;
+* when it is of ``t_c`` or earlier (Jacobi, feedback, a coarser source in mid-step), the line
+  extrapolates.
+
+Which base step the newest sample is of follows from the stepping order and the source's
+step (:func:`newest_sample_step`), not from the values, so a source holding a value does not
+look like one that has not stepped.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+Transform = Callable[[int, float, float], float]
+
+
+def newest_sample_step(k: int, source_multiple: int, n_steps: int, algorithm: str,
+                       source_stepped_first: bool) -> int:
+    """The base step index whose output the master passes on a connection at base step ``k``.
+
+    Parameters
+    ----------
+    k : int
+        Base step of the target's communication point (``t_c = k * step``).
+    source_multiple : int
+        The source's communication step in base steps.
+    n_steps : int
+        Base steps of the run (the source's last step ends at the stop time).
+    algorithm : {"gauss-seidel", "jacobi"}
+        The stepping algorithm.
+    source_stepped_first : bool
+        Gauss-Seidel: the source comes before the target in the stepping order (so at a
+        base step where both are due the source has stepped already).
+
+    Returns
+    -------
+    int
+        Base step index of the sample (``k`` or earlier: extrapolation; later:
+        interpolation).
+    """
+    start = (k // source_multiple) * source_multiple  # the source's step that contains k
+    if algorithm == "jacobi":  # the outputs of its last communication point
+        return start
+    if start == k and not source_stepped_first:  # not stepped yet: its previous step's end
+        return k
+    return min(start + source_multiple, n_steps)
+
+
+class InputLines:
+    """The interpolated connections into one component and the derivative call's arrays.
+
+    Each connection keeps the last two samples of its source (base step, value after the
+    connection's transforms) that reached the component. At each of the component's
+    communication points, :meth:`update` writes the line's value at ``t_c`` into the
+    component's input array (set by the master's ``fmi2SetReal`` as usual) and its slope into
+    :attr:`derivatives`, given by :meth:`set_derivatives`.
+
+    Parameters
+    ----------
+    connections : sequence of tuple
+        Per connection ``(source values, source index, target values, target index,
+        transforms, value reference, newest-sample function)``; the function maps the base
+        step ``k`` to the step of the sample the source values hold then.
+    step_s : float
+        The base step in seconds.
+    set_derivatives : callable
+        The FMU's raw ``fmi2SetRealInputDerivatives``.
+    """
+
+    def __init__(self, connections: Sequence[tuple[Any, int, Any, int, Sequence[Transform],
+                                                   int, Callable[[int], int]]],
+                 step_s: float, set_derivatives: Any) -> None:
+        n = len(connections)
+        self.step_s = step_s
+        self.fn = set_derivatives
+        self.n = n
+        self.vrs = (ctypes.c_uint * n)(*[c[5] for c in connections])
+        self.orders = (ctypes.c_int * n)(*([1] * n))
+        self.derivatives = (ctypes.c_double * n)()
+        self._lines = [[src, si, dst, di, tuple(tr), newest, None, 0.0, None, 0.0]
+                       for src, si, dst, di, tr, _vr, newest in connections]
+
+    def take_initial(self) -> None:
+        """Record every source's initial output (step 0) as a line's first sample."""
+        for line in self._lines:
+            line[6], line[7] = 0, self._sample(line, 0, 0.0)
+            line[8] = None
+
+    @staticmethod
+    def _sample(line: list, k: int, t_s: float) -> float:
+        v = line[0][line[1]]
+        for f in line[4]:
+            v = f(k, t_s, v)
+        return float(v)
+
+    def update(self, k: int, t_s: float) -> None:
+        """At base step ``k`` (time ``t_s``): take new samples, write values and slopes.
+
+        A non-finite sample (a fault, a failed sensor) or slope gives slope 0: the value is
+        passed as it is, held over the step.
+        """
+        derivatives = self.derivatives
+        h = self.step_s
+        for j, line in enumerate(self._lines):
+            newest = line[5](k)
+            if newest != line[6]:
+                line[8], line[9] = line[6], line[7]
+                line[6], line[7] = newest, self._sample(line, k, t_s)
+            k1, v1, k0, v0 = line[6], line[7], line[8], line[9]
+            slope = (v1 - v0) / ((k1 - k0) * h) if k0 is not None else 0.0
+            if not math.isfinite(slope):
+                line[2][line[3]] = v1
+                derivatives[j] = 0.0
+                continue
+            line[2][line[3]] = v1 + (k - k1) * h * slope
+            derivatives[j] = slope
