@@ -79,6 +79,7 @@ from cosim.errors import CosimRuntimeError, CosimValueError
 from cosim.file_versions import FileVersion, file_version
 from cosim.fmi3_slave import SUPPORTED_TYPES as SUPPORTED_FMI3_TYPES
 from cosim.fmi3_slave import Fmi3Slave, fmi3_function_name
+from cosim.groups import check_groups, contracted_order, group_links, internal_connections
 from cosim.input_lines import InputLines, newest_sample_step
 from cosim.metrics import configured_metrics, timing_stats_us
 from cosim.model_exchange import DEFAULT_RELATIVE_TOLERANCE, ModelExchangeInfo, ModelExchangeStepper
@@ -224,7 +225,7 @@ def _read_fmu_info(path: Path) -> FmuInfo:
     me_info = None if me is None else ModelExchangeInfo(
         me.modelIdentifier, int(md.numberOfContinuousStates or 0),
         int(md.numberOfEventIndicators or 0), bool(me.needsCompletedIntegratorStep),
-        bool(me.canBeInstantiatedOnlyOncePerProcess))
+        bool(me.canBeInstantiatedOnlyOncePerProcess), _output_inputs(md))
     cs = md.coSimulation
     units = {}
     for u in md.unitDefinitions or ():
@@ -246,6 +247,24 @@ def _read_fmu_info(path: Path) -> FmuInfo:
                    bool(cs.canBeInstantiatedOnlyOncePerProcess), units,
                    model_exchange=me_info,
                    can_interpolate_inputs=bool(cs.canInterpolateInputs))
+
+
+def _output_inputs(md: Any) -> tuple[tuple[str, tuple[str, ...] | None], ...]:
+    """Per output of fmpy's model description ``md``, the inputs it depends on: () for a
+    continuous state (its value is the state's) and for dependencies that name no input,
+    None when the dependencies are not given (FMI 2.0: every input, then)."""
+    states = {d.variable.derivative.name for d in md.derivatives or ()
+              if d.variable.derivative is not None}
+    out = []
+    for o in md.outputs or ():
+        name = o.variable.name
+        if name in states:
+            out.append((name, ()))
+        elif o.dependencies is None:
+            out.append((name, None))
+        else:
+            out.append((name, tuple(d.name for d in o.dependencies if d.causality == "input")))
+    return tuple(out)
 
 
 def component_interface(comp: ComponentConfig, info: FmuInfo) -> str:
@@ -633,8 +652,14 @@ def check_system(system: SystemConfig, infos: Mapping[str, FmuInfo],
     names = [c.name for c in system.components]
     edges = [(c.source_component, c.target_component) for c in system.connections]
     notes: list[str] = []
+    if system.groups:
+        check_groups(system, component_interface, infos)
+        for g in system.groups:  # an algebraic loop in a group is refused before the run
+            group_links(system, g, infos, conversions)
     if system.simulation.algorithm == "jacobi":
         order, broken_edges = names, []
+    elif system.groups:  # each group one node, its components together
+        order, broken_edges = contracted_order(system, gauss_seidel_order)
     else:
         order, broken_edges = gauss_seidel_order(names, edges)
     broken = tuple(f"{c.source}->{c.target}" for c in system.connections
@@ -780,8 +805,10 @@ class _Instance:
 
     def __init__(self, name: str, info: FmuInfo, multiple: int, unzip_dir: Path,
                  logs: _Logs, interface: str = "co-simulation",
-                 relative_tolerance: float | None = None) -> None:
+                 relative_tolerance: float | None = None, group: str | None = None) -> None:
         self.name = name
+        self.group = group  # the [groups] entry that integrates it, or None
+        self.member_index = 0  # its index in its stepper (a group's member)
         self.info = info
         self.multiple = multiple
         self.logs = logs
@@ -858,7 +885,7 @@ class _Instance:
         self.call("fmi2Instantiate", None,
                   lambda: self.fmu.instantiate(callbacks=callbacks, loggingOn=True))
         self.instantiated = True
-        if exchange:
+        if exchange and self.group is None:  # a group's stepper is made for all its members
             tol = self.relative_tolerance or DEFAULT_RELATIVE_TOLERANCE
             self.me = ModelExchangeStepper(self.fmu, self.info.model_exchange, tol,
                                            self.fail_with_status, stop_time_s)
@@ -924,7 +951,7 @@ class _Instance:
                 fname = f"fmi2{direction.capitalize()}{vtype}"
                 fn = funcs[fname]
                 if direction == "set" and self.me is not None:
-                    fn = self.me.setter(fname)  # changed inputs in event mode
+                    fn = self.me.setter(fname, self.member_index)  # changed: event mode
                 io.append((vrs, vals, len(vs), fn, fname))
                 for i, v in enumerate(vs):
                     if direction == "get":
@@ -1075,6 +1102,9 @@ def run_system(system: SystemConfig | Path | str, out_dir: Path | str | None = N
     if stray:
         raise CosimValueError(f"transforms for signals that feed no connection: {stray}; "
                               f"connections: {sorted(conn_keys)}")
+    for g in system.groups:  # faults inside a group: refused before any FMU is loaded
+        group_links(system, g, infos, plan.unit_conversions,
+                    sorted(set(fault_transforms) | set(transforms or {})))
 
     logs = _Logs()
     tmp = Path(tempfile.mkdtemp(prefix="pipcosim_"))
@@ -1084,9 +1114,11 @@ def run_system(system: SystemConfig | Path | str, out_dir: Path | str | None = N
             # the folder is named by position: a component's name is any text (from an SSP,
             # say) and is only the FMI instance name; as a path, "/x" had escaped the temp
             # folder, and a "(" in a pythonfmu FMU's resource path crashed the process
+            group = system.group_of(comp.name)
             instances[comp.name] = _Instance(
                 comp.name, infos[comp.name], comp.step_multiple, tmp / f"component_{i}", logs,
-                component_interface(comp, infos[comp.name]), comp.relative_tolerance)
+                component_interface(comp, infos[comp.name]), comp.relative_tolerance,
+                group.name if group is not None else None)
         return _run(system, plan, instances, logs, all_transforms, out_dir, progress)
     finally:
         problems = []
@@ -1117,8 +1149,18 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
         get_names[comp].setdefault(var)
 
     for name in plan.order:
+        instances[name].load(0.0, stop_s, logs.callbacks)
+    for g in system.groups:  # one integrator for each group's components
+        members = [instances[m] for m in plan.order if m in g.components]
+        stepper = ModelExchangeStepper.group(
+            [(i.name, i.fmu, i.info.model_exchange, i.fail_with_status) for i in members],
+            group_links(system, g, {n: i.info for n, i in instances.items()},
+                        plan.unit_conversions),
+            g.relative_tolerance or DEFAULT_RELATIVE_TOLERANCE, stop_s)
+        for j, inst in enumerate(members):
+            inst.me, inst.member_index = stepper, j
+    for name in plan.order:
         inst = instances[name]
-        inst.load(0.0, stop_s, logs.callbacks)
         inst.prepare_io(list(get_names[name]), set_names[name])
         inst.set_start(plan.start_values[name])
 
@@ -1132,6 +1174,8 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
     loop_copies: dict[str, list[tuple[Any, int, Any, int, tuple[Transform, ...]]]] = {
         n: [] for n in instances}
     position = {n: i for i, n in enumerate(plan.order)}
+    # a group's connections to itself: set at initialization, passed by its integrator
+    internal = {id(c) for g in system.groups for c in internal_connections(system, g)}
     for c in system.connections:
         src = instances[c.source_component]
         dst = instances[c.target_component]
@@ -1143,6 +1187,8 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
         # Jacobi: those of the source's last communication point, as libcosim passes them
         src_vals = (src.pub_arrays if sim.algorithm == "jacobi" else src.get_arrays)[vtype]
         copies[c.target_component].append((src_vals, si, dvals, di, tr))
+        if id(c) in internal:
+            continue
         if id(c) not in interpolated:
             loop_copies[c.target_component].append((src_vals, si, dvals, di, tr))
             continue
@@ -1178,8 +1224,10 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
     for name in plan.order:
         inst = instances[name]
         inst.call("fmi2ExitInitializationMode", 0.0, inst.fmu.exitInitializationMode)
-        if inst.me is not None:
-            inst.me.start(0.0)
+    steppers = {id(inst.me): inst.me for inst in (instances[n] for n in plan.order)
+                if inst.me is not None}
+    for stepper in steppers.values():  # a group's after all its components left initialization
+        stepper.start(0.0)
     # coarse components: (multiple, (published, read, bytes) per type), published at the end
     # of each of their steps (_end_step), before the row of that time is recorded
     publish = tuple((inst.multiple, tuple((inst.pub_arrays[t], raw, ctypes.sizeof(raw))
@@ -1216,7 +1264,14 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
     rec_pairs = [(view, buf) for view, buf, _, _ in rec_bufs]
     setup_ns = time.perf_counter_ns() - t_setup0
 
-    slots = [_slot(instances[n], loop_copies[n], lines.get(n)) for n in plan.order]
+    slots = []
+    for n in plan.order:
+        inst = instances[n]
+        if inst.group is None:
+            slots.append(_slot(inst, loop_copies[n], lines.get(n)))
+        elif inst.member_index == 0:  # a group: one slot, at its first component
+            members = [instances[m] for m in plan.order if instances[m].group == inst.group]
+            slots.append(_group_slot(members, [c for m in members for c in loop_copies[m.name]]))
     loop = _loop_jacobi if sim.algorithm == "jacobi" else _loop_gauss_seidel
     bar = _progress(n_steps, progress)
     loop_ns = 0
@@ -1259,9 +1314,10 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
         acc = slot[-2]
         n_calls = len(inst.dostep_ns)
         inst.get_ns, inst.set_ns = acc[0], acc[1]
-        # fmi2SetRealInputDerivatives counts as a set call (its time is in set_ns)
-        inst.n_get = n_calls * len(inst.get_io)
-        inst.n_set = n_calls * (len(inst.set_io) + (slot[7] is not None))
+        # fmi2SetRealInputDerivatives counts as a set call (its time is in set_ns); a
+        # group's calls are all its components' (counted on its first)
+        inst.n_get = n_calls * len(slot[4])
+        inst.n_set = n_calls * (len(slot[3]) + (slot[7] is not None))
 
     if ended is not None:
         # The run ends at t_k, the last communication point every component reached (in
@@ -1365,6 +1421,38 @@ def _slot(inst: _Instance, copies, lines: InputLines | None = None) -> tuple:
             inst.dostep_ns.append, [0, 0], inst)
 
 
+def _group_slot(members: Sequence[_Instance], copies) -> tuple:
+    """The slot of a group: its components' connection copies, sets and gets (each call
+    bound to its component, a failure naming it), one doStep of the group's integrator;
+    doStep time and I/O counted on the first component."""
+    stepper = members[0].me
+
+    def bound(fn, inst, fname):
+        component = inst.fmu.component
+
+        def call(_c, vrs, n, vals):
+            status = fn(component, vrs, n, vals)
+            if status > 1:
+                raise _status_error(inst, fname, stepper.t_s, status)
+            return status
+
+        return call
+
+    sets, gets = [], []
+    for inst in members:
+        sets += [(bound(fn, inst, fname), vrs, n, vals, fname)
+                 for vrs, vals, n, fn, fname in inst.set_io]
+        gets += [(bound(fn, inst, fname), vrs, n, vals, fname)
+                 for vrs, vals, n, fn, fname in inst.get_io]
+    plain = tuple((src, si, dst, di) for src, si, dst, di, tr in copies if not tr)
+    casts = {ctypes.c_double: float, ctypes.c_int: int}
+    with_tr = tuple((src, si, dst, di, tr, casts[dst._type_]) for src, si, dst, di, tr
+                    in copies if tr)
+    first = members[0]
+    return (first.multiple, plain, with_tr, tuple(sets), tuple(gets), stepper.do_step, None,
+            None, first.dostep_ns.append, [0, 0], first)
+
+
 def _set_derivatives(lines: InputLines, c: Any, acc: list, inst: _Instance, t_s: float) -> None:
     """``fmi2SetRealInputDerivatives`` of a component's interpolated inputs (its time counts
     as set time)."""
@@ -1412,7 +1500,8 @@ def _do_step_failed(inst: _Instance, k: int, t_s: float, h_s: float,
     an error naming the component, the time, the step and the status (or, for an FMI 3.0
     step the façade refused, :attr:`cosim.fmi3_slave.Fmi3Slave.step_problem`)."""
     if inst.me is not None:  # model exchange: its only non-raising failure is an end
-        return ComponentTerminated(inst.name, k, t_s, inst.me.terminated_at_s)
+        return ComponentTerminated(inst.me.terminated_by or inst.name, k, t_s,
+                                   inst.me.terminated_at_s)
     problem = getattr(inst.fmu, "step_problem", None)
     if problem is not None:  # FMI 3.0: the FMU returned fmi3OK, but the step is unusable
         return inst.fail("fmi2DoStep", t_s, f" (step {h_s!r} s; {problem})")
@@ -1566,7 +1655,9 @@ def _metrics(system: SystemConfig, plan: Plan, instances: Mapping[str, _Instance
             "get_mean_us": inst.get_ns / 1e3 / inst.n_get if inst.n_get else None,
             "set_mean_us": inst.set_ns / 1e3 / inst.n_set if inst.n_set else None,
         }
-        if inst.me is not None:
+        if inst.group is not None:
+            components[name]["group"] = inst.group
+        if inst.me is not None and inst.member_index == 0:  # a group's: on its first
             components[name]["model_exchange"] = inst.me.summary()
     columns = {s: values[:, j] for j, s in enumerate(plan.signals)}
     return {

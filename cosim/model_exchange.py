@@ -66,12 +66,22 @@ class ModelExchangeInfo:
     n_event_indicators: int
     needs_completed_integrator_step: bool
     once_per_process: bool
+    output_inputs: tuple[tuple[str, tuple[str, ...] | None], ...] = ()
+    """Per output, the inputs its value depends on (``<ModelStructure><Outputs>``
+    dependencies): () for none (a state, or dependencies naming no input), None when the
+    model description does not say (FMI 2.0: then it depends on every input)."""
+
+    def inputs_of(self, output: str) -> tuple[str, ...] | None:
+        """The inputs ``output`` depends on (None: every input, undeclared)."""
+        return dict(self.output_inputs).get(output)
 
 
 class _CallFailed(Exception):
-    def __init__(self, function: str, t_s: float | None, detail: str, status: int | None):
+    def __init__(self, function: str, t_s: float | None, detail: str, status: int | None,
+                 member: int = 0):
         super().__init__(function)
         self.function, self.t_s, self.detail, self.status = function, t_s, detail, status
+        self.member = member  # which FMU of the stepper (0: the only one, or a group's first)
 
 
 def _time_tolerance_s(t_s: float) -> float:
@@ -119,20 +129,19 @@ def _solver_class():
             self.n_rhs = 0
             self.discarded: _CallFailed | None = None  # a trial point the FMU refused
             self.n_discards = 0
-            info = stepper.info
             self.t_set_s = t0_s  # the model's time: what a failed call is reported at
 
             def call(function):
-                return lambda p, n: stepper.raw(function, self.t_set_s, p, n)
+                return stepper.vector_function(function, lambda: self.t_set_s)
 
             def set_time(t):
                 self.t_set_s = t
-                stepper.raw("fmi2SetTime", t, t)
+                stepper.set_time(t)
                 if stepper.line_inputs is not None:
                     stepper.set_line_inputs(t)
 
             super().__init__(
-                nx=info.n_states, nz=info.n_event_indicators,
+                nx=stepper.n_states, nz=stepper.n_event_indicators,
                 get_x=call("fmi2GetContinuousStates"), set_x=call("fmi2SetContinuousStates"),
                 get_dx=call("fmi2GetDerivatives"), get_z=call("fmi2GetEventIndicators"),
                 get_nominals=call("fmi2GetNominalsOfContinuousStates"), set_time=set_time,
@@ -149,6 +158,8 @@ def _solver_class():
                     np.ctypeslib.as_array(NV_DATA_S(ydot), (self.nx,))[:] = 0.0
                 else:
                     self.set_x(NV_DATA_S(y), self.nx)
+                    if self.stepper.links:
+                        self.stepper.pass_links(t, continuous_only=True)
                     self.get_dx(NV_DATA_S(ydot), self.nx)
                 return 0
             except _CallFailed as exc:
@@ -166,6 +177,8 @@ def _solver_class():
                 self.set_time(t)
                 if not self.discrete:
                     self.set_x(NV_DATA_S(y), self.nx)
+                if self.stepper.links:
+                    self.stepper.pass_links(t, continuous_only=True)
                 self.get_z(gout, self.nz)
                 return 0
             except _CallFailed as exc:
@@ -202,6 +215,8 @@ def _solver_class():
                 self.set_time(tret.value)
                 if not self.discrete:
                     self.set_x(self.px, self.nx)
+                if self.stepper.links:
+                    self.stepper.pass_links(tret.value, continuous_only=True)
                 done = flag == CV_ROOT_RETURN or tret.value >= t_stop_s
                 if after_each is None or after_each(tret.value) or done:
                     break
@@ -236,8 +251,46 @@ def _solver_class():
     return _Integrator
 
 
+@dataclass
+class _Member:
+    """One FMU of a stepper: its raw functions and where its states and event indicators
+    are in the integrator's vectors."""
+
+    name: str
+    fmu: Any
+    info: ModelExchangeInfo
+    fail: Callable[[str, float | None, str, int | None], Exception]
+    x_offset: int = 0
+    z_offset: int = 0
+
+    def __post_init__(self) -> None:
+        self.functions = self.fmu._functions
+        self.c = self.fmu.component
+
+
+@dataclass(frozen=True)
+class Link:
+    """A connection inside a group: ``source`` member's output to ``target`` member's input.
+
+    ``continuous``: a continuous Real, passed wherever the integrator evaluates the group;
+    the others are passed in event mode only (discrete variables change only at events).
+    ``factor`` / ``offset``: the connection's unit conversion (``value -> factor * value +
+    offset``).
+    """
+
+    source: int
+    source_vr: int
+    target: int
+    target_vr: int
+    vtype: str
+    continuous: bool
+    factor: float = 1.0
+    offset: float = 0.0
+
+
 class ModelExchangeStepper:
-    """Steps one instantiated model-exchange FMU over communication steps.
+    """Steps one instantiated model-exchange FMU, or a group of them as one system
+    (:meth:`group`), over communication steps.
 
     Parameters
     ----------
@@ -257,7 +310,25 @@ class ModelExchangeStepper:
 
     def __init__(self, fmu: Any, info: ModelExchangeInfo, relative_tolerance: float,
                  fail: Callable[[str, float | None, str, int | None], Exception],
-                 stop_time_s: float | None = None) -> None:
+                 stop_time_s: float | None = None, *, name: str = "",
+                 more: tuple[tuple[str, Any, ModelExchangeInfo, Callable], ...] = (),
+                 links: tuple[Link, ...] = ()) -> None:
+        self.members = [_Member(name, fmu, info, fail)]
+        for other in more:
+            self.members.append(_Member(*other))
+        x_offset = z_offset = 0
+        for m in self.members:
+            m.x_offset, m.z_offset = x_offset, z_offset
+            x_offset += m.info.n_states
+            z_offset += m.info.n_event_indicators
+        self.n_states, self.n_event_indicators = x_offset, z_offset
+        self.links = tuple(links)
+        self._link_last: list[Any] = [None] * len(self.links)  # the value each link set last
+        self._link_value = {"Real": ctypes.c_double(), "Integer": ctypes.c_int(),
+                            "Boolean": ctypes.c_int()}
+        self._link_vr = ctypes.c_uint()
+        self.terminated_by: str = name
+        """The member that ended the simulation (a group's: any of them)."""
         self.fmu = fmu
         self.info = info
         self.relative_tolerance = float(relative_tolerance)
@@ -283,21 +354,119 @@ class ModelExchangeStepper:
                        "input_events": 0, "integrator_restarts": 0,
                        "completed_integrator_steps": 0}
 
+    @classmethod
+    def group(cls, members: list[tuple[str, Any, ModelExchangeInfo, Callable]],
+              links: tuple[Link, ...], relative_tolerance: float,
+              stop_time_s: float | None = None) -> ModelExchangeStepper:
+        """A stepper that integrates several model-exchange FMUs as one system.
+
+        Parameters
+        ----------
+        members : list of (name, fmu, info, fail)
+            The FMUs, instantiated, before ``fmi2ExitInitializationMode``; ``fail`` as for
+            one FMU (each member's errors name it).
+        links : tuple of Link
+            Their connections to each other, in an order in which each link's source output
+            is known when it is passed (sources whose outputs depend on inputs after the
+            links that set those inputs): no algebraic loop.
+        relative_tolerance, stop_time_s
+            As for one FMU.
+        """
+        (name, fmu, info, fail), *more = members
+        return cls(fmu, info, relative_tolerance, fail, stop_time_s, name=name,
+                   more=tuple(more), links=links)
+
     # FMI calls -------------------------------------------------------------------------
-    def raw(self, function: str, t_s: float | None, *args: Any) -> None:
-        """Call an FMI function of the instance; a status above fmi2Warning raises."""
-        status = self._functions[function](self._c, *args)
+    def raw(self, function: str, t_s: float | None, *args: Any, member: int = 0) -> None:
+        """Call an FMI function of an instance; a status above fmi2Warning raises."""
+        m = self.members[member]
+        status = m.functions[function](m.c, *args)
         if status > 1:
-            raise _CallFailed(function, t_s, "", status)
+            raise _CallFailed(function, t_s, "", status, member)
+
+    def _all(self, function: str, t_s: float, *args: Any) -> None:
+        """Call ``function`` of every member."""
+        for j, m in enumerate(self.members):
+            status = m.functions[function](m.c, *args)
+            if status > 1:
+                raise _CallFailed(function, t_s, "", status, j)
 
     def _error(self, exc: _CallFailed) -> Exception:
-        return self._fail(exc.function, exc.t_s, exc.detail, exc.status)
+        return self.members[exc.member].fail(exc.function, exc.t_s, exc.detail, exc.status)
 
-    def setter(self, function: str) -> Callable[..., int]:
-        """The ``fmi2Set*`` the stepping loops call for one value type: unchanged values are
-        not set again; changed ones are set in event mode (entered here; the event iteration
-        follows in :meth:`do_step`)."""
-        raw = self._functions[function]
+    def set_time(self, t_s: float) -> None:
+        """``fmi2SetTime`` of every member."""
+        self._all("fmi2SetTime", t_s, t_s)
+
+    def vector_function(self, function: str, now: Callable[[], float]) -> Callable[[Any, int],
+                                                                                     None]:
+        """``function(pointer, n)`` over the integrator's vector of all members' states (or
+        nominals, derivatives; event indicators for fmi2GetEventIndicators): each member is
+        called with its slice. ``now()`` is the time a failure is reported at."""
+        indicators = function == "fmi2GetEventIndicators"
+        if len(self.members) == 1:
+            m = self.members[0]
+            fn, c = m.functions[function], m.c
+
+            def single(p: Any, n: int) -> None:
+                status = fn(c, p, n)
+                if status > 1:
+                    raise _CallFailed(function, now(), "", status)
+
+            return single
+        parts = [(j, m.functions[function], m.c,
+                  m.z_offset if indicators else m.x_offset,
+                  m.info.n_event_indicators if indicators else m.info.n_states)
+                 for j, m in enumerate(self.members)]
+        parts = [part for part in parts if part[4]]
+
+        def sliced(p: Any, n: int) -> None:
+            del n
+            base = ctypes.cast(p, ctypes.c_void_p).value
+            for j, fn, c, offset, count in parts:
+                status = fn(c, ctypes.cast(base + 8 * offset, ctypes.POINTER(ctypes.c_double)),
+                            count)
+                if status > 1:
+                    raise _CallFailed(function, now(), "", status, j)
+
+        return sliced
+
+    def pass_links(self, t_s: float, continuous_only: bool) -> bool:
+        """Pass the group's links in their order: each source output read and, when it
+        differs from what the link set last, set on its target. ``continuous_only``: the
+        continuous Real links only (continuous-time mode). Returns whether any value
+        changed."""
+        changed = False
+        vr = self._link_vr
+        for i, link in enumerate(self.links):
+            if continuous_only and not link.continuous:
+                continue
+            value = self._link_value[link.vtype]
+            vr.value = link.source_vr
+            self.raw(f"fmi2Get{link.vtype}", t_s, ctypes.byref(vr), 1, ctypes.byref(value),
+                     member=link.source)
+            v = value.value
+            if link.vtype == "Real":
+                v = link.factor * v + link.offset
+            if v == self._link_last[i]:
+                continue
+            value.value = v
+            vr.value = link.target_vr
+            self.raw(f"fmi2Set{link.vtype}", t_s, ctypes.byref(vr), 1, ctypes.byref(value),
+                     member=link.target)
+            self._link_last[i] = v
+            changed = True
+        return changed
+
+    def _enter_event_mode(self, t_s: float) -> None:
+        self._all("fmi2EnterEventMode", t_s)
+        self.mode = "event"
+
+    def setter(self, function: str, member: int = 0) -> Callable[..., int]:
+        """The ``fmi2Set*`` the stepping loops call for one value type of one member:
+        unchanged values are not set again; changed ones are set in event mode (entered
+        here, for every member; the event iteration follows in :meth:`do_step`)."""
+        raw = self.members[member].functions[function]
         last: list[bytes | None] = [None]
         real = function == "fmi2SetReal"
 
@@ -311,8 +480,10 @@ class ModelExchangeStepper:
             if now == last[0]:
                 return 0
             if self.mode == "continuous-time":
-                self._call_checked("fmi2EnterEventMode", self.t_s)
-                self.mode = "event"
+                try:
+                    self._enter_event_mode(self.t_s)
+                except _CallFailed as exc:
+                    raise self._error(exc) from None
                 self.counts["input_events"] += 1
             status = raw(c, vrs, n, vals)
             if status <= 1:
@@ -349,12 +520,6 @@ class ModelExchangeStepper:
         self.raw("fmi2SetReal", t_s, vrs, n, now)
         self._inputs_moved = True
 
-    def _call_checked(self, function: str, t_s: float | None, *args: Any) -> None:
-        try:
-            self.raw(function, t_s, *args)
-        except _CallFailed as exc:
-            raise self._error(exc) from None
-
     # modes -----------------------------------------------------------------------------
     def start(self, t0_s: float) -> None:
         """After ``fmi2ExitInitializationMode``: the initial event iteration, continuous-time
@@ -366,31 +531,48 @@ class ModelExchangeStepper:
         except _CallFailed as exc:
             raise self._error(exc) from None
         if self.terminated:
-            raise self._fail("fmi2NewDiscreteStates", self.t_s,
-                             " (the FMU asked to terminate in its initial event iteration)",
-                             None)
+            member = next(m for m in self.members if m.name == self.terminated_by)
+            raise member.fail("fmi2NewDiscreteStates", self.t_s,
+                              " (the FMU asked to terminate in its initial event iteration)",
+                              None)
 
     def _event_iteration(self, t_s: float) -> None:
-        """In event mode: fmi2NewDiscreteStates until converged, then continuous-time mode
-        and an integrator restart (states may have jumped)."""
+        """In event mode: fmi2NewDiscreteStates until converged (for a group: of every
+        member, then the links passed, again until no link's value changes), then
+        continuous-time mode and an integrator restart (states may have jumped)."""
         info = fmi2_event_info()
+        next_event: float | None = None
         for _ in range(MAX_EVENT_ITERATIONS):
-            self.raw("fmi2NewDiscreteStates", t_s, ctypes.byref(info))
-            if info.terminateSimulation:
-                self.terminated, self.terminated_at_s = True, t_s
-                return
-            if not info.newDiscreteStatesNeeded:
+            next_event = None
+            for j, m in enumerate(self.members):
+                for _ in range(MAX_EVENT_ITERATIONS):
+                    self.raw("fmi2NewDiscreteStates", t_s, ctypes.byref(info), member=j)
+                    if info.terminateSimulation:
+                        self.terminated, self.terminated_at_s = True, t_s
+                        self.terminated_by = m.name
+                        return
+                    if not info.newDiscreteStatesNeeded:
+                        break
+                else:
+                    raise _CallFailed("fmi2NewDiscreteStates", t_s,
+                                      f" (still needing new discrete states after "
+                                      f"{MAX_EVENT_ITERATIONS} calls)", None, j)
+                if info.nextEventTimeDefined:
+                    t_next = float(info.nextEventTime)
+                    if t_next < t_s - _time_tolerance_s(t_s):
+                        raise _CallFailed(
+                            "fmi2NewDiscreteStates", t_s,
+                            f" (nextEventTime={t_next!r} s is before the current time: FMI "
+                            f"2.0 asks for a time event not yet reached)", None, j)
+                    next_event = t_next if next_event is None else min(next_event, t_next)
+            if not self.links or not self.pass_links(t_s, continuous_only=False):
                 break
         else:
             raise _CallFailed("fmi2NewDiscreteStates", t_s,
-                              f" (still needing new discrete states after "
-                              f"{MAX_EVENT_ITERATIONS} calls)", None)
-        self.next_event_s = float(info.nextEventTime) if info.nextEventTimeDefined else None
-        if self.next_event_s is not None and self.next_event_s < t_s - _time_tolerance_s(t_s):
-            raise _CallFailed("fmi2NewDiscreteStates", t_s,
-                              f" (nextEventTime={self.next_event_s!r} s is before the current "
-                              f"time: FMI 2.0 asks for a time event not yet reached)", None)
-        self.raw("fmi2EnterContinuousTimeMode", t_s)
+                              f" (the group's connections still changing after "
+                              f"{MAX_EVENT_ITERATIONS} event iterations)", None)
+        self.next_event_s = next_event
+        self._all("fmi2EnterContinuousTimeMode", t_s)
         self.mode = "continuous-time"
         self._restart(t_s)
 
@@ -419,13 +601,27 @@ class ModelExchangeStepper:
             if self.terminated:
                 return FMI2_DISCARD
         solver = self._solver
-        completed = self.info.needs_completed_integrator_step
+        needing = [j for j, m in enumerate(self.members)
+                   if m.info.needs_completed_integrator_step]
+        completed = bool(needing)
         flags = (ctypes.c_int(), ctypes.c_int())
         refs = (ctypes.byref(flags[0]), ctypes.byref(flags[1]))
+        asked = (ctypes.c_int(), ctypes.c_int())  # one member's answer
+        asked_refs = (ctypes.byref(asked[0]), ctypes.byref(asked[1]))
 
         def completed_step(t: float) -> bool:
             self.counts["completed_integrator_steps"] += 1
-            self.raw("fmi2CompletedIntegratorStep", t, 1, *refs)
+            if len(needing) == 1:
+                self.raw("fmi2CompletedIntegratorStep", t, 1, *refs, member=needing[0])
+                if flags[1].value:
+                    self.terminated_by = self.members[needing[0]].name
+                return bool(flags[0].value or flags[1].value)
+            for j in needing:  # a group: every member that needs it; any may ask
+                self.raw("fmi2CompletedIntegratorStep", t, 1, *asked_refs, member=j)
+                flags[0].value |= asked[0].value
+                if asked[1].value and not flags[1].value:
+                    flags[1].value = 1
+                    self.terminated_by = self.members[j].name
             return bool(flags[0].value or flags[1].value)
 
         end_tol = _time_tolerance_s(t_end_s)
@@ -463,8 +659,7 @@ class ModelExchangeStepper:
                 self.counts["state_events"] += state_event
                 self.counts["time_events"] += time_event
                 self.counts["step_events"] += step_event
-                self.raw("fmi2EnterEventMode", t_now)
-                self.mode = "event"
+                self._enter_event_mode(t_now)
                 self._event_iteration(t_now)
                 if self.terminated:
                     return FMI2_DISCARD
@@ -480,13 +675,15 @@ class ModelExchangeStepper:
 
     def summary(self) -> dict[str, Any]:
         """What ``metrics.json`` says of the integration."""
+        group = {"components": [m.name for m in self.members],
+                 "connections": len(self.links)} if len(self.members) > 1 else {}
         return {"solver": SOLVER_NAME, "relative_tolerance": self.relative_tolerance,
-                "n_states": self.info.n_states,
-                "n_event_indicators": self.info.n_event_indicators,
+                **group,
+                "n_states": self.n_states,
+                "n_event_indicators": self.n_event_indicators,
                 "rhs_evaluations": self._solver.n_rhs if self._solver is not None else 0,
                 "derivative_discards": (self._solver.n_discards if self._solver is not None
                                         else 0),
-
                 **self.counts}
 
 

@@ -16,7 +16,7 @@ Mapping of our system file (``cosim.system``):
   -> ``osp:StepSizeHint``; a connector for every variable that is connected or given a value;
   its ``interface`` -> SSP's ``implementation`` (``CoSimulation`` / ``ModelExchange``; none
   given: ``any``, the importing tool chooses); a model-exchange component's
-  ``relative_tolerance`` and a co-simulation component's ``input_interpolation`` -> the
+  ``relative_tolerance``, a component's ``input_interpolation`` and the ``[groups]`` -> the
   pipcosim annotation.
 * ``[[connections]]`` -> ``ssd:Connection``.
 * What SSP has no element for (``[record]``, ``[metrics]``, ``algorithm``,
@@ -287,6 +287,13 @@ def _ssd_element(system: SystemConfig, infos: Mapping[str, Any],
             attrs["input_interpolation"] = comp.input_interpolation
         if attrs:
             ET.SubElement(extra, _q("pc", "Integration"), {"component": comp.name, **attrs})
+    for g in system.groups:
+        attrs = {"name": g.name}
+        if g.relative_tolerance is not None:
+            attrs["relative_tolerance"] = _number_text(g.relative_tolerance)
+        group = ET.SubElement(extra, _q("pc", "Group"), attrs)
+        for m in g.components:
+            ET.SubElement(group, _q("pc", "Member"), {"component": m})
     return root
 
 
@@ -1063,3 +1070,16 @@ def _read_pipcosim_settings(extra: ET.Element, doc: dict[str, Any]) -> None:
             doc["components"][name]["relative_tolerance"] = tol
         if el.get("input_interpolation") is not None:
             doc["components"][name]["input_interpolation"] = el.get("input_interpolation")
+    groups: dict[str, Any] = {}
+    for el in extra.findall("pc:Group", _NS):
+        name = el.get("name", "")
+        table: dict[str, Any] = {"components": [m.get("component", "")
+                                                for m in el.findall("pc:Member", _NS)]}
+        tol = _float_attr(el, "relative_tolerance", f"pc:Group {name!r}")
+        if tol is not None:
+            table["relative_tolerance"] = tol
+        if name in groups:
+            raise CosimValueError(f"pc:Group: group {name!r} is given twice")
+        groups[name] = table
+    if groups:
+        doc["groups"] = groups

@@ -219,6 +219,53 @@ class ComponentConfig:
 
 
 @dataclass(frozen=True)
+class GroupConfig:
+    """One ``[groups.NAME]`` table: model-exchange components integrated together.
+
+    Their states are one system for one CVode, and their connections to each other are
+    passed wherever the integrator evaluates them, with no communication step between them
+    (strong coupling); connections to the rest of the system are passed at the group's
+    communication points as any other (:mod:`cosim.model_exchange`).
+
+    Attributes
+    ----------
+    name : str
+        Group name (no dots, not a component's name).
+    components : tuple of str
+        Its components (at least two; each in one group at most), all run as model exchange
+        at one communication step.
+    relative_tolerance : float or None
+        The integrator's relative tolerance (None:
+        :data:`cosim.model_exchange.DEFAULT_RELATIVE_TOLERANCE`).
+    """
+
+    name: str
+    components: tuple[str, ...]
+    relative_tolerance: float | None = None
+
+    def __post_init__(self) -> None:
+        what = f"groups.{self.name}"
+        if not self.name or "." in self.name:
+            raise CosimValueError(f"groups: invalid group name {self.name!r} (no dots)")
+        members = self.components
+        if (isinstance(members, str) or not all(isinstance(m, str) for m in members)):
+            raise CosimValueError(f"{what}.components: expected a list of component names, "
+                                  f"got {members!r}")
+        members = tuple(members)
+        if len(members) < 2 or len(set(members)) != len(members):
+            raise CosimValueError(f"{what}.components: expected two or more different "
+                                  f"components, got {list(members)}")
+        object.__setattr__(self, "components", members)
+        tol = self.relative_tolerance
+        if tol is not None:
+            if (isinstance(tol, bool) or not isinstance(tol, (int, float))
+                    or not 0.0 < tol < 1.0):
+                raise CosimValueError(f"{what}.relative_tolerance: expected a number in "
+                                      f"(0, 1), got {tol!r}")
+            object.__setattr__(self, "relative_tolerance", float(tol))
+
+
+@dataclass(frozen=True)
 class ConnectionConfig:
     """One ``[[connections]]`` entry: ``source`` output feeds ``target`` input."""
 
@@ -402,9 +449,10 @@ class SystemConfig:
     metrics: tuple[MetricConfig, ...] = ()
     faults: tuple[FaultConfig, ...] = ()
     path: Path | None = None
+    groups: tuple[GroupConfig, ...] = ()
 
     def __post_init__(self) -> None:
-        for name in ("components", "connections", "metrics", "faults"):
+        for name in ("components", "connections", "metrics", "faults", "groups"):
             object.__setattr__(self, name, tuple(getattr(self, name)))
         if not self.components:
             raise CosimValueError("components: the system has no components")
@@ -432,11 +480,50 @@ class SystemConfig:
                     f"and {c.source!r})"
                 )
             targets[c.target] = c.source
+        in_group: dict[str, str] = {}
+        for g in self.groups:
+            what = f"groups.{g.name}"
+            if g.name in known or g.name in in_group.values():
+                raise CosimValueError(f"{what}: the name is taken by a component or another "
+                                      f"group")
+            for m in g.components:
+                if m not in known:
+                    raise CosimValueError(f"{what}.components: unknown component {m!r}; "
+                                          f"components are {sorted(known)}")
+                if m in in_group:
+                    raise CosimValueError(f"{what}.components: {m!r} is in group "
+                                          f"{in_group[m]!r} already (a component is in one "
+                                          f"group at most)")
+                in_group[m] = g.name
+                comp = self.component(m)
+                if comp.relative_tolerance is not None:
+                    raise CosimValueError(
+                        f"components.{m}.relative_tolerance: {m!r} is integrated by group "
+                        f"{g.name!r}; give the tolerance as groups.{g.name}.relative_tolerance")
+                if comp.interface == "co-simulation":
+                    raise CosimValueError(
+                        f"{what}.components: {m!r} is run as co-simulation (its interface), "
+                        f"but a group integrates model-exchange components")
+                if comp.input_interpolation != "hold":
+                    raise CosimValueError(
+                        f"components.{m}.input_interpolation: not supported for a component "
+                        f"of a group ({g.name!r}); its inputs from outside are held")
+            multiples = {self.component(m).step_multiple for m in g.components}
+            if len(multiples) > 1:
+                raise CosimValueError(f"{what}: its components have different communication "
+                                      f"steps; a group steps as one")
         for s in self.record.signals or ():
             check(s, "record.signals")
         for m in self.metrics:
             for s in m.signals:
                 check(s, f"metrics.{m.name}")
+
+    def group_of(self, name: str) -> GroupConfig | None:
+        """The group component ``name`` is in, or None."""
+        for g in self.groups:
+            if name in g.components:
+                return g
+        return None
 
     def component(self, name: str) -> ComponentConfig:
         """The component called ``name`` (CosimValueError listing the names otherwise)."""
@@ -469,7 +556,8 @@ def _replace(config: Any, **changes: Any) -> Any:
 
 # --------------------------------------------------------------------------- parsing
 
-_TOP_KEYS = {"simulation", "components", "connections", "record", "metrics", "faults"}
+_TOP_KEYS = {"simulation", "components", "connections", "record", "metrics", "faults",
+             "groups"}
 
 
 def _table(value: Any, what: str) -> dict[str, Any]:
@@ -618,9 +706,22 @@ def parse_system(data: Mapping[str, Any], base_dir: Path | str = ".",
         faults.append(FaultConfig(signal=signal, kind=kind, start_s=start_s, end_s=end_s,
                                   settings=f))
 
+    groups = []
+    for name, gt in _table(data.get("groups", {}), "groups").items():
+        what = f"groups.{name}"
+        gt = _table(gt, what)
+        _reject_unknown(gt, {"components", "relative_tolerance"}, what)
+        if "components" not in gt:
+            raise CosimValueError(f"{what}.components: missing")
+        if not isinstance(gt["components"], list):
+            raise CosimValueError(f"{what}.components: expected a list of component names, "
+                                  f"got {gt['components']!r}")
+        groups.append(GroupConfig(name=name, components=tuple(gt["components"]),
+                                  relative_tolerance=gt.get("relative_tolerance")))
+
     system = SystemConfig(simulation=sim, components=tuple(comps), connections=tuple(conns),
                           record=record, metrics=tuple(metrics), faults=tuple(faults),
-                          path=path)
+                          path=path, groups=tuple(groups))
     empty = empty_metrics(system)
     if empty:  # in the file itself: a mistake (a shorter --stop-time later is only warned)
         raise CosimValueError(f"{empty[0]}; give a start_s before simulation.stop_time_s")

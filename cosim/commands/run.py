@@ -69,11 +69,16 @@ def format_summary(metrics: dict) -> str:
         d = c["do_step"]
         kind = f"FMI {c.get('fmi_version', '2.0')} {c.get('interface', 'co-simulation')}"
         me = c.get("model_exchange")
+        if c.get("group"):
+            kind += f", group {c['group']!r}"
         if me:  # what integrating it took
             events = sum(me[k] for k in ("state_events", "time_events", "step_events",
                                          "input_events"))
-            kind += (f" (CVode, tolerance {me['relative_tolerance']:g}, {events} events, "
-                     f"{me['rhs_evaluations']} RHS evaluations)")
+            whose = (f"{' + '.join(me['components'])}: " if me.get("components") else "")
+            kind += (f" ({whose}CVode, tolerance {me['relative_tolerance']:g}, {events} "
+                     f"events, {me['rhs_evaluations']} RHS evaluations)")
+        elif c.get("group"):
+            kind += " (stepped with the group's first component)"
         lines.append(f"{name:<16} {c['step_multiple']:>3} {d['p50_us']:>14.1f} "
                      f"{d['p99_us']:>10.1f} {d['max_us']:>10.1f}  {kind}")
     rtf = metrics.get("real_time_factor")

@@ -142,6 +142,13 @@ def c_integrator_fmu(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def c_mass_fmu(tmp_path_factory) -> Path:
+    """The C model-exchange test FMU of one mass of a chain of masses and springs (for
+    groups): ``tests/cosim/c_fmus/cosimtest_mass.c``."""
+    return _c_fmu("cosimtest_mass", tmp_path_factory.mktemp("c_mass_fmus"))
+
+
+@pytest.fixture(scope="session")
 def c_clock_fmu(tmp_path_factory) -> Path:
     """The C model-exchange test FMU without continuous states or event indicators (time
     events only): ``tests/cosim/c_fmus/cosimtest_clock.c``."""
