@@ -66,10 +66,11 @@ class InputLines:
     """The interpolated connections into one component and the derivative call's arrays.
 
     Each connection keeps the last two samples of its source (base step, value after the
-    connection's transforms) that reached the component. At each of the component's
-    communication points, :meth:`update` writes the line's value at ``t_c`` into the
-    component's input array (set by the master's ``fmi2SetReal`` as usual) and its slope into
-    :attr:`derivatives`, given by :meth:`set_derivatives`.
+    connection's transforms, applied as of that step and its time) that reached the
+    component. At each of the component's communication points, :meth:`update` writes the
+    line's value at ``t_c`` into the component's input array (set by the master's
+    ``fmi2SetReal`` as usual) and its slope into :attr:`derivatives`, given by the
+    ``set_derivatives`` function (:attr:`fn`).
 
     Parameters
     ----------
@@ -77,17 +78,19 @@ class InputLines:
         Per connection ``(source values, source index, target values, target index,
         transforms, value reference, newest-sample function)``; the function maps the base
         step ``k`` to the step of the sample the source values hold then.
-    step_s : float
-        The base step in seconds.
+    step_ns : int
+        The base step in nanoseconds (a sample of step ``k`` is of ``k * step_ns / 1e9`` s,
+        the master's time of that communication point).
     set_derivatives : callable
         The FMU's raw ``fmi2SetRealInputDerivatives``.
     """
 
     def __init__(self, connections: Sequence[tuple[Any, int, Any, int, Sequence[Transform],
                                                    int, Callable[[int], int]]],
-                 step_s: float, set_derivatives: Any) -> None:
+                 step_ns: int, set_derivatives: Any) -> None:
         n = len(connections)
-        self.step_s = step_s
+        self.step_ns = step_ns
+        self.step_s = step_ns / 1e9
         self.fn = set_derivatives
         self.n = n
         self.vrs = (ctypes.c_uint * n)(*[c[5] for c in connections])
@@ -99,21 +102,25 @@ class InputLines:
     def take_initial(self) -> None:
         """Record every source's initial output (step 0) as a line's first sample."""
         for line in self._lines:
-            line[6], line[7] = 0, self._sample(line, 0, 0.0)
+            line[6], line[7] = 0, self._sample(line, 0)
             line[8] = None
 
-    @staticmethod
-    def _sample(line: list, k: int, t_s: float) -> float:
+    def _sample(self, line: list, k_sample: int) -> float:
+        """The source's output now, the sample of base step ``k_sample``, transformed as of
+        that step and its time: a time-dependent fault (a drift, a window) acts on the signal
+        at the time the sample is of, not at the earlier step it reached the target in."""
+        t_sample_s = k_sample * self.step_ns / 1e9
         v = line[0][line[1]]
         for f in line[4]:
-            v = f(k, t_s, v)
+            v = f(k_sample, t_sample_s, v)
         return float(v)
 
-    def update(self, k: int, t_s: float) -> None:
-        """At base step ``k`` (time ``t_s``): take new samples, write values and slopes.
+    def update(self, k: int) -> None:
+        """At base step ``k`` (time ``t_c``): take new samples, write values and slopes.
 
-        A non-finite sample (a fault, a failed sensor) or slope gives slope 0: the value is
-        passed as it is, held over the step.
+        A non-finite sample (a fault, a failed sensor) or slope gives slope 0 and the sample
+        nearest to ``t_c`` (the newer one at a tie), held over the step: where the source
+        steps with the target, a NaN window on it starts and ends at its own times.
         """
         derivatives = self.derivatives
         h = self.step_s
@@ -121,11 +128,11 @@ class InputLines:
             newest = line[5](k)
             if newest != line[6]:
                 line[8], line[9] = line[6], line[7]
-                line[6], line[7] = newest, self._sample(line, k, t_s)
+                line[6], line[7] = newest, self._sample(line, newest)
             k1, v1, k0, v0 = line[6], line[7], line[8], line[9]
             slope = (v1 - v0) / ((k1 - k0) * h) if k0 is not None else 0.0
             if not math.isfinite(slope):
-                line[2][line[3]] = v1
+                line[2][line[3]] = v1 if k1 - k <= k - k0 else v0
                 derivatives[j] = 0.0
                 continue
             line[2][line[3]] = v1 + (k - k1) * h * slope

@@ -1152,7 +1152,7 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
         line_args[c.target_component].append(
             (src_vals, si, dvals, di, tr, dst.info.variables[c.target_variable].value_reference,
              newest))
-    lines = {n: InputLines(args, step_ns / 1e9, (
+    lines = {n: InputLines(args, step_ns, (
         instances[n].me.set_real_input_derivatives if instances[n].me is not None
         else instances[n].fmu._functions["fmi2SetRealInputDerivatives"]))
         for n, args in line_args.items() if args}
@@ -1474,7 +1474,7 @@ def _loop_gauss_seidel(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs, publis
                     v = f(k, t_s, v)
                 dst[di] = cast(v)
             if lines is not None:
-                lines.update(k, t_s)
+                lines.update(k)
             for fn, vrs, n, vals, fname in sets:
                 t0 = pc()
                 status = fn(c, vrs, n, vals)
@@ -1516,7 +1516,7 @@ def _loop_jacobi(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs, publish, log
                     v = f(k, t_s, v)
                 dst[di] = cast(v)
             if lines is not None:
-                lines.update(k, t_s)
+                lines.update(k)
         for _m, _p, _w, sets, _g, _d, c, lines, _a, acc, inst in due:
             for fn, vrs, n, vals, fname in sets:
                 t0 = pc()
