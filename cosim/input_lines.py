@@ -18,6 +18,12 @@ source that reached the component makes that second order:
 Which base step the newest sample is of follows from the stepping order and the source's
 step (:func:`newest_sample_step`), not from the values, so a source holding a value does not
 look like one that has not stepped.
+
+Connection transforms (faults, unit conversions) act on the samples, each as of its own step
+and time, once per sample. So from a source coarser than the target a fault sees the signal
+at the source's steps only: a fault window between two of its samples is not seen, and a
+``delay`` that is not a multiple of the source's step acts as the next multiple (held, the
+transforms act at every step of the target).
 """
 
 from __future__ import annotations
