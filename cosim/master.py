@@ -674,9 +674,13 @@ def interpolated_connections(system: SystemConfig, infos: Mapping[str, FmuInfo])
                                   f"{info.fmi_version} FMU")
         exchange = component_interface(comp, info) == "model-exchange"
         if not exchange and not info.can_interpolate_inputs:
+            # an FMU with both interfaces can have its lines as a model-exchange component
+            other = (", or interface = \"model-exchange\" (its FMU has that interface, "
+                     "which the master integrates with the lines)"
+                     if info.model_exchange is not None else "")
             raise CosimValueError(
                 f"{what}: its FMU does not declare canInterpolateInputs=\"true\", so it would "
-                f"ignore input derivatives; use \"hold\" ({info.path.name})")
+                f"ignore input derivatives; use \"hold\"{other} ({info.path.name})")
         mine = [c for c in system.connections if c.target_component == comp.name
                 and info.variables[c.target_variable].type == "Real"
                 and info.variables[c.target_variable].variability == "continuous"]

@@ -7,9 +7,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_input_interpolation import SLOPE, _system
+from test_input_interpolation import SLOPE, STEP_S, _system
 
+from cosim.errors import CosimValueError
 from cosim.master import run_system
+from cosim.system import parse_system
 
 DRIFT_START_S = 0.3
 DRIFT_RATE_PER_S = 5.0
@@ -53,3 +55,33 @@ def test_a_nan_window_reaches_b_in_the_steps_it_does_held(c_integrator_fmu, algo
     held = nan_rows("hold")
     assert held.size > 0
     np.testing.assert_array_equal(nan_rows("linear"), held)
+
+
+def _clock_system(integrator_fmu, clock_fmu, **clock):
+    """a (source 1 + 2 t) -> the clock's u_mm, which it holds at each tick (every 15 ms, so
+    inside the 10 ms communication steps)."""
+    return parse_system({
+        "simulation": {"step_size_s": STEP_S, "stop_time_s": 0.3},
+        "components": {
+            "a": {"fmu": str(integrator_fmu), "start": {"offset": 1.0, "slope_per_s": SLOPE}},
+            "b": {"fmu": str(clock_fmu), "input_interpolation": "linear",
+                  "start": {"period_s": 0.015, "first_tick_s": 0.015}, **clock}},
+        "connections": [{"from": "a.source", "to": "b.u_mm"}],
+        "record": {"signals": ["b.held_mm", "b.last_tick_s", "b.interface_kind"]}})
+
+
+def test_an_fmu_with_both_interfaces_is_pointed_to_model_exchange(c_integrator_fmu,
+                                                                  c_dual_clock_fmu):
+    # its co-simulation interface takes no input derivatives (the default interface): the
+    # refusal names the interface that would give b its lines, which then works
+    with pytest.raises(CosimValueError, match=r'canInterpolateInputs.*use "hold", or '
+                                              r'interface = "model-exchange"'):
+        run_system(_clock_system(c_integrator_fmu, c_dual_clock_fmu), None, progress=False)
+    result = run_system(_clock_system(c_integrator_fmu, c_dual_clock_fmu,
+                                      interface="model-exchange"), None, progress=False)
+    assert result["b.interface_kind"][-1] == 1  # model exchange
+    ticked = result["b.last_tick_s"] > 0
+    assert ticked.sum() > 10
+    # each tick, a time event inside a step, holds the line's value at its own time
+    np.testing.assert_allclose(result["b.held_mm"][ticked],
+                               1 + SLOPE * result["b.last_tick_s"][ticked], rtol=0, atol=1e-12)
