@@ -16,7 +16,7 @@ Mapping of our system file (``cosim.system``):
   -> ``osp:StepSizeHint``; a connector for every variable that is connected or given a value;
   its ``interface`` -> SSP's ``implementation`` (``CoSimulation`` / ``ModelExchange``; none
   given: ``any``, the importing tool chooses); a model-exchange component's
-  ``relative_tolerance`` and a co-simulation component's ``input_interpolation`` -> the
+  ``relative_tolerance`` and any component's ``input_interpolation`` -> the
   pipcosim annotation.
 * ``[[connections]]`` -> ``ssd:Connection``.
 * What SSP has no element for (``[record]``, ``[metrics]``, ``algorithm``,
