@@ -699,9 +699,13 @@ def interpolated_connections(system: SystemConfig, infos: Mapping[str, FmuInfo])
                                   f"{info.fmi_version} FMU")
         exchange = component_interface(comp, info) == "model-exchange"
         if not exchange and not info.can_interpolate_inputs:
+            # an FMU with both interfaces can have its lines as a model-exchange component
+            other = (", or interface = \"model-exchange\" (its FMU has that interface, "
+                     "which the master integrates with the lines)"
+                     if info.model_exchange is not None else "")
             raise CosimValueError(
                 f"{what}: its FMU does not declare canInterpolateInputs=\"true\", so it would "
-                f"ignore input derivatives; use \"hold\" ({info.path.name})")
+                f"ignore input derivatives; use \"hold\"{other} ({info.path.name})")
         mine = [c for c in system.connections if c.target_component == comp.name
                 and info.variables[c.target_variable].type == "Real"
                 and info.variables[c.target_variable].variability == "continuous"]
@@ -1198,7 +1202,7 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
         line_args[c.target_component].append(
             (src_vals, si, dvals, di, tr, dst.info.variables[c.target_variable].value_reference,
              newest))
-    lines = {n: InputLines(args, step_ns / 1e9, (
+    lines = {n: InputLines(args, step_ns, (
         instances[n].me.set_real_input_derivatives if instances[n].me is not None
         else instances[n].fmu._functions["fmi2SetRealInputDerivatives"]))
         for n, args in line_args.items() if args}
@@ -1563,7 +1567,7 @@ def _loop_gauss_seidel(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs, publis
                     v = f(k, t_s, v)
                 dst[di] = cast(v)
             if lines is not None:
-                lines.update(k, t_s)
+                lines.update(k)
             for fn, vrs, n, vals, fname in sets:
                 t0 = pc()
                 status = fn(c, vrs, n, vals)
@@ -1605,7 +1609,7 @@ def _loop_jacobi(slots, k0, k1, n_steps, step_ns, rec_m, rec_pairs, publish, log
                     v = f(k, t_s, v)
                 dst[di] = cast(v)
             if lines is not None:
-                lines.update(k, t_s)
+                lines.update(k)
         for _m, _p, _w, sets, _g, _d, c, lines, _a, acc, inst in due:
             for fn, vrs, n, vals, fname in sets:
                 t0 = pc()

@@ -16,7 +16,8 @@ Mapping of our system file (``cosim.system``):
   -> ``osp:StepSizeHint``; a connector for every variable that is connected or given a value;
   its ``interface`` -> SSP's ``implementation`` (``CoSimulation`` / ``ModelExchange``; none
   given: ``any``, the importing tool chooses); a model-exchange component's
-  ``relative_tolerance``, a component's ``input_interpolation`` and the ``[groups]`` -> the
+  ``relative_tolerance``, any component's ``input_interpolation`` and the ``[groups]`` ->
+  the
   pipcosim annotation.
 * ``[[connections]]`` -> ``ssd:Connection``.
 * What SSP has no element for (``[record]``, ``[metrics]``, ``algorithm``,
