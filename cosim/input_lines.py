@@ -20,10 +20,11 @@ step (:func:`newest_sample_step`), not from the values, so a source holding a va
 look like one that has not stepped.
 
 Connection transforms (faults, unit conversions) act on the samples, each as of its own step
-and time, once per sample. So from a source coarser than the target a fault sees the signal
-at the source's steps only: a fault window between two of its samples is not seen, and a
-``delay`` that is not a multiple of the source's step acts as the next multiple (held, the
-transforms act at every step of the target).
+and time, once per sample. From a source coarser than the target a fault would see the signal
+at the source's steps only (a fault window between two of its samples not seen, a ``delay``
+that is not a multiple of the source's step acting as the next multiple, where held the
+transforms act at every step of the target), so the master refuses faults on such a
+connection; unit conversions, linear and constant, are the same either way.
 """
 
 from __future__ import annotations

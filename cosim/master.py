@@ -1106,9 +1106,22 @@ def run_system(system: SystemConfig | Path | str, out_dir: Path | str | None = N
     if stray:
         raise CosimValueError(f"transforms for signals that feed no connection: {stray}; "
                               f"connections: {sorted(conn_keys)}")
+    transformed = set(fault_transforms) | set(transforms or {})  # not unit conversions
     for g in system.groups:  # faults inside a group: refused before any FMU is loaded
-        group_links(system, g, infos, plan.unit_conversions,
-                    sorted(set(fault_transforms) | set(transforms or {})))
+        group_links(system, g, infos, plan.unit_conversions, sorted(transformed))
+    for c in interpolated_connections(system, infos):
+        # a line's transforms act once per source sample: from a coarser source a fault
+        # window between two samples, or a delay off its step, would act otherwise than held
+        src_m = system.component(c.source_component).step_multiple
+        dst_m = system.component(c.target_component).step_multiple
+        if src_m > dst_m and (c.source in transformed
+                              or f"{c.source}->{c.target}" in transformed):
+            raise CosimValueError(
+                f"components.{c.target_component}.input_interpolation: connection {c.source} "
+                f"-> {c.target} carries a fault, and its source steps every {src_m} base "
+                f"steps, its target every {dst_m}: a line's faults act on the source's "
+                f"samples only, so a fault between two of them would not act as it does on "
+                f"a held input; use \"hold\" for {c.target_component!r}, or one step for both")
 
     logs = _Logs()
     tmp = Path(tempfile.mkdtemp(prefix="pipcosim_"))

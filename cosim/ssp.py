@@ -17,8 +17,7 @@ Mapping of our system file (``cosim.system``):
   its ``interface`` -> SSP's ``implementation`` (``CoSimulation`` / ``ModelExchange``; none
   given: ``any``, the importing tool chooses); a model-exchange component's
   ``relative_tolerance``, any component's ``input_interpolation`` and the ``[groups]`` ->
-  the
-  pipcosim annotation.
+  the pipcosim annotation.
 * ``[[connections]]`` -> ``ssd:Connection``.
 * What SSP has no element for (``[record]``, ``[metrics]``, ``algorithm``,
   ``real_time_factor``) travels in an annotation of type :data:`PIPCOSIM_ANNOTATION`, which

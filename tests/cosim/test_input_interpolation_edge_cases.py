@@ -17,22 +17,37 @@ DRIFT_START_S = 0.3
 DRIFT_RATE_PER_S = 5.0
 
 
-@pytest.mark.parametrize("a_multiple", [1, 3])
-def test_a_drift_fault_acts_on_each_sample_at_its_own_time(c_integrator_fmu, a_multiple):
+@pytest.mark.parametrize("a_multiple,b_multiple", [(1, 1), (3, 3), (1, 2)])
+def test_a_drift_fault_acts_on_each_sample_at_its_own_time(c_integrator_fmu, a_multiple,
+                                                           b_multiple):
     # Gauss-Seidel, a first: b's line interpolates between a's outputs of its step's start
     # and end. The drift is a line in time too, so b integrates 1 + 2 t + r (t - s) exactly.
     # It was off by r * h_a per unit of time (worse than held): each sample was transformed
     # at the earlier step it reached b in, h_a before its own time.
     fault = {"signal": "a.source", "kind": "drift", "rate_per_s": DRIFT_RATE_PER_S,
              "start_s": DRIFT_START_S}
-    result = run_system(_system(c_integrator_fmu, a_multiple=a_multiple, faults=[fault]),
-                        None, progress=False)
-    t = result.time_s
+    result = run_system(_system(c_integrator_fmu, a_multiple=a_multiple,
+                                b_multiple=b_multiple, faults=[fault]), None, progress=False)
+    rows = (result.step_index % b_multiple == 0) | (result.step_index == result.step_index[-1])
+    t = result.time_s[rows]
     drift = np.where(t > DRIFT_START_S, DRIFT_RATE_PER_S * (t - DRIFT_START_S) ** 2 / 2, 0.0)
-    np.testing.assert_allclose(result["b.y"], t + t**2 + drift, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(result["b.y"][rows], t + t**2 + drift, rtol=0, atol=1e-12)
     settled = t > DRIFT_START_S + 0.05
-    np.testing.assert_allclose(result["b.du_seen"][settled], SLOPE + DRIFT_RATE_PER_S,
+    np.testing.assert_allclose(result["b.du_seen"][rows][settled], SLOPE + DRIFT_RATE_PER_S,
                                rtol=1e-9)
+
+
+def test_a_fault_on_a_line_from_a_coarser_source_is_refused(c_integrator_fmu):
+    # its transforms would act on a's samples only (every 3 base steps), where held they act
+    # at each of b's steps: a window or delay between two samples would act otherwise
+    fault = {"signal": "a.source", "kind": "delay", "delay_s": 0.01}
+    with pytest.raises(CosimValueError, match=r"components.b.input_interpolation: connection "
+                                              r"a.source -> b.u carries a fault, and its "
+                                              r"source steps every 3 base steps"):
+        run_system(_system(c_integrator_fmu, a_multiple=3, faults=[fault]), None,
+                   progress=False)
+    # without the fault the same line runs
+    run_system(_system(c_integrator_fmu, a_multiple=3, stop_s=0.1), None, progress=False)
 
 
 @pytest.mark.parametrize("algorithm,b_first", [("gauss-seidel", False),
