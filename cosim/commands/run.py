@@ -12,12 +12,15 @@ Co-simulate any FMI 2.0 FMUs (and FMI 3.0 co-simulation ones) described by a TOM
 file (see ARCHITECTURE.md) or by an SSP 1.0 archive (.ssp, or a folder holding
 SystemStructure.ssd, as written by `pipcosim export-ssp` or another tool): integer step
 counter, Gauss-Seidel order from the connections (or [simulation] algorithm = "jacobi"),
-per-component communication steps. Co-simulation FMUs
-step themselves; model-exchange ones (an FMU without co-simulation, or a component with
-interface = "model-exchange") are integrated by CVode between communication points, with
-their events (relative_tolerance per component, default 1e-6). Writes OUT/results.csv
-(time_s + recorded signals) and OUT/metrics.json (doStep timing per component, real-time
-factor, master overhead, configured metrics).
+per-component communication steps. Co-simulation FMUs step themselves; model-exchange ones
+(an FMU without co-simulation, or a component with interface = "model-exchange") are
+integrated by CVode between communication points, with their events (relative_tolerance per
+component, default 1e-6). A [groups.NAME] table (components = [...]) integrates several
+model-exchange components as one system, their connections to each other passed inside the
+integrator (strong coupling). input_interpolation = "linear" on a component gives its
+continuous Real inputs a line over each step instead of a held value. Writes
+OUT/results.csv (time_s + recorded signals) and OUT/metrics.json (doStep timing per
+component, real-time factor, master overhead, configured metrics).
 
 --real-time paces the steps to the wall clock (as a hardware-in-the-loop rig would run them)
 and adds to metrics.json how many steps finished after their deadline, by how much, and the
