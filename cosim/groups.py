@@ -24,6 +24,13 @@ from cosim.model_exchange import Link
 from cosim.system import ConnectionConfig, GroupConfig, SystemConfig
 
 
+def members_in_order(system: SystemConfig, group: GroupConfig) -> list[str]:
+    """The group's components in the order of the system's components: the order of the
+    group's stepper (its member indices, which its links name) and of the stepping order,
+    whatever order ``[groups.NAME] components`` lists them in."""
+    return [c.name for c in system.components if c.name in group.components]
+
+
 def internal_connections(system: SystemConfig, group: GroupConfig) -> list[ConnectionConfig]:
     """The connections from a component of ``group`` to a component of it."""
     members = set(group.components)
@@ -57,8 +64,7 @@ def contracted_order(system: SystemConfig, order_of: Any
     edges = [(node[c.source_component], node[c.target_component]) for c in system.connections
              if node[c.source_component] != node[c.target_component]]
     order, broken_nodes = order_of(names, edges)
-    members = {f"group {g.name}": [c.name for c in system.components if c.name in g.components]
-               for g in system.groups}
+    members = {f"group {g.name}": members_in_order(system, g) for g in system.groups}
     expanded = [name for n in order for name in members.get(n, [n])]
     broken = sorted({(c.source_component, c.target_component) for c in system.connections
                      if (node[c.source_component], node[c.target_component]) in broken_nodes},
@@ -93,7 +99,7 @@ def group_links(system: SystemConfig, group: GroupConfig, infos: Mapping[str, An
         A link carries a fault (the master's transforms act at communication points, not
         inside the integrator), or the links form an algebraic loop.
     """
-    members = list(group.components)
+    members = members_in_order(system, group)
     connections = internal_connections(system, group)
     for c in connections:
         if c.source in transformed or f"{c.source}->{c.target}" in transformed:

@@ -79,7 +79,13 @@ from cosim.errors import CosimRuntimeError, CosimValueError
 from cosim.file_versions import FileVersion, file_version
 from cosim.fmi3_slave import SUPPORTED_TYPES as SUPPORTED_FMI3_TYPES
 from cosim.fmi3_slave import Fmi3Slave, fmi3_function_name
-from cosim.groups import check_groups, contracted_order, group_links, internal_connections
+from cosim.groups import (
+    check_groups,
+    contracted_order,
+    group_links,
+    internal_connections,
+    members_in_order,
+)
 from cosim.input_lines import InputLines, newest_sample_step
 from cosim.metrics import configured_metrics, timing_stats_us
 from cosim.model_exchange import DEFAULT_RELATIVE_TOLERANCE, ModelExchangeInfo, ModelExchangeStepper
@@ -1168,7 +1174,7 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
     for name in plan.order:
         instances[name].load(0.0, stop_s, logs.callbacks)
     for g in system.groups:  # one integrator for each group's components
-        members = [instances[m] for m in plan.order if m in g.components]
+        members = [instances[m] for m in members_in_order(system, g)]  # as group_links numbers
         stepper = ModelExchangeStepper.group(
             [(i.name, i.fmu, i.info.model_exchange, i.fail_with_status) for i in members],
             group_links(system, g, {n: i.info for n, i in instances.items()},

@@ -1,0 +1,34 @@
+"""Edge cases of strongly coupled groups (``[groups.NAME]``), found in an audit: each test
+failed before its fix (see the commit that added it)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from cosim.master import run_system
+from cosim.system import parse_system
+
+K1, K2, M1, M2, X0, KC = 100.0, 50.0, 1.0, 0.5, 0.1, 20.0
+
+
+@pytest.mark.parametrize("listed", [["a", "b"], ["b", "a"]])
+def test_links_join_the_right_components_whatever_order_the_group_lists(c_mass_fmu, listed):
+    # a.spring_force_N -> b.force_in_N and b.x_m -> a.x_other_m: the group's list in another
+    # order than the components had each link read and set the other component's variable
+    doc = {"simulation": {"step_size_s": 0.001, "stop_time_s": 1.0},
+           "components": {
+               "a": {"fmu": str(c_mass_fmu), "start": {"m_kg": M1, "k_ground_N_per_m": K1,
+                                                       "k_coupling_N_per_m": KC, "x0_m": X0}},
+               "b": {"fmu": str(c_mass_fmu), "start": {"m_kg": M2, "k_ground_N_per_m": K2}}},
+           "connections": [{"from": "a.spring_force_N", "to": "b.force_in_N"},
+                           {"from": "b.x_m", "to": "a.x_other_m"}],
+           "groups": {"chain": {"components": listed, "relative_tolerance": 1e-10}},
+           "record": {"signals": ["a.x_m", "b.x_m"]}}
+    result = run_system(parse_system(doc), None, progress=False)
+    a = np.array([[0, 1, 0, 0], [-(K1 + KC) / M1, 0, KC / M1, 0],
+                  [0, 0, 0, 1], [-KC / M2, 0, -(K2 - KC) / M2, 0]])
+    exact = np.array([scipy.linalg.expm(a * ti) @ [X0, 0, 0, 0] for ti in result.time_s])
+    np.testing.assert_allclose(result["a.x_m"], exact[:, 0], atol=1e-7)
+    np.testing.assert_allclose(result["b.x_m"], exact[:, 2], atol=1e-7)
