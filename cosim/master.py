@@ -833,6 +833,7 @@ class _Instance:
         # filled by _prepare_io: per type (vr array, value array, n, raw function)
         self.get_io: list[tuple[Any, Any, int, Any, str]] = []
         self.set_io: list[tuple[Any, Any, int, Any, str]] = []
+        self.init_set_io: list[tuple[Any, Any, int, Any, str]] = []  # initialization only
         self.get_index: dict[str, tuple[str, int]] = {}
         self.get_arrays: dict[str, Any] = {}  # read right after each doStep
         # what connections (Jacobi) and the recorder see: the outputs of the component's last
@@ -948,9 +949,14 @@ class _Instance:
         return problems
 
     # preallocated I/O ------------------------------------------------------------
-    def prepare_io(self, get_names: Sequence[str], set_names: Sequence[str]) -> None:
+    def prepare_io(self, get_names: Sequence[str], set_names: Sequence[str],
+                   init_set_names: Sequence[str] = ()) -> None:
+        """Preallocate the get and set calls. ``init_set_names``: inputs set at
+        initialization only (:attr:`init_set_io`), not by the stepping loops: those a
+        group's links feed, which its integrator passes."""
         funcs = self.fmu._functions
-        for direction, names in (("get", get_names), ("set", set_names)):
+        for direction, names in (("get", get_names), ("set", set_names),
+                                 ("init", init_set_names)):
             io = []
             for vtype in TYPES:
                 vs = [self.info.variables[n] for n in names if self.info.variables[n].type == vtype]
@@ -958,7 +964,7 @@ class _Instance:
                     continue
                 vrs = (ctypes.c_uint * len(vs))(*[v.value_reference for v in vs])
                 vals = (self._CTYPES[vtype] * len(vs))()
-                fname = f"fmi2{direction.capitalize()}{vtype}"
+                fname = f"fmi2{'Get' if direction == 'get' else 'Set'}{vtype}"
                 fn = funcs[fname]
                 if direction == "set" and self.me is not None:
                     fn = self.me.setter(fname, self.member_index)  # changed: event mode
@@ -970,10 +976,8 @@ class _Instance:
                         self.set_arrays.setdefault(v.name, (vals, i))
                 if direction == "get":
                     self.get_arrays[vtype] = vals
-            if direction == "get":
-                self.get_io = io
-            else:
-                self.set_io = io
+            setattr(self, {"get": "get_io", "set": "set_io", "init": "init_set_io"}[direction],
+                    io)
         self.pub_arrays = (self.get_arrays if self.multiple == 1 else
                            {t: type(a)() for t, a in self.get_arrays.items()})
 
@@ -1164,9 +1168,15 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
     # dict keys, as a list's "in" was quadratic in the signals) and writes (connection targets)
     get_names: dict[str, dict[str, None]] = {n: {} for n in instances}
     set_names: dict[str, list[str]] = {n: [] for n in instances}
+    # a group's connections to itself: set at initialization, then passed by its integrator
+    # only (set by the loops too, they overwrote the integrator's value with the initial one
+    # whenever another input of that component and type changed)
+    internal = {id(c) for g in system.groups for c in internal_connections(system, g)}
+    init_set_names: dict[str, list[str]] = {n: [] for n in instances}
     for c in system.connections:
         get_names[c.source_component].setdefault(c.source_variable)
-        set_names[c.target_component].append(c.target_variable)
+        (init_set_names if id(c) in internal else set_names)[c.target_component].append(
+            c.target_variable)
     for s in plan.signals:
         comp, var = s.split(".", 1)
         get_names[comp].setdefault(var)
@@ -1184,7 +1194,7 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
             inst.me, inst.member_index = stepper, j
     for name in plan.order:
         inst = instances[name]
-        inst.prepare_io(list(get_names[name]), set_names[name])
+        inst.prepare_io(list(get_names[name]), set_names[name], init_set_names[name])
         inst.set_start(plan.start_values[name])
 
     # connection copy lists per target: (src values, src index, dst values, dst index, transforms)
@@ -1197,8 +1207,6 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
     loop_copies: dict[str, list[tuple[Any, int, Any, int, tuple[Transform, ...]]]] = {
         n: [] for n in instances}
     position = {n: i for i, n in enumerate(plan.order)}
-    # a group's connections to itself: set at initialization, passed by its integrator
-    internal = {id(c) for g in system.groups for c in internal_connections(system, g)}
     for c in system.connections:
         src = instances[c.source_component]
         dst = instances[c.target_component]
@@ -1401,8 +1409,9 @@ def _copy_inputs(copies, k: int, t_s: float) -> None:
 
 
 def _set_all(inst: _Instance, t_s: float) -> None:
+    """Set every input of ``inst`` (at initialization)."""
     comp = inst.fmu.component
-    for vrs, vals, n, fn, fname in inst.set_io:
+    for vrs, vals, n, fn, fname in (*inst.set_io, *inst.init_set_io):
         t0 = time.perf_counter_ns()
         status = fn(comp, vrs, n, vals)
         inst.set_ns += time.perf_counter_ns() - t0

@@ -10,6 +10,33 @@ import scipy.linalg
 from cosim.master import run_system
 from cosim.system import parse_system
 
+
+def test_an_outside_input_does_not_overwrite_a_link_into_the_same_component(
+        c_mass_fmu, c_clock_fmu, c_integrator_fmu):
+    # b's x_other_m is fed inside the group by the clock's held value (a discrete link, in
+    # mm -> m, passed at the clock's ticks), its force_in_N from outside, changing at every
+    # communication point; setting the outside input must not set the link's target too
+    # (with the value it had at initialization)
+    doc = {"simulation": {"step_size_s": 0.001, "stop_time_s": 0.35},
+           "components": {
+               "src": {"fmu": str(c_integrator_fmu),
+                       "start": {"offset": 1.0, "slope_per_s": 40.0}},
+               "clk": {"fmu": str(c_clock_fmu), "start": {"period_s": 0.1, "first_tick_s": 0.1}},
+               "b": {"fmu": str(c_mass_fmu), "start": {"k_coupling_N_per_m": 10.0}}},
+           "connections": [{"from": "src.source", "to": "clk.u_mm"},
+                           {"from": "src.source", "to": "b.force_in_N"},
+                           {"from": "clk.held_mm", "to": "b.x_other_m"}],
+           "groups": {"g": {"components": ["clk", "b"]}},
+           "record": {"signals": ["clk.held_mm", "b.x_other_m", "clk.ticks"]}}
+    result = run_system(parse_system(doc), None, progress=False)
+    assert result["clk.ticks"][-1] == 3
+    assert np.all(result["clk.held_mm"][-10:] > 10.0)  # u at 0.3 s: 13 mm
+    np.testing.assert_allclose(result["b.x_other_m"], result["clk.held_mm"] * 1e-3, rtol=1e-12)
+    # the master sets only the outside inputs (src.source -> clk.u_mm, b.force_in_N)
+    n = len(result.time_s) - 1
+    assert result.metrics["components"]["clk"]["n_set_calls"] == 2 * n
+
+
 K1, K2, M1, M2, X0, KC = 100.0, 50.0, 1.0, 0.5, 0.1, 20.0
 
 
