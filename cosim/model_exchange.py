@@ -204,13 +204,14 @@ def _solver_class():
                         failure, self.failure = self.failure, None
                         raise failure
                     code, func, _file, msg = self.error_info or (flag, "CVode", "", "")
-                    why = ""
+                    why, member = "", 0
                     if self.discarded is not None:  # the retries CVode gave up on
                         why = (f" after fmi2GetDerivatives returned fmi2Discard, last at "
                                f"t={self.discarded.t_s!r} s")
+                        member = self.discarded.member  # a group's: the one that discarded
                     raise _CallFailed(SOLVER_NAME, t_s,
                                       f" integrating from t={t_s!r} s to {t_stop_s!r} s"
-                                      f"{why}: {func}: {msg} (flag {flag})", None)
+                                      f"{why}: {func}: {msg} (flag {flag})", None, member)
                 self.discarded = None
                 self.set_time(tret.value)
                 if not self.discrete:

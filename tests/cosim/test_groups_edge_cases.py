@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from cosim.errors import CosimRuntimeError
 from cosim.master import run_system
 from cosim.system import parse_system
 
@@ -59,3 +60,17 @@ def test_links_join_the_right_components_whatever_order_the_group_lists(c_mass_f
     exact = np.array([scipy.linalg.expm(a * ti) @ [X0, 0, 0, 0] for ti in result.time_s])
     np.testing.assert_allclose(result["a.x_m"], exact[:, 0], atol=1e-7)
     np.testing.assert_allclose(result["b.x_m"], exact[:, 2], atol=1e-7)
+
+
+def test_the_integrator_giving_up_on_discards_names_the_component_that_discarded(
+        c_mass_fmu, c_ball_fmu):
+    doc = {"simulation": {"step_size_s": 0.001, "stop_time_s": 1.0},
+           "components": {"mass": {"fmu": str(c_mass_fmu), "start": {"x0_m": 0.05}},
+                          "ball": {"fmu": str(c_ball_fmu),
+                                   "start": {"h0_m": 1.0, "discard_at_s": 0.3}}},
+           "connections": [{"from": "mass.x_m", "to": "ball.floor_m"}],
+           "groups": {"both": {"components": ["mass", "ball"]}}}
+    with pytest.raises(CosimRuntimeError, match=r"component 'ball': CVode .* failed at "
+                                                r"t=0\.3 s .*fmi2GetDerivatives returned "
+                                                r"fmi2Discard"):
+        run_system(parse_system(doc), None, progress=False)
