@@ -340,6 +340,7 @@ class ModelExchangeStepper:
         self.mode = "initialization"
         self.t_s = 0.0
         self.next_event_s: float | None = None
+        self._next_event_member = 0  # the member whose nextEventTime is next_event_s
         self.terminated = False
         self.terminated_at_s: float | None = None
         """When the FMU asked to end the simulation (an event inside a step, or its start)."""
@@ -543,6 +544,7 @@ class ModelExchangeStepper:
         continuous-time mode and an integrator restart (states may have jumped)."""
         info = fmi2_event_info()
         next_event: float | None = None
+        next_member = 0
         for _ in range(MAX_EVENT_ITERATIONS):
             next_event = None
             for j, m in enumerate(self.members):
@@ -565,14 +567,15 @@ class ModelExchangeStepper:
                             "fmi2NewDiscreteStates", t_s,
                             f" (nextEventTime={t_next!r} s is before the current time: FMI "
                             f"2.0 asks for a time event not yet reached)", None, j)
-                    next_event = t_next if next_event is None else min(next_event, t_next)
+                    if next_event is None or t_next < next_event:
+                        next_event, next_member = t_next, j
             if not self.links or not self.pass_links(t_s, continuous_only=False):
                 break
         else:
             raise _CallFailed("fmi2NewDiscreteStates", t_s,
                               f" (the group's connections still changing after "
                               f"{MAX_EVENT_ITERATIONS} event iterations)", None)
-        self.next_event_s = next_event
+        self.next_event_s, self._next_event_member = next_event, next_member
         self._all("fmi2EnterContinuousTimeMode", t_s)
         self.mode = "continuous-time"
         self._restart(t_s)
@@ -647,7 +650,8 @@ class ModelExchangeStepper:
                 if at_once > MAX_EVENT_ITERATIONS:
                     raise _CallFailed("fmi2NewDiscreteStates", t_now,
                                       f" (nextEventTime={nxt!r} s, the current time, after "
-                                      f"{MAX_EVENT_ITERATIONS} time events at it)", None)
+                                      f"{MAX_EVENT_ITERATIONS} time events at it)", None,
+                                      self._next_event_member)
             time_event = nxt is not None and nxt <= t_now + _time_tolerance_s(t_now)
             if time_event and min(nxt, self.stop_time_s) > t_now:
                 # FMI 2.0: event mode at time = nextEventTime. One a rounding error past the

@@ -74,3 +74,17 @@ def test_the_integrator_giving_up_on_discards_names_the_component_that_discarded
                                                 r"t=0\.3 s .*fmi2GetDerivatives returned "
                                                 r"fmi2Discard"):
         run_system(parse_system(doc), None, progress=False)
+
+
+def test_a_next_event_time_that_does_not_advance_names_its_component(c_mass_fmu, c_clock_fmu):
+    # the clock (the group's second component) asks for a time event at the current time,
+    # again and again: the error is the clock's, not the group's first component's
+    doc = {"simulation": {"step_size_s": 0.01, "stop_time_s": 0.1},
+           "components": {"mass": {"fmu": str(c_mass_fmu), "start": {"x0_m": 0.05}},
+                          "clk": {"fmu": str(c_clock_fmu), "start": {"next_mode": 2}}},
+           "connections": [{"from": "mass.x_m", "to": "clk.u_mm"}],
+           "groups": {"g": {"components": ["mass", "clk"]}}}
+    with pytest.raises(CosimRuntimeError, match=r"component 'clk': fmi2NewDiscreteStates failed "
+                                                r"at t=0\.0 s \(nextEventTime=0\.0 s, the "
+                                                r"current time"):
+        run_system(parse_system(doc), None, progress=False)
