@@ -209,8 +209,10 @@ def _solver_class():
                         why = (f" after fmi2GetDerivatives returned fmi2Discard, last at "
                                f"t={self.discarded.t_s!r} s")
                         member = self.discarded.member  # a group's: the one that discarded
+                    names = [m.name for m in self.stepper.members]
+                    whose = f" (the integrator of group {names})" if len(names) > 1 else ""
                     raise _CallFailed(SOLVER_NAME, t_s,
-                                      f" integrating from t={t_s!r} s to {t_stop_s!r} s"
+                                      f"{whose} integrating from t={t_s!r} s to {t_stop_s!r} s"
                                       f"{why}: {func}: {msg} (flag {flag})", None, member)
                 self.discarded = None
                 self.set_time(tret.value)
@@ -330,6 +332,8 @@ class ModelExchangeStepper:
         self._link_vr = ctypes.c_uint()
         self.terminated_by: str = name
         """The member that ended the simulation (a group's: any of them)."""
+        self._event_order = _event_order(len(self.members), self.links)
+        self._has_discrete_links = any(not link.continuous for link in self.links)
         self.fmu = fmu
         self.info = info
         self.relative_tolerance = float(relative_tolerance)
@@ -433,24 +437,40 @@ class ModelExchangeStepper:
 
         return sliced
 
-    def pass_links(self, t_s: float, continuous_only: bool) -> bool:
+    def _link_source_value(self, link: Link, t_s: float) -> float | int:
+        """The value ``link`` passes now: its source output, unit-converted."""
+        value = self._link_value[link.vtype]
+        self._link_vr.value = link.source_vr
+        self.raw(f"fmi2Get{link.vtype}", t_s, ctypes.byref(self._link_vr), 1,
+                 ctypes.byref(value), member=link.source)
+        v = value.value
+        return link.factor * v + link.offset if link.vtype == "Real" else v
+
+    def _link_unchanged(self, i: int, v: float | int) -> bool:
+        last = self._link_last[i]
+        return v == last or (v != v and last is not None and last != last)  # NaN is NaN
+
+    def _discrete_links_changed(self, t_s: float) -> bool:
+        """Whether a link that is passed in event mode only (into a discrete input, or of a
+        discrete output) has a new value at this communication point."""
+        return any(not self._link_unchanged(i, self._link_source_value(link, t_s))
+                   for i, link in enumerate(self.links) if not link.continuous)
+
+    def pass_links(self, t_s: float, continuous_only: bool, source: int | None = None) -> bool:
         """Pass the group's links in their order: each source output read and, when it
         differs from what the link set last, set on its target. ``continuous_only``: the
-        continuous Real links only (continuous-time mode). Returns whether any value
-        changed."""
+        continuous Real links only (continuous-time mode); ``source``: only the links from
+        that member. Returns whether any value changed."""
         changed = False
         vr = self._link_vr
         for i, link in enumerate(self.links):
             if continuous_only and not link.continuous:
                 continue
+            if source is not None and link.source != source:
+                continue
             value = self._link_value[link.vtype]
-            vr.value = link.source_vr
-            self.raw(f"fmi2Get{link.vtype}", t_s, ctypes.byref(vr), 1, ctypes.byref(value),
-                     member=link.source)
-            v = value.value
-            if link.vtype == "Real":
-                v = link.factor * v + link.offset
-            if v == self._link_last[i]:
+            v = self._link_source_value(link, t_s)
+            if self._link_unchanged(i, v):
                 continue
             value.value = v
             vr.value = link.target_vr
@@ -539,15 +559,21 @@ class ModelExchangeStepper:
                               None)
 
     def _event_iteration(self, t_s: float) -> None:
-        """In event mode: fmi2NewDiscreteStates until converged (for a group: of every
-        member, then the links passed, again until no link's value changes), then
-        continuous-time mode and an integrator restart (states may have jumped)."""
+        """In event mode: fmi2NewDiscreteStates until converged, then continuous-time mode
+        and an integrator restart (states may have jumped).
+
+        A group's members are iterated upstream first (the order of their links), each
+        one's links passed right after it, so a member handling an event at this instant
+        sees the values its sources took at it; rounds repeat until no link's value
+        changes."""
         info = fmi2_event_info()
         next_event: float | None = None
         next_member = 0
         for _ in range(MAX_EVENT_ITERATIONS):
             next_event = None
-            for j, m in enumerate(self.members):
+            changed = False
+            for j in self._event_order:
+                m = self.members[j]
                 for _ in range(MAX_EVENT_ITERATIONS):
                     self.raw("fmi2NewDiscreteStates", t_s, ctypes.byref(info), member=j)
                     if info.terminateSimulation:
@@ -569,7 +595,9 @@ class ModelExchangeStepper:
                             f"2.0 asks for a time event not yet reached)", None, j)
                     if next_event is None or t_next < next_event:
                         next_event, next_member = t_next, j
-            if not self.links or not self.pass_links(t_s, continuous_only=False):
+                if self.links:
+                    changed |= self.pass_links(t_s, continuous_only=False, source=j)
+            if not changed:
                 break
         else:
             raise _CallFailed("fmi2NewDiscreteStates", t_s,
@@ -600,6 +628,12 @@ class ModelExchangeStepper:
         # the model's time is t_s, or a rounding error past it when a time event just past
         # the previous step's end was handled at its own time: time never goes back
         t_now = max(t_s, self.t_s)
+        if (self.mode == "continuous-time" and self._has_discrete_links
+                and self._discrete_links_changed(t_now)):
+            # sampled at communication points too, as between components that are not in
+            # a group: a continuous output into a discrete input has no event of its own
+            self._enter_event_mode(t_now)
+            self.counts["input_events"] += 1
         if self.mode == "event":  # an input changed at t_s
             self._event_iteration(t_now)
             if self.terminated:
@@ -690,6 +724,21 @@ class ModelExchangeStepper:
                 "derivative_discards": (self._solver.n_discards if self._solver is not None
                                         else 0),
                 **self.counts}
+
+
+def _event_order(n_members: int, links: tuple[Link, ...]) -> list[int]:
+    """Member indices with each link's source before its target where the links allow
+    (Kahn's algorithm, ties and cycles broken by index)."""
+    remaining = list(range(n_members))
+    preds = {j: {link.source for link in links if link.target == j and link.source != j}
+             for j in remaining}
+    order: list[int] = []
+    while remaining:
+        ready = [j for j in remaining if not preds[j] & set(remaining)]
+        pick = ready[0] if ready else remaining[0]
+        order.append(pick)
+        remaining.remove(pick)
+    return order
 
 
 def fmi2_event_info():

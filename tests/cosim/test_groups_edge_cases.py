@@ -88,3 +88,77 @@ def test_a_next_event_time_that_does_not_advance_names_its_component(c_mass_fmu,
                                                 r"at t=0\.0 s \(nextEventTime=0\.0 s, the "
                                                 r"current time"):
         run_system(parse_system(doc), None, progress=False)
+
+
+@pytest.mark.parametrize("listed_first", ["c1", "c2"])
+def test_members_with_events_at_one_instant_see_each_others_new_values(c_clock_fmu,
+                                                                        c_integrator_fmu,
+                                                                        listed_first):
+    # c1 and c2 tick at the same instants; c2 holds c1's held value (c1.held_mm -> c2.u_mm).
+    # At a common tick c2 must take the value c1 takes at that tick, whichever comes first
+    # in the file (the event iteration goes upstream first, passing each one's links)
+    clocks = {"c1": {"fmu": str(c_clock_fmu), "start": {"period_s": 0.25, "first_tick_s": 0.25}},
+              "c2": {"fmu": str(c_clock_fmu), "start": {"period_s": 0.25, "first_tick_s": 0.25}}}
+    order = [listed_first] + [n for n in clocks if n != listed_first]
+    doc = {"simulation": {"step_size_s": 0.001, "stop_time_s": 1.1},
+           "components": {"src": {"fmu": str(c_integrator_fmu),
+                                  "start": {"offset": 1.0, "slope_per_s": 4.0}},
+                          **{n: clocks[n] for n in order}},
+           "connections": [{"from": "src.source", "to": "c1.u_mm"},
+                           {"from": "c1.held_mm", "to": "c2.u_mm"}],
+           "groups": {"clocks": {"components": ["c1", "c2"]}},
+           "record": {"signals": ["c1.held_mm", "c2.held_mm", "c1.ticks", "c2.ticks"]}}
+    result = run_system(parse_system(doc), None, progress=False)
+    assert result["c1.ticks"][-1] == result["c2.ticks"][-1] == 4
+    ticked = result.time_s >= 0.25  # before the first tick each holds its initial value
+    np.testing.assert_array_equal(result["c2.held_mm"][ticked], result["c1.held_mm"][ticked])
+    assert result["c1.held_mm"][-1] > 4.9  # u at 1.0 s: 5 mm (held from the step before)
+
+
+def test_a_continuous_output_into_a_discrete_input_is_sampled_at_communication_points(
+        c_mass_fmu):
+    # a.x_m (continuous) anchors b's ground spring (ground_offset_m, a discrete input, set in
+    # event mode only). A group samples it at each communication point, as a Jacobi master
+    # passes it between components that are not grouped (a does not depend on b, so both
+    # runs give a the same motion and b the same samples)
+    def run(grouped):
+        doc = {"simulation": {"step_size_s": 0.01, "stop_time_s": 1.0,
+                              "algorithm": "gauss-seidel" if grouped else "jacobi"},
+               "components": {"a": {"fmu": str(c_mass_fmu), "start": {"x0_m": 0.1}},
+                              "b": {"fmu": str(c_mass_fmu)}},
+               "connections": [{"from": "a.x_m", "to": "b.ground_offset_m"}],
+               "record": {"signals": ["a.x_m", "b.x_m"]}}
+        if grouped:
+            doc["groups"] = {"g": {"components": ["a", "b"], "relative_tolerance": 1e-10}}
+        else:
+            for c in doc["components"].values():
+                c["relative_tolerance"] = 1e-10
+        return run_system(parse_system(doc), None, progress=False)
+
+    together, apart = run(True), run(False)
+    assert np.max(np.abs(together["b.x_m"])) > 0.05  # b follows a's anchor
+    np.testing.assert_allclose(together["b.x_m"], apart["b.x_m"], atol=1e-8)
+    assert together.metrics["components"]["a"]["model_exchange"]["input_events"] >= 99
+
+
+def test_a_nan_on_a_link_is_passed_once_not_iterated_forever(c_clock_fmu, c_integrator_fmu):
+    # a NaN dropout on the outside input: c1 holds NaN at its tick and passes it to c2; NaN
+    # is not equal to itself, and a link that compared so had counted as changing in every
+    # round of the event iteration until its limit
+    doc = {"simulation": {"step_size_s": 0.001, "stop_time_s": 0.6},
+           "components": {"src": {"fmu": str(c_integrator_fmu), "start": {"offset": 1.0}},
+                          "c1": {"fmu": str(c_clock_fmu),
+                                 "start": {"period_s": 0.25, "first_tick_s": 0.25}},
+                          "c2": {"fmu": str(c_clock_fmu),
+                                 "start": {"period_s": 0.1, "first_tick_s": 0.1}}},
+           "connections": [{"from": "src.source", "to": "c1.u_mm"},
+                           {"from": "c1.held_mm", "to": "c2.u_mm"}],
+           "faults": [{"signal": "src.source", "kind": "dropout", "mode": "nan",
+                       "start_s": 0.2, "end_s": 0.3}],
+           "groups": {"clocks": {"components": ["c1", "c2"]}},
+           "record": {"signals": ["c1.held_mm", "c2.held_mm", "c2.ticks"]}}
+    result = run_system(parse_system(doc), None, progress=False)
+    t = result.time_s
+    assert np.all(np.isnan(result["c1.held_mm"][(t >= 0.25) & (t < 0.5)]))
+    assert np.all(np.isnan(result["c2.held_mm"][(t >= 0.3) & (t < 0.5)]))
+    assert result["c2.held_mm"][-1] == 1.0 and result["c2.ticks"][-1] == 6

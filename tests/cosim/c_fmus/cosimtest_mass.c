@@ -1,13 +1,15 @@
 /* Test FMU written in C (FMI 2.0 model exchange only): one mass of a chain of masses and
  * springs, for strongly coupled groups of model-exchange components.
  *
- *   m x'' = -k_ground x - c v + k_coupling (x_other - x) + force_in
+ *   m x'' = -k_ground (x - ground_offset) - c v + k_coupling (x_other - x) + force_in
  *
  * x_other_m (continuous Real input) is the position of the neighbour the coupling spring
  * goes to; force_in_N (continuous Real input) an external force. Outputs: the states x_m and
  * v_mps (they do not depend on the inputs: dependencies name the state only), and
  * spring_force_N = k_coupling (x_other - x), which does (direct feedthrough from x_other_m):
  * connected to another mass's force_in_N it makes that one feel the spring.
+ * ground_offset_m is a discrete Real input (set before or during initialization and in event
+ * mode only): where the ground spring is anchored.
  *
  * State event: with wall_m set (below 1e300), the mass bounces off a wall at x = wall_m
  * (event indicator wall_m - x; v = -e v when it reaches the wall moving towards it) and
@@ -28,7 +30,7 @@
 
 enum { VR_X, VR_DER_X, VR_V, VR_DER_V, VR_M, VR_K_GROUND, VR_K_COUPLING, VR_C, VR_X0, VR_V0,
        VR_X_OTHER, VR_FORCE_IN, VR_SPRING_FORCE, VR_WALL, VR_E, VR_KICK_PERIOD, VR_KICK,
-       N_REAL };
+       VR_GROUND_OFFSET, N_REAL };
 enum { VR_BOUNCES, VR_KICKS, N_INT };
 enum { M_INSTANTIATED, M_INIT, M_EVENT, M_CT, M_TERMINATED };
 static const char *MODE_NAMES[] = {"instantiated", "initialization", "event", "continuous-time",
@@ -66,7 +68,8 @@ static void evaluate(Mass *s) {
     double x = s->r[VR_X], v = s->r[VR_V];
     s->r[VR_SPRING_FORCE] = s->r[VR_K_COUPLING] * (s->r[VR_X_OTHER] - x);
     s->r[VR_DER_X] = v;
-    s->r[VR_DER_V] = (-s->r[VR_K_GROUND] * x - s->r[VR_C] * v + s->r[VR_SPRING_FORCE]
+    s->r[VR_DER_V] = (-s->r[VR_K_GROUND] * (x - s->r[VR_GROUND_OFFSET]) - s->r[VR_C] * v
+                      + s->r[VR_SPRING_FORCE]
                       + s->r[VR_FORCE_IN]) / s->r[VR_M];
 }
 
@@ -202,6 +205,10 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
         switch (vr[k]) {
         case VR_X_OTHER: case VR_FORCE_IN:
             if (allowed(s, "fmi2SetReal(input)", PARAMETER_MODES | IN(M_EVENT) | IN(M_CT)))
+                return fmi2Error;
+            break;
+        case VR_GROUND_OFFSET: /* a discrete input: not in continuous-time mode */
+            if (allowed(s, "fmi2SetReal(ground_offset_m)", PARAMETER_MODES | IN(M_EVENT)))
                 return fmi2Error;
             break;
         case VR_M: case VR_K_GROUND: case VR_K_COUPLING: case VR_C: case VR_X0: case VR_V0:

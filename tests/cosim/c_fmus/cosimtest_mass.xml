@@ -38,6 +38,7 @@
     <!-- 17 --><ScalarVariable name="kick_N_s" valueReference="16" causality="parameter" variability="fixed"><Real unit="N.s" start="1"/></ScalarVariable>
     <!-- 18 --><ScalarVariable name="bounces" valueReference="0" causality="output" variability="discrete" initial="exact"><Integer start="0"/></ScalarVariable>
     <!-- 19 --><ScalarVariable name="kicks" valueReference="1" causality="output" variability="discrete" initial="exact"><Integer start="0"/></ScalarVariable>
+    <!-- 20 --><ScalarVariable name="ground_offset_m" valueReference="17" causality="input" variability="discrete"><Real unit="m" start="0"/></ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
@@ -49,7 +50,7 @@
     </Outputs>
     <Derivatives>
       <Unknown index="2" dependencies="3"/>
-      <Unknown index="4" dependencies="1 3 11 12"/>
+      <Unknown index="4" dependencies="1 3 11 12 20"/>
     </Derivatives>
     <InitialUnknowns>
       <Unknown index="1"/>
