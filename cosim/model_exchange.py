@@ -327,9 +327,7 @@ class ModelExchangeStepper:
         self.n_states, self.n_event_indicators = x_offset, z_offset
         self.links = tuple(links)
         self._link_last: list[Any] = [None] * len(self.links)  # the value each link set last
-        self._link_value = {"Real": ctypes.c_double(), "Integer": ctypes.c_int(),
-                            "Boolean": ctypes.c_int()}
-        self._link_vr = ctypes.c_uint()
+        self._calls = self._link_calls()
         self.terminated_by: str = name
         """The member that ended the simulation (a group's: any of them)."""
         self._event_order = _event_order(len(self.members), self.links)
@@ -426,23 +424,39 @@ class ModelExchangeStepper:
                  for j, m in enumerate(self.members)]
         parts = [part for part in parts if part[4]]
 
+        parts = [(j, fn, c, 8 * offset, count) for j, fn, c, offset, count in parts]
+        byref = ctypes.byref
+
         def sliced(p: Any, n: int) -> None:
             del n
-            base = ctypes.cast(p, ctypes.c_void_p).value
-            for j, fn, c, offset, count in parts:
-                status = fn(c, ctypes.cast(base + 8 * offset, ctypes.POINTER(ctypes.c_double)),
-                            count)
+            first = p.contents  # the vector's first element; each slice is an offset of it
+            for j, fn, c, offset_bytes, count in parts:
+                status = fn(c, byref(first, offset_bytes), count)
                 if status > 1:
                     raise _CallFailed(function, now(), "", status, j)
 
         return sliced
 
-    def _link_source_value(self, link: Link, t_s: float) -> float | int:
-        """The value ``link`` passes now: its source output, unit-converted."""
-        value = self._link_value[link.vtype]
-        self._link_vr.value = link.source_vr
-        self.raw(f"fmi2Get{link.vtype}", t_s, ctypes.byref(self._link_vr), 1,
-                 ctypes.byref(value), member=link.source)
+    def _link_calls(self) -> list[tuple]:
+        """Per link, what passing it calls: (link, get, source component, source vr,
+        set, target component, target vr, value); built once."""
+        calls = []
+        for link in self.links:
+            src, dst = self.members[link.source], self.members[link.target]
+            value = {"Real": ctypes.c_double, "Integer": ctypes.c_int,
+                     "Boolean": ctypes.c_int}[link.vtype]()
+            calls.append((link, src.functions[f"fmi2Get{link.vtype}"], src.c,
+                          ctypes.byref(ctypes.c_uint(link.source_vr)),
+                          dst.functions[f"fmi2Set{link.vtype}"], dst.c,
+                          ctypes.byref(ctypes.c_uint(link.target_vr)), value))
+        return calls
+
+    def _link_source_value(self, i: int, t_s: float) -> float | int:
+        """The value link ``i`` passes now: its source output, unit-converted."""
+        link, get, c, vr, _set, _c, _vr, value = self._calls[i]
+        status = get(c, vr, 1, ctypes.byref(value))
+        if status > 1:
+            raise _CallFailed(f"fmi2Get{link.vtype}", t_s, "", status, link.source)
         v = value.value
         return link.factor * v + link.offset if link.vtype == "Real" else v
 
@@ -453,7 +467,7 @@ class ModelExchangeStepper:
     def _discrete_links_changed(self, t_s: float) -> bool:
         """Whether a link that is passed in event mode only (into a discrete input, or of a
         discrete output) has a new value at this communication point."""
-        return any(not self._link_unchanged(i, self._link_source_value(link, t_s))
+        return any(not self._link_unchanged(i, self._link_source_value(i, t_s))
                    for i, link in enumerate(self.links) if not link.continuous)
 
     def pass_links(self, t_s: float, continuous_only: bool, source: int | None = None) -> bool:
@@ -462,21 +476,20 @@ class ModelExchangeStepper:
         continuous Real links only (continuous-time mode); ``source``: only the links from
         that member. Returns whether any value changed."""
         changed = False
-        vr = self._link_vr
-        for i, link in enumerate(self.links):
+        last = self._link_last
+        for i, (link, _g, _c, _vr, set_, c, vr, value) in enumerate(self._calls):
             if continuous_only and not link.continuous:
                 continue
             if source is not None and link.source != source:
                 continue
-            value = self._link_value[link.vtype]
-            v = self._link_source_value(link, t_s)
-            if self._link_unchanged(i, v):
-                continue
+            v = self._link_source_value(i, t_s)
+            if v == last[i] or (v != v and last[i] is not None and last[i] != last[i]):
+                continue  # unchanged (NaN counts as NaN)
             value.value = v
-            vr.value = link.target_vr
-            self.raw(f"fmi2Set{link.vtype}", t_s, ctypes.byref(vr), 1, ctypes.byref(value),
-                     member=link.target)
-            self._link_last[i] = v
+            status = set_(c, vr, 1, ctypes.byref(value))
+            if status > 1:
+                raise _CallFailed(f"fmi2Set{link.vtype}", t_s, "", status, link.target)
+            last[i] = v
             changed = True
         return changed
 
