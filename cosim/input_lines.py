@@ -144,3 +144,28 @@ class InputLines:
                 continue
             line[2][line[3]] = v1 + (k - k1) * h * slope
             derivatives[j] = slope
+
+
+class LineSets:
+    """Several components' :class:`InputLines` updated and given together, as one slot of
+    the stepping loops holds them: a group's components.
+
+    Has the attributes the loops use of one :class:`InputLines` (:meth:`update`, ``fn``
+    called as ``fn(c, vrs, n, orders, derivatives)``, ``n``); ``fn`` gives each its own
+    arrays and returns the worst status.
+    """
+
+    def __init__(self, line_sets: Sequence[InputLines]) -> None:
+        self._sets = list(line_sets)
+        self.n = sum(lines.n for lines in self._sets)
+        self.vrs = self.orders = self.derivatives = None
+
+    def update(self, k: int) -> None:
+        for lines in self._sets:
+            lines.update(k)
+
+    def fn(self, c: Any, vrs: Any, n: int, orders: Any, derivatives: Any) -> int:
+        del vrs, n, orders, derivatives  # each set has its own
+        return max(lines.fn(c, lines.vrs, lines.n, lines.orders, lines.derivatives)
+                   for lines in self._sets)
+

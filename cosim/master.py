@@ -86,7 +86,7 @@ from cosim.groups import (
     internal_connections,
     members_in_order,
 )
-from cosim.input_lines import InputLines, newest_sample_step
+from cosim.input_lines import InputLines, LineSets, newest_sample_step
 from cosim.metrics import configured_metrics, timing_stats_us
 from cosim.model_exchange import DEFAULT_RELATIVE_TOLERANCE, ModelExchangeInfo, ModelExchangeStepper
 from cosim.outpaths import check_output_dir
@@ -712,9 +712,12 @@ def interpolated_connections(system: SystemConfig, infos: Mapping[str, FmuInfo])
             raise CosimValueError(
                 f"{what}: its FMU does not declare canInterpolateInputs=\"true\", so it would "
                 f"ignore input derivatives; use \"hold\"{other} ({info.path.name})")
+        group = system.group_of(comp.name)
         mine = [c for c in system.connections if c.target_component == comp.name
                 and info.variables[c.target_variable].type == "Real"
-                and info.variables[c.target_variable].variability == "continuous"]
+                and info.variables[c.target_variable].variability == "continuous"
+                # a group's own connections are passed inside its integrator
+                and (group is None or c.source_component not in group.components)]
         if not mine:
             raise CosimValueError(f"{what}: no connection reaches a continuous Real input of "
                                   f"{comp.name!r}, so there is nothing to interpolate")
@@ -1230,7 +1233,8 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
             (src_vals, si, dvals, di, tr, dst.info.variables[c.target_variable].value_reference,
              newest))
     lines = {n: InputLines(args, step_ns, (
-        instances[n].me.set_real_input_derivatives if instances[n].me is not None
+        partial(instances[n].me.set_real_input_derivatives, member=instances[n].member_index)
+        if instances[n].me is not None
         else instances[n].fmu._functions["fmi2SetRealInputDerivatives"]))
         for n, args in line_args.items() if args}
     for n, line_set in lines.items():
@@ -1302,7 +1306,9 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
             slots.append(_slot(inst, loop_copies[n], lines.get(n)))
         elif inst.member_index == 0:  # a group: one slot, at its first component
             members = [instances[m] for m in plan.order if instances[m].group == inst.group]
-            slots.append(_group_slot(members, [c for m in members for c in loop_copies[m.name]]))
+            line_sets = [lines[m.name] for m in members if m.name in lines]
+            slots.append(_group_slot(members, [c for m in members for c in loop_copies[m.name]],
+                                     LineSets(line_sets) if line_sets else None))
     loop = _loop_jacobi if sim.algorithm == "jacobi" else _loop_gauss_seidel
     bar = _progress(n_steps, progress)
     loop_ns = 0
@@ -1453,10 +1459,10 @@ def _slot(inst: _Instance, copies, lines: InputLines | None = None) -> tuple:
             inst.dostep_ns.append, [0, 0], inst)
 
 
-def _group_slot(members: Sequence[_Instance], copies) -> tuple:
+def _group_slot(members: Sequence[_Instance], copies, lines: LineSets | None = None) -> tuple:
     """The slot of a group: its components' connection copies, sets and gets (each call
-    bound to its component, a failure naming it), one doStep of the group's integrator;
-    doStep time and I/O counted on the first component."""
+    bound to its component, a failure naming it), their interpolated inputs (``lines``), one
+    doStep of the group's integrator; doStep time and I/O counted on the first component."""
     stepper = members[0].me
 
     def bound(fn, inst, fname):
@@ -1482,7 +1488,7 @@ def _group_slot(members: Sequence[_Instance], copies) -> tuple:
                     in copies if tr)
     first = members[0]
     return (first.multiple, plain, with_tr, tuple(sets), tuple(gets), stepper.do_step, None,
-            None, first.dostep_ns.append, [0, 0], first)
+            lines, first.dostep_ns.append, [0, 0], first)
 
 
 def _set_derivatives(lines: InputLines, c: Any, acc: list, inst: _Instance, t_s: float) -> None:

@@ -137,7 +137,7 @@ def _solver_class():
             def set_time(t):
                 self.t_set_s = t
                 stepper.set_time(t)
-                if stepper.line_inputs is not None:
+                if stepper.line_members:
                     stepper.set_line_inputs(t)
 
             super().__init__(
@@ -269,6 +269,13 @@ class _Member:
     def __post_init__(self) -> None:
         self.functions = self.fmu._functions
         self.c = self.fmu.component
+        self.line_inputs: tuple[Any, int, Any, Any, Any] | None = None
+        """Interpolated inputs over the current step: (value references, n, values at its
+        start, derivatives, values now), or None when every input is held."""
+        self.line_t0_s = 0.0
+        self.real_set: tuple[Any, Any] | None = None  # the last fmi2SetReal's (vrs, values)
+        self.line_positions: list[int] | None = None
+        self.inputs_moved = False  # interpolated inputs left their set values in the step
 
 
 @dataclass(frozen=True)
@@ -347,13 +354,7 @@ class ModelExchangeStepper:
         self.terminated_at_s: float | None = None
         """When the FMU asked to end the simulation (an event inside a step, or its start)."""
         self._solver = None
-        self.line_inputs: tuple[Any, int, Any, Any, Any] | None = None
-        """Interpolated inputs over the current step: (value references, n, values at its
-        start, derivatives, values now), or None when every input is held."""
-        self._line_t0_s = 0.0
-        self._real_set: tuple[Any, Any] | None = None  # the last fmi2SetReal's (vrs, values)
-        self._line_positions: list[int] | None = None
-        self._inputs_moved = False  # interpolated inputs left their set values in the step
+        self.line_members: list[int] = []  # the members with interpolated inputs
         self.counts = {"state_events": 0, "time_events": 0, "step_events": 0,
                        "input_events": 0, "integrator_restarts": 0,
                        "completed_integrator_steps": 0}
@@ -505,13 +506,15 @@ class ModelExchangeStepper:
         last: list[bytes | None] = [None]
         real = function == "fmi2SetReal"
 
+        m = self.members[member]
+
         def set_values(c: Any, vrs: Any, n: int, vals: Any) -> int:
             now = bytes(vals)
             if real:
-                self._real_set = (vrs, vals)
-                if self._inputs_moved:  # the FMU's inputs are the lines' ends, not these
+                m.real_set = (vrs, vals)
+                if m.inputs_moved:  # the FMU's inputs are the lines' ends, not these
                     last[0] = None
-                    self._inputs_moved = False
+                    m.inputs_moved = False
             if now == last[0]:
                 return 0
             if self.mode == "continuous-time":
@@ -528,32 +531,36 @@ class ModelExchangeStepper:
         return set_values
 
     def set_real_input_derivatives(self, c: Any, vrs: Any, n: int, orders: Any,
-                                   values: Any) -> int:
-        """Called as ``fmi2SetRealInputDerivatives`` after the step's ``fmi2SetReal``: the
-        inputs ``vrs`` follow ``value + values[j] * (t - t_k)`` over the step from ``t_k``
-        (first derivatives only). Returns 0 (fmi2OK); a value reference the master did not
-        set raises."""
+                                   values: Any, member: int = 0) -> int:
+        """Called as ``fmi2SetRealInputDerivatives`` of ``member`` after the step's
+        ``fmi2SetReal``: the inputs ``vrs`` follow ``value + values[j] * (t - t_k)`` over the
+        step from ``t_k`` (first derivatives only). Returns 0 (fmi2OK); a value reference the
+        master did not set raises."""
         del c, orders  # the master sets first derivatives only
-        set_vrs, set_values = self._real_set
-        if self._line_positions is None:
+        m = self.members[member]
+        set_vrs, set_values = m.real_set
+        if m.line_positions is None:
             where = {int(vr): i for i, vr in enumerate(set_vrs)}
-            self._line_positions = [where[int(vr)] for vr in vrs]
-            self.line_inputs = (vrs, n, (ctypes.c_double * n)(), values,
-                                (ctypes.c_double * n)())
-        _vrs, _n, base, _d, _now = self.line_inputs
-        for j, i in enumerate(self._line_positions):
+            m.line_positions = [where[int(vr)] for vr in vrs]
+            m.line_inputs = (vrs, n, (ctypes.c_double * n)(), values,
+                             (ctypes.c_double * n)())
+            self.line_members.append(member)
+        _vrs, _n, base, _d, _now = m.line_inputs
+        for j, i in enumerate(m.line_positions):
             base[j] = set_values[i]
-        self._line_t0_s = self.t_s
+        m.line_t0_s = self.t_s
         return 0
 
     def set_line_inputs(self, t_s: float) -> None:
         """Set the interpolated inputs to their lines' values at ``t_s``."""
-        vrs, n, base, derivatives, now = self.line_inputs
-        dt = t_s - self._line_t0_s
-        for j in range(n):
-            now[j] = base[j] + derivatives[j] * dt
-        self.raw("fmi2SetReal", t_s, vrs, n, now)
-        self._inputs_moved = True
+        for member in self.line_members:
+            m = self.members[member]
+            vrs, n, base, derivatives, now = m.line_inputs
+            dt = t_s - m.line_t0_s
+            for j in range(n):
+                now[j] = base[j] + derivatives[j] * dt
+            self.raw("fmi2SetReal", t_s, vrs, n, now, member=member)
+            m.inputs_moved = True
 
     # modes -----------------------------------------------------------------------------
     def start(self, t0_s: float) -> None:

@@ -504,10 +504,6 @@ class SystemConfig:
                     raise CosimValueError(
                         f"{what}.components: {m!r} is run as co-simulation (its interface), "
                         f"but a group integrates model-exchange components")
-                if comp.input_interpolation != "hold":
-                    raise CosimValueError(
-                        f"components.{m}.input_interpolation: not supported for a component "
-                        f"of a group ({g.name!r}); its inputs from outside are held")
             multiples = {self.component(m).step_multiple for m in g.components}
             if len(multiples) > 1:
                 raise CosimValueError(f"{what}: its components have different communication "

@@ -162,3 +162,34 @@ def test_a_nan_on_a_link_is_passed_once_not_iterated_forever(c_clock_fmu, c_inte
     assert np.all(np.isnan(result["c1.held_mm"][(t >= 0.25) & (t < 0.5)]))
     assert np.all(np.isnan(result["c2.held_mm"][(t >= 0.3) & (t < 0.5)]))
     assert result["c2.held_mm"][-1] == 1.0 and result["c2.ticks"][-1] == 6
+
+
+@pytest.mark.parametrize("interpolation", ["hold", "linear"])
+def test_outside_inputs_of_a_group_can_follow_lines(c_mass_fmu, c_integrator_fmu,
+                                                    interpolation):
+    # both masses of an uncoupled group pushed by F = 1 + 2 t from outside: with lines the
+    # group's integrator sees F exactly, x = F / k + (x0 - F0 / k) cos(w t) - F' / (k w) sin(w t)
+    doc = {"simulation": {"step_size_s": 0.01, "stop_time_s": 1.0},
+           "components": {
+               "src": {"fmu": str(c_integrator_fmu), "start": {"offset": 1.0, "slope_per_s": 2.0}},
+               "a": {"fmu": str(c_mass_fmu), "input_interpolation": interpolation},
+               "b": {"fmu": str(c_mass_fmu), "input_interpolation": interpolation,
+                     "start": {"k_ground_N_per_m": 25.0, "x0_m": 0.05}}},
+           "connections": [{"from": "src.source", "to": "a.force_in_N"},
+                           {"from": "src.source", "to": "b.force_in_N"},
+                           {"from": "a.x_m", "to": "b.x_other_m"}],
+           "groups": {"g": {"components": ["a", "b"], "relative_tolerance": 1e-10}},
+           "record": {"signals": ["a.x_m", "b.x_m"]}}
+    result = run_system(parse_system(doc), None, progress=False)
+    t = result.time_s
+    errors = []
+    for name, k, x0 in (("a", 100.0, 0.0), ("b", 25.0, 0.05)):
+        w = np.sqrt(k)
+        exact = (1 + 2 * t) / k + (x0 - 1 / k) * np.cos(w * t) - 2 / (k * w) * np.sin(w * t)
+        errors.append(np.max(np.abs(result[f"{name}.x_m"] - exact)))
+    if interpolation == "linear":
+        assert max(errors) < 1e-8
+        assert result.metrics["components"]["a"]["interpolated_inputs"] == 1
+        assert result.metrics["components"]["b"]["interpolated_inputs"] == 1  # not x_other
+    else:
+        assert min(errors) > 1e-5
