@@ -11,7 +11,10 @@ group contracted to one node.
 A link's source output is read after the links that set the inputs it depends on (the
 output dependencies of ``<ModelStructure>``; a continuous state depends on no input, an
 output without declared dependencies on every input). A cycle of such dependencies is an
-algebraic loop, which the group does not solve: it is refused, naming the loop.
+algebraic loop: one link of each cycle is *torn*, its target's value the unknown of a Newton
+iteration that the group's integrator solves wherever it passes the links
+(:meth:`cosim.model_exchange.ModelExchangeStepper.pass_links`). A loop through a discrete
+value has no Newton iteration and is refused, naming the loop.
 """
 
 from __future__ import annotations
@@ -118,19 +121,32 @@ def group_links(system: SystemConfig, group: GroupConfig, infos: Mapping[str, An
             inputs = [v.name for v in infos[comp].variables.values() if v.causality == "input"]
         return [fed_by[f"{comp}.{i}"] for i in inputs if f"{comp}.{i}" in fed_by]
 
+    def continuous(c: ConnectionConfig) -> bool:
+        src = infos[c.source_component].variables[c.source_variable]
+        dst = infos[c.target_component].variables[c.target_variable]
+        return (src.type == "Real" and src.variability == "continuous"
+                and dst.variability == "continuous")
+
     ordered: list[ConnectionConfig] = []
+    tears: set[int] = set()
     state: dict[int, str] = {}  # id -> "visiting" | "done"
 
     def visit(c: ConnectionConfig, path: list[ConnectionConfig]) -> None:
-        if state.get(id(c)) == "done":
+        if state.get(id(c)) == "done" or id(c) in tears:
             return
-        if state.get(id(c)) == "visiting":
-            loop = " then ".join(f"{x.source}->{x.target}" for x in path[path.index(c):] + [c])
-            raise CosimValueError(
-                f"groups.{group.name}: algebraic loop (each output depends on the input the "
-                f"previous connection sets): {loop}; "
-                f"a group does not solve algebraic loops: break it with an output that "
-                f"does not depend on its inputs, or leave one component out of the group")
+        if state.get(id(c)) == "visiting":  # an algebraic loop through c: c is torn
+            cycle = path[path.index(c):] + [c]
+            discrete = [x for x in cycle if not continuous(x)]
+            if discrete:
+                loop = " then ".join(f"{x.source}->{x.target}" for x in cycle)
+                raise CosimValueError(
+                    f"groups.{group.name}: algebraic loop (each output depends on the input "
+                    f"the previous connection sets): {loop}; it passes discrete values "
+                    f"({discrete[0].source}->{discrete[0].target}), which no Newton iteration "
+                    f"solves: break it with an output that does not depend on its inputs, or "
+                    f"leave one component out of the group")
+            tears.add(id(c))
+            return
         state[id(c)] = "visiting"
         for before in depends_on(c):
             visit(before, path + [c])
@@ -146,8 +162,7 @@ def group_links(system: SystemConfig, group: GroupConfig, infos: Mapping[str, An
         factor, offset = unit_conversions.get(f"{c.source}->{c.target}", (1.0, 0.0))
         links.append(Link(members.index(c.source_component), src.value_reference,
                           members.index(c.target_component), dst.value_reference, src.type,
-                          src.type == "Real" and src.variability == "continuous"
-                          and dst.variability == "continuous", factor, offset))
+                          continuous(c), factor, offset, tear=id(c) in tears))
     return tuple(links)
 
 

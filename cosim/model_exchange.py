@@ -52,6 +52,13 @@ DEFAULT_RELATIVE_TOLERANCE = 1e-6
 MAX_EVENT_ITERATIONS = 1000
 """An event iteration still asking for new discrete states after this many calls fails, and
 so do this many time events in a row at one instant (a nextEventTime that does not advance)."""
+MAX_LOOP_ITERATIONS = 50
+"""Newton iterations of an algebraic loop in a group before it is reported as not solved."""
+LOOP_TOLERANCE = 1e-10
+"""An algebraic loop is solved when each torn value's residual is at the rounding level
+(``LOOP_ROUNDING`` times 1 + the value's magnitude), or at most this times that and no longer
+shrinking (an FMU whose outputs are computed to less than full precision)."""
+LOOP_ROUNDING = 1e-14
 MAX_SOLVER_STEPS = 100_000
 """CVode's internal steps per call (one call per event-free stretch of a communication step)."""
 SOLVER_NAME = "CVode (SUNDIALS, BDF, dense)"
@@ -285,7 +292,8 @@ class Link:
     ``continuous``: a continuous Real, passed wherever the integrator evaluates the group;
     the others are passed in event mode only (discrete variables change only at events).
     ``factor`` / ``offset``: the connection's unit conversion (``value -> factor * value +
-    offset``).
+    offset``). ``tear``: the link closes an algebraic loop; its target's value is solved for
+    (:meth:`ModelExchangeStepper.pass_links`).
     """
 
     source: int
@@ -296,6 +304,7 @@ class Link:
     continuous: bool
     factor: float = 1.0
     offset: float = 0.0
+    tear: bool = False
 
 
 class ModelExchangeStepper:
@@ -335,6 +344,9 @@ class ModelExchangeStepper:
         self.links = tuple(links)
         self._link_last: list[Any] = [None] * len(self.links)  # the value each link set last
         self._calls = self._link_calls()
+        self._tears = [i for i, link in enumerate(self.links) if link.tear]
+        self.loop_counts = {"solves": 0, "newton_iterations": 0, "jacobians": 0}
+        self._loop_jacobian: np.ndarray | None = None
         self.terminated_by: str = name
         """The member that ended the simulation (a group's: any of them)."""
         self._event_order = _event_order(len(self.members), self.links)
@@ -476,10 +488,16 @@ class ModelExchangeStepper:
         differs from what the link set last, set on its target. ``continuous_only``: the
         continuous Real links only (continuous-time mode); ``source``: only the links from
         that member. Returns whether any value changed."""
+        if self._tears:
+            return self._solve_loops(t_s, continuous_only)
+        return self._pass(t_s, continuous_only, source)
+
+    def _pass(self, t_s: float, continuous_only: bool, source: int | None = None) -> bool:
+        """One pass over the links that are not torn (see :meth:`pass_links`)."""
         changed = False
         last = self._link_last
         for i, (link, _g, _c, _vr, set_, c, vr, value) in enumerate(self._calls):
-            if continuous_only and not link.continuous:
+            if link.tear or (continuous_only and not link.continuous):
                 continue
             if source is not None and link.source != source:
                 continue
@@ -493,6 +511,67 @@ class ModelExchangeStepper:
             last[i] = v
             changed = True
         return changed
+
+    def _set_link(self, i: int, v: float, t_s: float) -> None:
+        link, _g, _c, _vr, set_, c, vr, value = self._calls[i]
+        value.value = v
+        status = set_(c, vr, 1, ctypes.byref(value))
+        if status > 1:
+            raise _CallFailed(f"fmi2Set{link.vtype}", t_s, "", status, link.target)
+        self._link_last[i] = v
+
+    def _solve_loops(self, t_s: float, continuous_only: bool) -> bool:
+        """Pass the links with the algebraic loops solved: the torn links' target values
+        ``tau`` such that, with them set and the other links passed in their order, each torn
+        link's source gives its own ``tau`` back. Newton's method with a forward-difference
+        Jacobian, from the values of the last solution. Returns whether any link's value
+        changed."""
+        tears = self._tears
+        before = list(self._link_last)
+
+        def residual(tau: np.ndarray) -> np.ndarray:
+            for i, v in zip(tears, tau, strict=True):
+                self._set_link(i, float(v), t_s)
+            self._pass(t_s, continuous_only)
+            return np.array([self._link_source_value(i, t_s) for i in tears]) - tau
+
+        tau = np.array([self._link_last[i] if self._link_last[i] is not None
+                        else self._link_source_value(i, t_s) for i in tears], dtype=float)
+        self.loop_counts["solves"] += 1
+        jac = self._loop_jacobian  # the last solve's: a linear loop's is constant
+        previous = math.inf
+        for _ in range(MAX_LOOP_ITERATIONS):
+            r = residual(tau)
+            scale = 1.0 + np.abs(tau)
+            size = float(np.max(np.abs(r) / scale))
+            # a noisy residual below the tolerance that stops shrinking is as good as it gets
+            if size <= LOOP_ROUNDING or (size <= LOOP_TOLERANCE and size > 0.5 * previous):
+                break
+            self.loop_counts["newton_iterations"] += 1
+            if jac is None or size > 0.1 * previous:  # none yet, or Newton is slow with it
+                self.loop_counts["jacobians"] += 1
+                jac = np.empty((len(tears), len(tears)))
+                for j in range(len(tears)):
+                    delta = 1e-7 * (1.0 + abs(tau[j]))
+                    probe = tau.copy()
+                    probe[j] += delta
+                    jac[:, j] = (residual(probe) - r) / delta
+            previous = size
+            try:
+                tau = tau - np.linalg.solve(jac, r)
+            except np.linalg.LinAlgError:
+                raise _CallFailed("the algebraic loop", t_s, " (its Jacobian is singular: the "
+                                  "loop has no unique solution)", None) from None
+            if not np.all(np.isfinite(tau)):
+                raise _CallFailed("the algebraic loop", t_s, f" (Newton's method diverged: "
+                                  f"{tau.tolist()})", None)
+        else:
+            raise _CallFailed("the algebraic loop", t_s, f" (not solved in "
+                              f"{MAX_LOOP_ITERATIONS} Newton iterations; residual "
+                              f"{r.tolist()})", None)
+        self._loop_jacobian = jac
+        return any(not (a == b or (a != a and b != b))
+                   for a, b in zip(self._link_last, before, strict=True))
 
     def _enter_event_mode(self, t_s: float) -> None:
         self._all("fmi2EnterEventMode", t_s)
@@ -736,6 +815,9 @@ class ModelExchangeStepper:
         """What ``metrics.json`` says of the integration."""
         group = {"components": [m.name for m in self.members],
                  "connections": len(self.links)} if len(self.members) > 1 else {}
+        if self._tears:
+            group["algebraic_loops"] = {"torn_connections": len(self._tears),
+                                        **self.loop_counts}
         return {"solver": SOLVER_NAME, "relative_tolerance": self.relative_tolerance,
                 **group,
                 "n_states": self.n_states,

@@ -149,6 +149,13 @@ def c_mass_fmu(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def c_gain_fmu(tmp_path_factory) -> Path:
+    """The C model-exchange test FMU of a static gain with direct feedthrough (algebraic
+    loops in groups): ``tests/cosim/c_fmus/cosimtest_gain.c``."""
+    return _c_fmu("cosimtest_gain", tmp_path_factory.mktemp("c_gain_fmus"))
+
+
+@pytest.fixture(scope="session")
 def c_clock_fmu(tmp_path_factory) -> Path:
     """The C model-exchange test FMU without continuous states or event indicators (time
     events only): ``tests/cosim/c_fmus/cosimtest_clock.c``."""
