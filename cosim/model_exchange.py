@@ -347,6 +347,8 @@ class ModelExchangeStepper:
         self._tears = [i for i, link in enumerate(self.links) if link.tear]
         self.loop_counts = {"solves": 0, "newton_iterations": 0, "jacobians": 0}
         self._loop_jacobian: np.ndarray | None = None
+        self._loop_solution: tuple[np.ndarray, np.ndarray] | None = None
+        """The torn values of the last solution and their residual."""
         self.terminated_by: str = name
         """The member that ended the simulation (a group's: any of them)."""
         self._event_order = _event_order(len(self.members), self.links)
@@ -525,7 +527,11 @@ class ModelExchangeStepper:
         ``tau`` such that, with them set and the other links passed in their order, each torn
         link's source gives its own ``tau`` back. Newton's method with a forward-difference
         Jacobian, from the values of the last solution. Returns whether any link's value
-        changed."""
+        changed.
+
+        When the last solution gives its own residual again (nothing the loop depends on
+        changed), it stands: a Newton step from it would move it only by the residual's
+        rounding noise, and the event iteration would count that as a change every round."""
         tears = self._tears
         before = list(self._link_last)
 
@@ -539,14 +545,18 @@ class ModelExchangeStepper:
                         else self._link_source_value(i, t_s) for i in tears], dtype=float)
         self.loop_counts["solves"] += 1
         jac = self._loop_jacobian  # the last solve's: a linear loop's is constant
+        last = self._loop_solution
         previous = math.inf
-        for _ in range(MAX_LOOP_ITERATIONS):
+        for iteration in range(MAX_LOOP_ITERATIONS):
             r = residual(tau)
             scale = 1.0 + np.abs(tau)
             size = float(np.max(np.abs(r) / scale))
             # a noisy residual below the tolerance that stops shrinking is as good as it gets
             if size <= LOOP_ROUNDING or (size <= LOOP_TOLERANCE and size > 0.5 * previous):
                 break
+            if (iteration == 0 and last is not None and np.array_equal(tau, last[0])
+                    and np.array_equal(r, last[1])):
+                break  # the last solution, with the same residual: unchanged
             self.loop_counts["newton_iterations"] += 1
             if jac is None or size > 0.1 * previous:  # none yet, or Newton is slow with it
                 self.loop_counts["jacobians"] += 1
@@ -570,6 +580,7 @@ class ModelExchangeStepper:
                               f"{MAX_LOOP_ITERATIONS} Newton iterations; residual "
                               f"{r.tolist()})", None)
         self._loop_jacobian = jac
+        self._loop_solution = (tau, r)
         return any(not (a == b or (a != a and b != b))
                    for a, b in zip(self._link_last, before, strict=True))
 
