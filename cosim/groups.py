@@ -127,34 +127,51 @@ def group_links(system: SystemConfig, group: GroupConfig, infos: Mapping[str, An
         return (src.type == "Real" and src.variability == "continuous"
                 and dst.variability == "continuous")
 
+    def loop_through(c: ConnectionConfig) -> list[ConnectionConfig] | None:
+        """A loop from ``c`` back to it, each link's source depending on the input the
+        link before it sets, or None."""
+        paths, seen = [[c]], {id(c)}
+        while paths:  # breadth first, along the dependencies (against the flow)
+            path = paths.pop(0)
+            for d in depends_on(path[-1]):
+                if d is c:
+                    return [c, *reversed(path)]
+                if id(d) not in seen:
+                    seen.add(id(d))
+                    paths.append(path + [d])
+        return None
+
+    # every discrete link on a loop, not only those on the loops the search below meets
+    # first: a loop can also close through a link torn on another loop
+    for c in connections:
+        loop = None if continuous(c) else loop_through(c)
+        if loop is not None:
+            text = " then ".join(f"{x.source}->{x.target}" for x in loop)
+            raise CosimValueError(
+                f"groups.{group.name}: algebraic loop (each output depends on the input "
+                f"the previous connection sets): {text}; it passes discrete values "
+                f"({c.source}->{c.target}), which no Newton iteration "
+                f"solves: break it with an output that does not depend on its inputs, or "
+                f"leave one component out of the group")
+
     ordered: list[ConnectionConfig] = []
     tears: set[int] = set()
     state: dict[int, str] = {}  # id -> "visiting" | "done"
 
-    def visit(c: ConnectionConfig, path: list[ConnectionConfig]) -> None:
+    def visit(c: ConnectionConfig) -> None:
         if state.get(id(c)) == "done" or id(c) in tears:
             return
         if state.get(id(c)) == "visiting":  # an algebraic loop through c: c is torn
-            cycle = path[path.index(c):] + [c]
-            discrete = [x for x in cycle if not continuous(x)]
-            if discrete:
-                loop = " then ".join(f"{x.source}->{x.target}" for x in cycle)
-                raise CosimValueError(
-                    f"groups.{group.name}: algebraic loop (each output depends on the input "
-                    f"the previous connection sets): {loop}; it passes discrete values "
-                    f"({discrete[0].source}->{discrete[0].target}), which no Newton iteration "
-                    f"solves: break it with an output that does not depend on its inputs, or "
-                    f"leave one component out of the group")
             tears.add(id(c))
             return
         state[id(c)] = "visiting"
         for before in depends_on(c):
-            visit(before, path + [c])
+            visit(before)
         state[id(c)] = "done"
         ordered.append(c)
 
     for c in connections:
-        visit(c, [])
+        visit(c)
     links = []
     for c in ordered:
         src = infos[c.source_component].variables[c.source_variable]

@@ -8,8 +8,13 @@ static gain of that spring's force (``a.spring_force_N -> g.u``, ``g.y -> a.x_ot
 
 from __future__ import annotations
 
-import numpy as np
+import zipfile
+from pathlib import Path
 
+import numpy as np
+import pytest
+
+from cosim.errors import CosimValueError
 from cosim.master import run_system
 from cosim.system import parse_system
 
@@ -41,3 +46,41 @@ def test_a_loop_solved_to_its_rounding_noise_ends_the_event_iteration(c_mass_fmu
     t = result.time_s
     np.testing.assert_allclose(result["a.x_m"], offset_m + 0.1 * np.cos(np.sqrt(200.0) * t),
                                rtol=0, atol=1e-7)
+
+
+def _with_model_description(fmu: Path, out: Path, old: bytes, new: bytes) -> Path:
+    """A copy of ``fmu`` at ``out`` whose model description has ``old`` replaced by ``new``."""
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(out, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                assert data.count(old) == 1
+                data = data.replace(old, new)
+            dst.writestr(item, data)
+    return out
+
+
+@pytest.mark.parametrize("first", ["continuous loop", "discrete loop"])
+def test_every_loop_through_a_discrete_value_is_refused(c_mass_fmu, c_gain_fmu, c_clock_fmu,
+                                                        tmp_path, first):
+    # a's spring force declared to depend on every input (no dependencies given), so the
+    # continuous loop a.F -> g.u, g.y -> a.x_other_m shares the link a.F -> g.u with one through
+    # the clock's held value: g.y -> clk.u_mm, clk.held_mm -> a.ground_offset_m. With the
+    # continuous loop's links listed first, the search tore a.F -> g.u on it and then took
+    # the torn link as the end of the other loop, whose discrete value it never looked at:
+    # the group ran, the same system listed the other way round was refused
+    mass = _with_model_description(c_mass_fmu, tmp_path / "mass.fmu",
+                                   b'<Unknown index="13" dependencies="1 11"/>',
+                                   b'<Unknown index="13"/>')
+    doc = _loop(mass, c_gain_fmu, stop_time_s=0.1)
+    doc["components"]["clk"] = {"fmu": str(c_clock_fmu),
+                                "start": {"period_s": 0.05, "first_tick_s": 0.05}}
+    through_clock = [{"from": "g.y", "to": "clk.u_mm"},
+                     {"from": "clk.held_mm", "to": "a.ground_offset_m"}]
+    doc["connections"] = (doc["connections"] + through_clock if first == "continuous loop"
+                          else through_clock + doc["connections"])
+    doc["groups"]["loop"]["components"].append("clk")
+    with pytest.raises(CosimValueError, match=r"groups.loop: algebraic loop .* it passes "
+                                              r"discrete values \(clk.held_mm->"
+                                              r"a.ground_offset_m\)"):
+        run_system(parse_system(doc), None, progress=False)
