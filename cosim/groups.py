@@ -179,7 +179,8 @@ def group_links(system: SystemConfig, group: GroupConfig, infos: Mapping[str, An
         factor, offset = unit_conversions.get(f"{c.source}->{c.target}", (1.0, 0.0))
         links.append(Link(members.index(c.source_component), src.value_reference,
                           members.index(c.target_component), dst.value_reference, src.type,
-                          continuous(c), factor, offset, tear=id(c) in tears))
+                          continuous(c), factor, offset, tear=id(c) in tears,
+                          name=f"{c.source} -> {c.target}"))
     return tuple(links)
 
 

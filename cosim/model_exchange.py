@@ -293,7 +293,7 @@ class Link:
     the others are passed in event mode only (discrete variables change only at events).
     ``factor`` / ``offset``: the connection's unit conversion (``value -> factor * value +
     offset``). ``tear``: the link closes an algebraic loop; its target's value is solved for
-    (:meth:`ModelExchangeStepper.pass_links`).
+    (:meth:`ModelExchangeStepper.pass_links`). ``name``: the connection, as errors name it.
     """
 
     source: int
@@ -305,6 +305,7 @@ class Link:
     factor: float = 1.0
     offset: float = 0.0
     tear: bool = False
+    name: str = ""
 
 
 class ModelExchangeStepper:
@@ -349,6 +350,10 @@ class ModelExchangeStepper:
         self._loop_jacobian: np.ndarray | None = None
         self._loop_solution: tuple[np.ndarray, np.ndarray] | None = None
         """The torn values of the last solution and their residual."""
+        # a loop's failure names its torn connections and the first one's target
+        self._loop_failure = (
+            "the algebraic loop torn at " + ", ".join(self.links[i].name for i in self._tears),
+            self.links[self._tears[0]].target if self._tears else 0)
         self.terminated_by: str = name
         """The member that ended the simulation (a group's: any of them)."""
         self._event_order = _event_order(len(self.members), self.links)
@@ -544,6 +549,7 @@ class ModelExchangeStepper:
         tau = np.array([self._link_last[i] if self._link_last[i] is not None
                         else self._link_source_value(i, t_s) for i in tears], dtype=float)
         self.loop_counts["solves"] += 1
+        function, member = self._loop_failure
         jac = self._loop_jacobian  # the last solve's: a linear loop's is constant
         last = self._loop_solution
         previous = math.inf
@@ -570,15 +576,14 @@ class ModelExchangeStepper:
             try:
                 tau = tau - np.linalg.solve(jac, r)
             except np.linalg.LinAlgError:
-                raise _CallFailed("the algebraic loop", t_s, " (its Jacobian is singular: the "
-                                  "loop has no unique solution)", None) from None
+                raise _CallFailed(function, t_s, " (its Jacobian is singular: the loop has no "
+                                  "unique solution)", None, member) from None
             if not np.all(np.isfinite(tau)):
-                raise _CallFailed("the algebraic loop", t_s, f" (Newton's method diverged: "
-                                  f"{tau.tolist()})", None)
+                raise _CallFailed(function, t_s, f" (Newton's method diverged: "
+                                  f"{tau.tolist()})", None, member)
         else:
-            raise _CallFailed("the algebraic loop", t_s, f" (not solved in "
-                              f"{MAX_LOOP_ITERATIONS} Newton iterations; residual "
-                              f"{r.tolist()})", None)
+            raise _CallFailed(function, t_s, f" (not solved in {MAX_LOOP_ITERATIONS} Newton "
+                              f"iterations; residual {r.tolist()})", None, member)
         self._loop_jacobian = jac
         self._loop_solution = (tau, r)
         return any(not (a == b or (a != a and b != b))

@@ -51,8 +51,9 @@ def test_an_algebraic_loop_is_solved_wherever_the_group_is_evaluated(c_mass_fmu,
 
 def test_a_loop_without_a_solution_is_reported(c_mass_fmu, c_gain_fmu):
     # kc G = 1: F = kc (G F + offset - x) has no solution for offset != x
-    with pytest.raises(Exception, match=r"the algebraic loop failed at t=0.0 s \(its Jacobian "
-                                        r"is singular"):
+    with pytest.raises(Exception, match=r"component 'g': the algebraic loop torn at "
+                                        r"a.spring_force_N -> g.u failed at t=0.0 s \(its "
+                                        r"Jacobian is singular"):
         run_system(parse_system(_loop(c_mass_fmu, c_gain_fmu, gain=0.01)), None,
                    progress=False)
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.errors import CosimValueError
+from cosim.errors import CosimRuntimeError, CosimValueError
 from cosim.master import run_system
 from cosim.system import parse_system
 
@@ -83,4 +83,20 @@ def test_every_loop_through_a_discrete_value_is_refused(c_mass_fmu, c_gain_fmu, 
     with pytest.raises(CosimValueError, match=r"groups.loop: algebraic loop .* it passes "
                                               r"discrete values \(clk.held_mm->"
                                               r"a.ground_offset_m\)"):
+        run_system(parse_system(doc), None, progress=False)
+
+
+def test_an_unsolved_loop_names_its_own_components_and_connection(c_mass_fmu, c_gain_fmu):
+    # the loop is between g1 and g2 (y1 = u1, y2 = u2: gain product 1, singular); the group's
+    # first component, the mass, is not in it, but the error was raised as the mass's
+    doc = {"simulation": {"step_size_s": 0.01, "stop_time_s": 0.1},
+           "components": {"a": {"fmu": str(c_mass_fmu)},
+                          "g1": {"fmu": str(c_gain_fmu), "start": {"offset": 1.0}},
+                          "g2": {"fmu": str(c_gain_fmu)}},
+           "connections": [{"from": "g1.y", "to": "g2.u"}, {"from": "g2.y", "to": "g1.u"},
+                           {"from": "g2.y", "to": "a.x_other_m"}],
+           "groups": {"loop": {"components": ["a", "g1", "g2"]}}}
+    with pytest.raises(CosimRuntimeError, match=r"^component 'g(1|2)': the algebraic loop "
+                                                r"torn at g(1|2).y -> g(1|2).u failed at "
+                                                r"t=0.0 s \(its Jacobian is singular"):
         run_system(parse_system(doc), None, progress=False)
