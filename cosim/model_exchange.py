@@ -56,8 +56,9 @@ MAX_LOOP_ITERATIONS = 50
 """Newton iterations of an algebraic loop in a group before it is reported as not solved."""
 LOOP_TOLERANCE = 1e-10
 """An algebraic loop is solved when each torn value's residual is at the rounding level
-(``LOOP_ROUNDING`` times 1 + the value's magnitude), or at most this times that and no longer
-shrinking (an FMU whose outputs are computed to less than full precision)."""
+(``LOOP_ROUNDING`` times 1 + the larger of the value's magnitude and the largest value the
+group's links pass), or at most this times that and no longer shrinking (an FMU whose
+outputs are computed to less than full precision)."""
 LOOP_ROUNDING = 1e-14
 MAX_SOLVER_STEPS = 100_000
 """CVode's internal steps per call (one call per event-free stretch of a communication step)."""
@@ -555,7 +556,12 @@ class ModelExchangeStepper:
         previous = math.inf
         for iteration in range(MAX_LOOP_ITERATIONS):
             r = residual(tau)
-            scale = 1.0 + np.abs(tau)
+            # the rounding level of a residual is set by the largest values it is computed
+            # from (a force from two positions 1e5 m from the origin carries their noise),
+            # not by the torn value alone
+            magnitude = max((abs(v) for v in self._link_last
+                             if v is not None and math.isfinite(v)), default=0.0)
+            scale = 1.0 + np.maximum(np.abs(tau), magnitude)
             size = float(np.max(np.abs(r) / scale))
             # a noisy residual below the tolerance that stops shrinking is as good as it gets
             if size <= LOOP_ROUNDING or (size <= LOOP_TOLERANCE and size > 0.5 * previous):

@@ -100,3 +100,17 @@ def test_an_unsolved_loop_names_its_own_components_and_connection(c_mass_fmu, c_
                                                 r"torn at g(1|2).y -> g(1|2).u failed at "
                                                 r"t=0.0 s \(its Jacobian is singular"):
         run_system(parse_system(doc), None, progress=False)
+
+
+def test_a_loop_far_from_the_origin_is_solved_to_the_rounding_of_its_values(c_mass_fmu,
+                                                                            c_gain_fmu):
+    # 1e5 m from the origin the torn force (near 0 N) carries the positions' rounding noise,
+    # ~1e-9 N: scaled by the force alone that is above the tolerance, and the run had failed
+    # "not solved in 50 Newton iterations"; scaled by the loop's values it is rounding
+    offset_m = 1e5
+    doc = _loop(c_mass_fmu, c_gain_fmu, mass={"x0_m": offset_m + 0.1, "k_ground_N_per_m": 0.0},
+                gain={"offset": offset_m}, stop_time_s=0.5)
+    result = run_system(parse_system(doc), None, progress=False)
+    t = result.time_s
+    np.testing.assert_allclose(result["a.x_m"], offset_m + 0.1 * np.cos(np.sqrt(200.0) * t),
+                               rtol=0, atol=1e-6)
