@@ -27,7 +27,7 @@ system uses them. The FMU is instantiated without event mode and without early r
 from __future__ import annotations
 
 import ctypes
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 SUPPORTED_TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean",
@@ -46,19 +46,33 @@ FUNCTION_NAMES = {
     "fmi2GetBoolean": "fmi3GetBoolean", "fmi2SetBoolean": "fmi3SetBoolean",
     "fmi2GetString": "fmi3GetString", "fmi2SetString": "fmi3SetString",
     "fmi2Terminate": "fmi3Terminate", "fmi2FreeInstance": "fmi3FreeInstance",
+    # model exchange (cosim.fmi3_model.Fmi3Model)
+    "fmi2SetTime": "fmi3SetTime", "fmi2SetContinuousStates": "fmi3SetContinuousStates",
+    "fmi2GetContinuousStates": "fmi3GetContinuousStates",
+    "fmi2GetDerivatives": "fmi3GetContinuousStateDerivatives",
+    "fmi2GetEventIndicators": "fmi3GetEventIndicators",
+    "fmi2GetNominalsOfContinuousStates": "fmi3GetNominalsOfContinuousStates",
+    "fmi2EnterEventMode": "fmi3EnterEventMode", "fmi2NewDiscreteStates": "fmi3UpdateDiscreteStates",
+    "fmi2EnterContinuousTimeMode": "fmi3EnterContinuousTimeMode",
+    "fmi2CompletedIntegratorStep": "fmi3CompletedIntegratorStep",
 }
 """The FMI 3.0 function behind each FMI 2.0 call of the master (errors name the one called)."""
 
 
-def fmi3_function_name(text: str) -> str:
+def fmi3_function_name(text: str, model_exchange: bool = False) -> str:
     """``text`` (a function name, maybe followed by more) with an FMI 2.0 function name at
-    its start replaced by the FMI 3.0 function :class:`Fmi3Slave` calls for it."""
+    its start replaced by the FMI 3.0 function :class:`Fmi3Slave` (or, ``model_exchange``,
+    :class:`cosim.fmi3_model.Fmi3Model`) calls for it."""
     head, sep, rest = text.partition(" ")
+    if model_exchange and head == "fmi2Instantiate":
+        return "fmi3InstantiateModelExchange" + sep + rest
     return FUNCTION_NAMES.get(head, head) + sep + rest
 
 
-class Fmi3Slave:
-    """An FMI 3.0 co-simulation FMU behind the FMI 2.0-shaped calls of the master.
+class Fmi3Instance:
+    """An FMI 3.0 FMU behind the FMI 2.0-shaped calls of the master: the lifecycle and the
+    values, which both interfaces share (:class:`Fmi3Slave`, and
+    :class:`cosim.fmi3_model.Fmi3Model` for model exchange).
 
     Parameters
     ----------
@@ -70,13 +84,14 @@ class Fmi3Slave:
     log : callable
         ``log(instance_name: bytes, status: int, message: bytes)``: where the FMU's log
         messages go (the master's ``_Logs.add``).
+    fmu_class : type
+        fmpy's ``FMU3Slave`` or ``FMU3Model``.
     """
 
     def __init__(self, guid: str, unzipDirectory: str, modelIdentifier: str,
-                 instanceName: str, log: Callable[[bytes, int, bytes], None]) -> None:
-        from fmpy.fmi3 import FMU3Slave
-
-        self._fmu = FMU3Slave(guid=guid, unzipDirectory=unzipDirectory,
+                 instanceName: str, log: Callable[[bytes, int, bytes], None],
+                 fmu_class: type) -> None:
+        self._fmu = fmu_class(guid=guid, unzipDirectory=unzipDirectory,
                               modelIdentifier=modelIdentifier, instanceName=instanceName)
         self._name = instanceName.encode("utf-8")
         self._log = log
@@ -96,8 +111,8 @@ class Fmi3Slave:
 
     # lifecycle -------------------------------------------------------------------------
     def instantiate(self, callbacks: Any = None, loggingOn: bool = True) -> None:
-        """``fmi3InstantiateCoSimulation`` (``callbacks``, FMI 2.0's, are not used: the log
-        goes to ``log``)."""
+        """``fmi3InstantiateCoSimulation`` or ``fmi3InstantiateModelExchange``
+        (``callbacks``, FMI 2.0's, are not used: the log goes to ``log``)."""
         def log_message(_env, status, _category, message):
             self._log(self._name, status, message)
 
@@ -110,8 +125,12 @@ class Fmi3Slave:
             "fmi2SetInteger": _scalars(raw["fmi3SetInt32"]),
             "fmi2GetBoolean": _booleans(raw["fmi3GetBoolean"], "get"),
             "fmi2SetBoolean": _booleans(raw["fmi3SetBoolean"], "set"),
-            "fmi2DoStep": self._do_step_function(raw["fmi3DoStep"]),
+            **self._interface_functions(raw),
         }
+
+    def _interface_functions(self, raw: Mapping[str, Any]) -> dict[str, Callable[..., int]]:
+        """The interface's own calls, by the FMI 2.0 names the master uses."""
+        return {}
 
     def setupExperiment(self, startTime: float = 0.0, stopTime: float | None = None,
                         **_: Any) -> None:
@@ -145,6 +164,20 @@ class Fmi3Slave:
 
     def setString(self, vr: Sequence[int], value: Sequence[str]) -> None:
         self._fmu.setString(vr, value)
+
+
+class Fmi3Slave(Fmi3Instance):
+    """An FMI 3.0 co-simulation FMU behind the FMI 2.0-shaped calls of the master
+    (parameters as :class:`Fmi3Instance`, without ``fmu_class``)."""
+
+    def __init__(self, guid: str, unzipDirectory: str, modelIdentifier: str,
+                 instanceName: str, log: Callable[[bytes, int, bytes], None]) -> None:
+        from fmpy.fmi3 import FMU3Slave
+
+        super().__init__(guid, unzipDirectory, modelIdentifier, instanceName, log, FMU3Slave)
+
+    def _interface_functions(self, raw: Mapping[str, Any]) -> dict[str, Callable[..., int]]:
+        return {"fmi2DoStep": self._do_step_function(raw["fmi3DoStep"])}
 
     # the status of a step ---------------------------------------------------------------
     def getBooleanStatus(self, kind: int) -> bool:

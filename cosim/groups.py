@@ -185,7 +185,7 @@ def group_links(system: SystemConfig, group: GroupConfig, infos: Mapping[str, An
 
 
 def check_groups(system: SystemConfig, interface_of: Any, infos: Mapping[str, Any]) -> None:
-    """Refuse a group whose components are not all run as FMI 2.0 model exchange.
+    """Refuse a group whose components are not all run as model exchange (FMI 2.0 or 3.0).
 
     ``interface_of(component, info) -> str``: the interface the master runs a component
     with.
@@ -193,10 +193,8 @@ def check_groups(system: SystemConfig, interface_of: Any, infos: Mapping[str, An
     for g in system.groups:
         for m in g.components:
             info = infos[m]
-            if info.fmi_version != "2.0" or interface_of(system.component(m), info) != \
-                    "model-exchange":
-                kind = (f"an FMI {info.fmi_version} FMU" if info.fmi_version != "2.0"
-                        else "run as co-simulation (its FMU has that interface; give "
-                             "interface = \"model-exchange\" if it has both)")
-                raise CosimValueError(f"groups.{g.name}.components: {m!r} is {kind}; a group "
-                                      f"integrates FMI 2.0 model-exchange components")
+            if interface_of(system.component(m), info) != "model-exchange":
+                raise CosimValueError(
+                    f"groups.{g.name}.components: {m!r} is run as co-simulation (its FMU has "
+                    f"that interface; give interface = \"model-exchange\" if it has both); a "
+                    f"group integrates model-exchange components")

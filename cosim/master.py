@@ -77,6 +77,7 @@ import scipy.linalg  # noqa: E402, F401, I001
 from cosim import pacing
 from cosim.errors import CosimRuntimeError, CosimValueError
 from cosim.file_versions import FileVersion, file_version
+from cosim.fmi3_model import Fmi3Model
 from cosim.fmi3_slave import SUPPORTED_TYPES as SUPPORTED_FMI3_TYPES
 from cosim.fmi3_slave import Fmi3Slave, fmi3_function_name
 from cosim.groups import (
@@ -151,7 +152,8 @@ class FmuInfo:
     co_simulation: bool = True
     """The FMU has a ``<CoSimulation>`` interface (``model_identifier`` etc. are its)."""
     fmi_version: str = "2.0"
-    """``"2.0"``, or ``"3.0"`` (co-simulation, through :class:`cosim.fmi3_slave.Fmi3Slave`)."""
+    """``"2.0"``, or ``"3.0"`` (through :class:`cosim.fmi3_slave.Fmi3Slave` and
+    :class:`cosim.fmi3_model.Fmi3Model`)."""
     model_exchange: ModelExchangeInfo | None = None
     """Its ``<ModelExchange>`` interface, when it has one."""
     can_interpolate_inputs: bool = False
@@ -201,13 +203,12 @@ def _read_fmu_info(path: Path) -> FmuInfo:
     except Exception as exc:  # fmpy raises plain Exception subclasses of many kinds
         raise CosimValueError(f"{path}: cannot read the model description: {exc}") from exc
     fmi3 = md.fmiVersion == "3.0"
-    if not ((md.fmiVersion == "2.0" and (md.coSimulation or md.modelExchange))
-            or (fmi3 and md.coSimulation)):
+    if md.fmiVersion not in ("2.0", "3.0") or not (md.coSimulation or md.modelExchange):
         kinds = [k for k, x in (("co-simulation", md.coSimulation),
                                 ("model exchange", md.modelExchange)) if x is not None]
         raise CosimValueError(
-            f"{path}: expected an FMI 2.0 FMU (co-simulation or model exchange) or an FMI 3.0 "
-            f"co-simulation FMU, got FMI {md.fmiVersion} ({' and '.join(kinds) or 'no interface'})"
+            f"{path}: expected an FMI 2.0 or 3.0 FMU (co-simulation or model exchange), got "
+            f"FMI {md.fmiVersion} ({' and '.join(kinds) or 'no interface'})"
         )
     variables = {}
     for v in md.modelVariables:
@@ -239,15 +240,17 @@ def _read_fmu_info(path: Path) -> FmuInfo:
         if b is not None:
             units[u.name] = (tuple(int(getattr(b, k)) for k in _BASE_UNITS), float(b.factor),
                              float(b.offset))
-    if fmi3:  # co-simulation only (an FMI 3.0 model exchange is not run here)
-        return FmuInfo(Path(path), md.instantiationToken, cs.modelIdentifier, variables,
+    token = md.instantiationToken if fmi3 else md.guid
+    version = "3.0" if fmi3 else "2.0"
+    if cs is None:  # model exchange only: the master integrates it at any step
+        return FmuInfo(Path(path), token, me.modelIdentifier, variables, True,
+                       me_info.once_per_process, units, co_simulation=False,
+                       fmi_version=version, model_exchange=me_info)
+    if fmi3:  # FMI 3.0 has no canInterpolateInputs (input derivatives are not set)
+        return FmuInfo(Path(path), token, cs.modelIdentifier, variables,
                        bool(cs.canHandleVariableCommunicationStepSize),
                        bool(cs.canBeInstantiatedOnlyOncePerProcess), units,
-                       co_simulation=True, fmi_version="3.0")
-    if cs is None:  # model exchange only: the master integrates it at any step
-        return FmuInfo(Path(path), md.guid, me.modelIdentifier, variables, True,
-                       me_info.once_per_process, units, co_simulation=False,
-                       model_exchange=me_info)
+                       co_simulation=True, fmi_version="3.0", model_exchange=me_info)
     return FmuInfo(Path(path), md.guid, cs.modelIdentifier, variables,
                    bool(cs.canHandleVariableCommunicationStepSize),
                    bool(cs.canBeInstantiatedOnlyOncePerProcess), units,
@@ -286,12 +289,6 @@ def component_interface(comp: ComponentConfig, info: FmuInfo) -> str:
     has = {"co-simulation": info.co_simulation,
            "model-exchange": info.model_exchange is not None}
     chosen = comp.interface or ("co-simulation" if info.co_simulation else "model-exchange")
-    if chosen == "model-exchange" and info.fmi_version == "3.0":
-        # an FMI 3.0 <ModelExchange> is not read, so "its FMU has no model-exchange
-        # interface" below would be wrong for an FMU with both
-        raise CosimValueError(f"components.{comp.name}.interface: its FMU is an FMI 3.0 FMU, "
-                              f"which this master runs as co-simulation only (FMI 3.0 model "
-                              f"exchange is not supported)")
     if not has[chosen]:
         available = [k for k, v in has.items() if v]
         raise CosimValueError(f"components.{comp.name}.interface: its FMU has no {chosen} "
@@ -689,7 +686,7 @@ def interpolated_connections(system: SystemConfig, infos: Mapping[str, FmuInfo])
     Raises
     ------
     CosimValueError
-        Such a component is an FMI 3.0 FMU, a co-simulation FMU that does not declare
+        Such a component is an FMI 3.0 co-simulation FMU, a co-simulation FMU that does not declare
         ``canInterpolateInputs`` (a model-exchange one the master integrates itself), or no
         connection reaches a continuous Real input of it.
     """
@@ -699,11 +696,12 @@ def interpolated_connections(system: SystemConfig, infos: Mapping[str, FmuInfo])
             continue
         info = infos[comp.name]
         what = f"components.{comp.name}.input_interpolation"
-        if info.fmi_version != "2.0":
-            raise CosimValueError(f"{what}: input derivatives are given to FMI 2.0 FMUs "
-                                  f"(fmi2SetRealInputDerivatives); this component is an FMI "
-                                  f"{info.fmi_version} FMU")
         exchange = component_interface(comp, info) == "model-exchange"
+        if info.fmi_version != "2.0" and not exchange:
+            raise CosimValueError(f"{what}: input derivatives are given to FMI 2.0 co-simulation "
+                                  f"FMUs (fmi2SetRealInputDerivatives); this component is an "
+                                  f"FMI {info.fmi_version} co-simulation FMU (as model exchange, "
+                                  f"which the master integrates, it could have lines)")
         if not exchange and not info.can_interpolate_inputs:
             # an FMU with both interfaces can have its lines as a model-exchange component
             other = (", or interface = \"model-exchange\" (its FMU has that interface, "
@@ -857,7 +855,7 @@ class _Instance:
         if status == FMI2_FATAL:
             self.fatal = True
         if self.info.fmi_version == "3.0":
-            function = fmi3_function_name(function)
+            function = fmi3_function_name(function, self.interface == "model-exchange")
         when = f" at t={t_s!r} s" if t_s is not None else ""
         logs = self.logs.last(self.name)
         log_txt = ("; last FMU log messages: " + " | ".join(logs)) if logs else ""
@@ -891,7 +889,7 @@ class _Instance:
         kind, identifier = ((FMU2Model, self.info.model_exchange.model_identifier) if exchange
                             else (FMU2Slave, self.info.model_identifier))
         if self.info.fmi_version == "3.0":
-            kind = partial(Fmi3Slave, log=self.logs.add)
+            kind = partial(Fmi3Model if exchange else Fmi3Slave, log=self.logs.add)
         with _LOAD_LOCK:
             self.fmu = self.call("load", None, lambda: kind(
                 guid=self.info.guid, unzipDirectory=str(self.unzip_dir),

@@ -244,16 +244,17 @@ def test_a_failing_fmi3_terminate_is_named_with_the_fmu_log(c_oscillator_fmu, c_
     assert "[error] fmi3Terminate: fail_mode 9" in msg and "fmi2" not in msg
 
 
-def test_model_exchange_of_an_fmi3_fmu_is_refused_by_name(c_oscillator_fmu, c_fmi3_fmu,
-                                                          tmp_path):
+def test_model_exchange_of_an_fmi3_fmu_names_the_fmi3_function(c_oscillator_fmu, c_fmi3_fmu,
+                                                               tmp_path):
+    # a description that claims model exchange for a binary that refuses it (its
+    # fmi3InstantiateModelExchange returns NULL): the failure names the FMI 3.0 function
     fmu = _patched(c_fmi3_fmu, tmp_path / "both.fmu", (
         "<CoSimulation ", '<ModelExchange modelIdentifier="cosimtest_fmi3"/>\n  <CoSimulation '))
     system = _loop(tmp_path, c_oscillator_fmu, fmu)
     system.write_text(system.read_text().replace("start = {", 'interface = "model-exchange"\n'
                                                               "start = {"), encoding="utf-8")
-    with pytest.raises(CosimValueError, match=r"components.integ.interface: its FMU is an FMI "
-                                              r"3.0 FMU, which this master runs as "
-                                              r"co-simulation only"):
+    with pytest.raises(CosimRuntimeError, match=r"component 'integ': "
+                                                r"fmi3InstantiateModelExchange failed"):
         run_system(system, progress=False)
     r = run_system(_loop(tmp_path, c_oscillator_fmu, fmu), progress=False)  # co-simulation
     assert r.metrics["components"]["integ"]["interface"] == "co-simulation"

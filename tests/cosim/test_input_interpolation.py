@@ -150,7 +150,7 @@ def test_refused_where_it_cannot_work(c_integrator_fmu, c_oscillator_fmu, c_ball
     with pytest.raises(CosimValueError, match="no connection reaches a continuous Real input"):
         run_system(system({"fmu": str(c_ball_fmu)}, [], input_interpolation="linear"), None,
                    progress=False)
-    with pytest.raises(CosimValueError, match="an FMI 3.0 FMU"):
+    with pytest.raises(CosimValueError, match="an FMI 3.0 co-simulation FMU"):
         run_system(system({"fmu": str(c_fmi3_fmu)}, [], input_interpolation="linear"), None,
                    progress=False)
     with pytest.raises(CosimValueError, match="no connection reaches a continuous Real input"):
