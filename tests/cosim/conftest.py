@@ -135,6 +135,13 @@ def c_fmi3_fmu(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def c_fmi3_ball_fmu(tmp_path_factory) -> Path:
+    """The C FMI 3.0 model-exchange test FMU (a bouncing ball):
+    ``tests/cosim/c_fmus/cosimtest_fmi3_ball.c``."""
+    return _c_fmu("cosimtest_fmi3_ball", tmp_path_factory.mktemp("c_fmi3_ball_fmus"))
+
+
+@pytest.fixture(scope="session")
 def c_integrator_fmu(tmp_path_factory) -> Path:
     """The C co-simulation test FMU that takes input derivatives (an exact integrator of its
     interpolated input, and a polynomial source): ``tests/cosim/c_fmus/cosimtest_integrator.c``."""
