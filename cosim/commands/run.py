@@ -8,7 +8,7 @@ from pathlib import Path
 NAME = "run"
 HELP = "co-simulate the FMUs of a system file (results.csv + metrics.json)"
 DESCRIPTION = """\
-Co-simulate any FMI 2.0 FMUs (and FMI 3.0 co-simulation ones) described by a TOML system
+Co-simulate any FMI 2.0 or 3.0 FMUs (co-simulation or model exchange) described by a TOML system
 file (see ARCHITECTURE.md) or by an SSP 1.0 archive (.ssp, or a folder holding
 SystemStructure.ssd, as written by `pipcosim export-ssp` or another tool): integer step
 counter, Gauss-Seidel order from the connections (or [simulation] algorithm = "jacobi"),
