@@ -42,6 +42,15 @@ METRIC_KINDS = ("tracking", "latency")
 StartValue = float | int | bool | str
 
 
+def _relative_tolerance(value: Any, what: str) -> float | None:
+    """An integrator's relative tolerance: None, or a number in (0, 1) as a float."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 < value < 1.0:
+        raise CosimValueError(f"{what}: expected a number in (0, 1), got {value!r}")
+    return float(value)
+
+
 def seconds_to_ns(value_s: float, what: str) -> int:
     """Convert seconds to integer nanoseconds, refusing values that are not whole nanoseconds.
 
@@ -200,12 +209,9 @@ class ComponentConfig:
         if self.interface not in INTERFACES + (None,):
             raise CosimValueError(f"components.{self.name}.interface: expected one of "
                                   f"{list(INTERFACES)}, got {self.interface!r}")
-        tol = self.relative_tolerance
+        tol = _relative_tolerance(self.relative_tolerance,
+                                  f"components.{self.name}.relative_tolerance")
         if tol is not None:
-            if (isinstance(tol, bool) or not isinstance(tol, (int, float))
-                    or not 0.0 < tol < 1.0):
-                raise CosimValueError(f"components.{self.name}.relative_tolerance: expected a "
-                                      f"number in (0, 1), got {tol!r}")
             if self.interface == "co-simulation":
                 raise CosimValueError(
                     f"components.{self.name}.relative_tolerance: only a model-exchange "
@@ -256,13 +262,8 @@ class GroupConfig:
             raise CosimValueError(f"{what}.components: expected two or more different "
                                   f"components, got {list(members)}")
         object.__setattr__(self, "components", members)
-        tol = self.relative_tolerance
-        if tol is not None:
-            if (isinstance(tol, bool) or not isinstance(tol, (int, float))
-                    or not 0.0 < tol < 1.0):
-                raise CosimValueError(f"{what}.relative_tolerance: expected a number in "
-                                      f"(0, 1), got {tol!r}")
-            object.__setattr__(self, "relative_tolerance", float(tol))
+        object.__setattr__(self, "relative_tolerance", _relative_tolerance(
+            self.relative_tolerance, f"{what}.relative_tolerance"))
 
 
 @dataclass(frozen=True)
