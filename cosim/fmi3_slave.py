@@ -227,13 +227,17 @@ def _scalars(raw: Any) -> Callable[[Any, Any, int, Any], int]:
 
 def _booleans(raw: Any, direction: str) -> Callable[[Any, Any, int, Any], int]:
     """An FMI 3.0 Boolean getter or setter (``direction`` "get" / "set") with FMI 2.0's
-    arguments: the master's ``int`` values copied through a C ``bool`` buffer."""
+    arguments: the master's ``int`` values copied through a C ``bool`` buffer. ``vals`` is an
+    ``int`` array or a reference to one ``int`` (``ctypes.byref``, as a group's links pass
+    their values)."""
     buffers: dict[int, Any] = {}
+    int_pointer = ctypes.POINTER(ctypes.c_int)
 
     def call(c: Any, vrs: Any, n: int, vals: Any) -> int:
         buf = buffers.get(n)
         if buf is None:
             buf = buffers[n] = (ctypes.c_bool * n)()
+        vals = ctypes.cast(vals, int_pointer)  # a reference cannot be indexed, a pointer can
         if direction == "set":
             for i in range(n):
                 buf[i] = bool(vals[i])

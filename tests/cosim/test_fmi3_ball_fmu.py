@@ -168,7 +168,7 @@ def test_the_fmu_is_valid_fmi3_model_exchange(c_fmi3_ball_fmu):
     assert [v.name for v in outputs["h_m"]] == ["h_m"]
     assert [v.name for v in outputs["v_mps"]] == ["v_mps"]
     assert set(outputs) == {"h_m", "v_mps", "bounces", "h_sampled_m", "n_samples",
-                            "completed_steps"}
+                            "completed_steps", "odd_bounces"}
 
 
 def test_bounces_and_samples_in_a_hand_written_loop(ball):
@@ -266,6 +266,8 @@ def test_calls_in_a_wrong_mode_are_refused(ball, mode):
         "continuous-time": {
             "fmi3UpdateDiscreteStates": ball.updateDiscreteStates,
             "fmi3SetInt32(kicks)": lambda: ball.setInt32([vr["kicks"]], [1]),
+            "fmi3SetBoolean(hold_samples)": lambda: ball.setBoolean([vr["hold_samples"]],
+                                                                    [True]),
             "fmi3EnterContinuousTimeMode": ball.enterContinuousTimeMode,
             "fmi3GetNumberOfEventIndicators": ball.getNumberOfEventIndicators},
     }[mode]

@@ -8,7 +8,10 @@
  * h = floor, v = -e v, bounces + 1 (valuesOfContinuousStatesChanged); a floor raised above a
  * falling ball bounces it at that event too.
  * Time events: with sample_period_s > 0, h_sampled_m takes the value of h at each
- * k * sample_period_s (k >= 1, nextEventTime) and n_samples counts them.
+ * k * sample_period_s (k >= 1, nextEventTime) and n_samples counts them; while the Boolean
+ * input hold_samples is true (a discrete input: not in continuous-time mode) a sample is
+ * counted but h_sampled_m keeps its value.
+ * Boolean output odd_bounces: whether bounces is odd (a discrete output).
  * Discrete input: raising the Int32 input kicks by n adds n * kick_mps to v in the
  * fmi3UpdateDiscreteStates of the event in which the host sets it (a discrete input can only be
  * set in initialization or event mode; kicks set before fmi3ExitInitializationMode are the
@@ -29,8 +32,9 @@
  * logged (logMessage, status fmi3Error, whatever loggingOn says) and returns fmi3Error without
  * changing anything, so a host that gets the sequence wrong fails its run instead of computing
  * something plausible. In particular: fixed parameters only before fmi3ExitInitializationMode;
- * the discrete input kicks not in continuous-time mode; the continuous states (fmi3SetFloat64
- * or fmi3SetContinuousStates) and fmi3CompletedIntegratorStep in continuous-time mode only;
+ * the discrete inputs (kicks, hold_samples) not in continuous-time mode; the continuous states
+ * (fmi3SetFloat64 or fmi3SetContinuousStates) and fmi3CompletedIntegratorStep in
+ * continuous-time mode only;
  * fmi3SetTime in event and continuous-time mode, never before the time of the last
  * fmi3EnterEventMode nor the second last fmi3CompletedIntegratorStep, nor past a defined stop
  * time; fmi3UpdateDiscreteStates in event mode only; fmi3EnterEventMode from continuous-time
@@ -57,7 +61,8 @@
 enum { VR_TIME = 0, VR_H = 1, VR_DER_H = 2, VR_V = 3, VR_DER_V = 4, VR_G = 5, VR_E = 6,
        VR_H0 = 7, VR_V0 = 8, VR_PERIOD = 9, VR_STOP_AFTER = 10, VR_KICK = 11, VR_ACCEL = 12,
        VR_FLOOR = 13, VR_KICKS = 14, VR_BOUNCES = 15, VR_H_SAMPLED = 16, VR_N_SAMPLES = 17,
-       VR_COMPLETED_STEPS = 18, VR_FLOOR_DISTANCE = 19 };
+       VR_COMPLETED_STEPS = 18, VR_FLOOR_DISTANCE = 19, VR_ODD_BOUNCES = 20,
+       VR_HOLD_SAMPLES = 21 };
 enum { M_INSTANTIATED, M_INIT, M_EVENT, M_CT, M_TERMINATED };
 static const char *MODE_NAMES[] = {"instantiated", "initialization", "event", "continuous-time",
                                    "terminated"};
@@ -75,6 +80,7 @@ typedef struct {
     /* inputs */
     double accel, floor;
     int kicks;
+    bool hold_samples;
     /* states and discrete variables */
     double time_s, h, v, h_sampled;
     int bounces, n_samples, completed_steps, kicks_applied;
@@ -121,6 +127,7 @@ static void defaults(Ball *b) {
     b->stop_after = 0;
     b->accel = b->floor = 0.0;
     b->kicks = b->kicks_applied = 0;
+    b->hold_samples = false;
     b->time_s = b->event_time_s = b->cis_last_s = b->cis_second_last_s = 0.0;
     b->stop_time_s = 0.0;
     b->stop_time_defined = b->terminate_requested = false;
@@ -386,6 +393,37 @@ fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], si
     return fmi3OK;
 }
 
+fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                          fmi3Boolean values[], size_t nValues) {
+    Ball *b = instance;
+    if (b == NULL) return fmi3Error;
+    if (check_length(b, "fmi3GetBoolean", nValues, nvr)) return fmi3Error;
+    for (size_t k = 0; k < nvr; k++) {
+        switch (vr[k]) {
+        case VR_ODD_BOUNCES: values[k] = b->bounces % 2 == 1; break;
+        case VR_HOLD_SAMPLES: values[k] = b->hold_samples; break;
+        default: return refuse(b, "fmi3GetBoolean", "not a Boolean variable");
+        }
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                          const fmi3Boolean values[], size_t nValues) {
+    Ball *b = instance;
+    if (b == NULL) return fmi3Error;
+    if (check_length(b, "fmi3SetBoolean", nValues, nvr)) return fmi3Error;
+    for (size_t k = 0; k < nvr; k++) {
+        if (vr[k] != VR_HOLD_SAMPLES)
+            return refuse(b, "fmi3SetBoolean", "not a Boolean input");
+        /* a discrete input: initialization or event mode (not continuous-time) */
+        if (allowed(b, "fmi3SetBoolean(hold_samples)", PARAMETER_MODES | IN(M_EVENT)))
+            return fmi3Error;
+    }
+    for (size_t k = 0; k < nvr; k++) b->hold_samples = values[k];
+    return fmi3OK;
+}
+
 /* ---------------------------------------------------------------- model exchange */
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates) {
@@ -442,7 +480,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
     }
     double period = b->period;
     if (period > 0.0 && b->time_s >= next_sample_s(b) - 1e-12 * (1.0 + fabs(b->time_s))) {
-        b->h_sampled = b->h;
+        if (!b->hold_samples) b->h_sampled = b->h;
         b->n_samples += 1;
     }
     *nextEventTimeDefined = period > 0.0;
@@ -600,7 +638,6 @@ NO_GET(fmi3UInt16, fmi3GetUInt16)
 NO_GET(fmi3UInt32, fmi3GetUInt32)
 NO_GET(fmi3Int64, fmi3GetInt64)
 NO_GET(fmi3UInt64, fmi3GetUInt64)
-NO_GET(fmi3Boolean, fmi3GetBoolean)
 NO_GET(fmi3String, fmi3GetString)
 NO_SET(fmi3Float32, fmi3SetFloat32)
 NO_SET(fmi3Int8, fmi3SetInt8)
@@ -610,7 +647,6 @@ NO_SET(fmi3UInt16, fmi3SetUInt16)
 NO_SET(fmi3UInt32, fmi3SetUInt32)
 NO_SET(fmi3Int64, fmi3SetInt64)
 NO_SET(fmi3UInt64, fmi3SetUInt64)
-NO_SET(fmi3Boolean, fmi3SetBoolean)
 NO_SET(fmi3String, fmi3SetString)
 
 #pragma GCC diagnostic push

@@ -32,6 +32,8 @@
     <Int32 name="n_samples" valueReference="17" causality="output" variability="discrete" initial="exact" start="0"/>
     <Int32 name="completed_steps" valueReference="18" causality="output" variability="discrete" initial="exact" start="0" description="fmi3CompletedIntegratorStep calls"/>
     <Float64 name="floor_distance_m" valueReference="19" causality="local" variability="continuous" initial="calculated" unit="m" description="h_m - floor_m: the event indicator"/>
+    <Boolean name="odd_bounces" valueReference="20" causality="output" variability="discrete" initial="calculated" description="bounces is odd"/>
+    <Boolean name="hold_samples" valueReference="21" causality="input" variability="discrete" start="false" description="while true, a sample leaves h_sampled_m as it is (in event or initialization mode only)"/>
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="1" dependencies="1"/>
@@ -40,6 +42,7 @@
     <Output valueReference="16"/>
     <Output valueReference="17"/>
     <Output valueReference="18"/>
+    <Output valueReference="20" dependencies=""/>
     <ContinuousStateDerivative valueReference="2" dependencies="3"/>
     <ContinuousStateDerivative valueReference="4" dependencies="12"/>
     <InitialUnknown valueReference="1"/>
@@ -47,6 +50,7 @@
     <InitialUnknown valueReference="3"/>
     <InitialUnknown valueReference="4"/>
     <InitialUnknown valueReference="16"/>
+    <InitialUnknown valueReference="20"/>
     <EventIndicator valueReference="19" dependencies="1 13"/>
   </ModelStructure>
 </fmiModelDescription>

@@ -1,0 +1,42 @@
+"""Edge cases of FMI 3.0 model-exchange FMUs in the master (:mod:`cosim.fmi3_model`), found
+in an audit: each test failed before its fix (see the commit that added it)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cosim.master import run_system
+from cosim.system import parse_system
+
+
+def test_boolean_links_of_a_group_reach_and_leave_an_fmi3_component(c_fmi3_ball_fmu,
+                                                                     c_clock_fmu):
+    # inside a group the links pass one value by reference (not an array): the FMI 3.0
+    # Boolean getter and setter, which copy through a C bool buffer, had indexed that
+    # reference and raised a TypeError. The ball's odd_bounces (true from its first bounce,
+    # at 0.4515 s, on) enables the clock (ticking every 0.25 s: at 0.5 and 0.75 s, not at
+    # 0.25 s); the clock's odd (true from its tick at 0.5 s to the one at 0.75 s) holds the
+    # ball's samples (every 0.1 s) at 0.5, 0.6 and 0.7 s.
+    doc = {"simulation": {"step_size_s": 0.001, "stop_time_s": 0.8},
+           "components": {
+               "clk": {"fmu": str(c_clock_fmu), "start": {"period_s": 0.25,
+                                                          "first_tick_s": 0.25}},
+               "ball": {"fmu": str(c_fmi3_ball_fmu), "start": {"sample_period_s": 0.1}}},
+           "connections": [{"from": "clk.odd", "to": "ball.hold_samples"},
+                           {"from": "ball.odd_bounces", "to": "clk.enable"}],
+           "groups": {"g": {"components": ["clk", "ball"], "relative_tolerance": 1e-10}},
+           "record": {"signals": ["ball.h_m", "ball.h_sampled_m", "ball.n_samples",
+                                  "ball.odd_bounces", "clk.odd", "clk.ticks"]}}
+    r = run_system(parse_system(doc), None, progress=False)
+    t = r.time_s
+
+    def at(signal, t_s):
+        return r[signal][np.argmin(np.abs(t - t_s))]
+
+    assert at("ball.odd_bounces", 0.451) == 0 and at("ball.odd_bounces", 0.452) == 1
+    assert at("clk.ticks", 0.499) == 0 and at("clk.ticks", 0.5) == 1
+    assert at("clk.odd", 0.749) == 1 and at("clk.odd", 0.75) == 0
+    assert r["clk.ticks"][-1] == 2 and r["ball.n_samples"][-1] == 8
+    held = (t >= 0.4) & (t < 0.8)
+    assert np.all(r["ball.h_sampled_m"][held] == at("ball.h_m", 0.4))
+    assert at("ball.h_sampled_m", 0.8) == at("ball.h_m", 0.8)
