@@ -830,6 +830,7 @@ class _Instance:
         self.instantiated = False
         self.initialized = False
         self.fatal = False  # a call returned fmi2Fatal: no further call is allowed
+        self.errored = False  # a call returned fmi2Error / fmi3Error
         self.unzip_dir = unzip_dir
         # filled by _prepare_io: per type (vr array, value array, n, raw function)
         self.get_io: list[tuple[Any, Any, int, Any, str]] = []
@@ -851,9 +852,12 @@ class _Instance:
     # FMI calls -----------------------------------------------------------------
     def fail(self, function: str, t_s: float | None, detail: str = "",
              status: int | None = None) -> CosimRuntimeError:
-        """The error for a failed call; ``status`` fmi2Fatal marks the instance unusable."""
+        """The error for a failed call; ``status`` fmi2Fatal marks the instance unusable,
+        fmi2Error as :attr:`errored`."""
         if status == FMI2_FATAL:
             self.fatal = True
+        elif status == FMI2_ERROR:
+            self.errored = True
         if self.info.fmi_version == "3.0":
             function = fmi3_function_name(function, self.interface == "model-exchange")
         when = f" at t={t_s!r} s" if t_s is not None else ""
@@ -932,7 +936,9 @@ class _Instance:
             return problems
         # each problem as a failed call reads (FMI 3.0's function name, the FMU's log)
         if self.instantiated:
-            if self.initialized:
+            # FMI 3.0: after fmi3Error "fmi3FreeInstance or fmi3Reset must be called", not
+            # fmi3Terminate (an FMI 2.0 FMU is terminated, as this master always did)
+            if self.initialized and not (self.errored and self.info.fmi_version == "3.0"):
                 try:
                     self.fmu.terminate()
                 except Exception as exc:

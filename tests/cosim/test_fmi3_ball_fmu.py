@@ -193,15 +193,19 @@ def test_bounces_and_samples_in_a_hand_written_loop(ball):
     h_last = E * V_IMPACT_MPS * (t_last - t1) - 0.5 * G_MPS2 * (t_last - t1) ** 2
     assert ball.getFloat64([ball.vr["h_sampled_m"]])[0] == pytest.approx(h_last, abs=1e-9)
     assert ball.getInt32([ball.vr["completed_steps"]])[0] == n_completed
-    # terminateSimulation: continuous-time mode is refused, fmi3Terminate is what is left
+    # terminateSimulation: continuous-time mode is refused, fmi3Terminate is what was left;
+    # after that refusal (an fmi3Error) only fmi3FreeInstance or fmi3Reset are
     from fmpy.fmi1 import FMICallException
 
     with pytest.raises(FMICallException):
         ball.enterContinuousTimeMode()
-    assert ball.terminate() == 0
+    with pytest.raises(FMICallException):
+        ball.terminate()
     assert ball.log.errors() == [
         "ball: fmi3EnterContinuousTimeMode: fmi3UpdateDiscreteStates returned "
-        "terminateSimulation: call fmi3Terminate"]
+        "terminateSimulation: call fmi3Terminate",
+        "ball: fmi3Terminate: not allowed after fmi3Error (FMI 3.0: fmi3FreeInstance or "
+        "fmi3Reset)"]
 
 
 def test_a_kick_in_event_mode_and_a_floor_input(ball):
@@ -330,3 +334,19 @@ def test_invalid_values_are_refused(ball):
     assert _states(ball) == pytest.approx([H0_M, 0.0])
     assert "before the last event" in ball.log.errors()[-4]
     assert "past the stop time" in ball.log.errors()[-3]
+
+
+def test_after_an_error_only_free_instance_or_reset_ends_it(ball):
+    from fmpy.fmi1 import FMICallException
+
+    _initialize(ball)
+    with pytest.raises(FMICallException):
+        ball.setFloat64([ball.vr["floor_m"]], [math.nan])
+    with pytest.raises(FMICallException) as error:  # FMI 3.0: fmi3FreeInstance or fmi3Reset
+        ball.terminate()
+    assert error.value.status == FMI3_ERROR
+    assert ball.log.errors()[-1] == ("ball: fmi3Terminate: not allowed after fmi3Error (FMI 3.0: "
+                                     "fmi3FreeInstance or fmi3Reset)")
+    ball.reset()
+    _initialize(ball)
+    ball.terminate()

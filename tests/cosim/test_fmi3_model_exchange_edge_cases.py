@@ -4,7 +4,9 @@ in an audit: each test failed before its fix (see the commit that added it)."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
+from cosim.errors import CosimRuntimeError
 from cosim.master import run_system
 from cosim.system import parse_system
 
@@ -40,3 +42,25 @@ def test_boolean_links_of_a_group_reach_and_leave_an_fmi3_component(c_fmi3_ball_
     held = (t >= 0.4) & (t < 0.8)
     assert np.all(r["ball.h_sampled_m"][held] == at("ball.h_m", 0.4))
     assert at("ball.h_sampled_m", 0.8) == at("ball.h_m", 0.8)
+
+
+def test_an_instance_that_returned_fmi3_error_is_freed_without_fmi3_terminate(
+        c_fmi3_ball_fmu, c_integrator_fmu, monkeypatch):
+    # FMI 3.0: after fmi3Error "fmi3FreeInstance or fmi3Reset must be called"; the master had
+    # called fmi3Terminate first, which the (strict) ball refuses, unseen behind the run's error
+    import cosim.master as master
+
+    logged = []
+    add = master._Logs.add
+    monkeypatch.setattr(master._Logs, "add", lambda self, name, status, message: (
+        logged.append(message.decode()), add(self, name, status, message)))
+    doc = {"simulation": {"step_size_s": 0.001, "stop_time_s": 0.5},
+           "components": {"src": {"fmu": str(c_integrator_fmu)},
+                          "ball": {"fmu": str(c_fmi3_ball_fmu)}},
+           "connections": [{"from": "src.source", "to": "ball.floor_m"}],
+           "faults": [{"signal": "src.source", "kind": "dropout", "mode": "nan",
+                       "start_s": 0.2}]}
+    with pytest.raises(CosimRuntimeError, match=r"component 'ball': fmi3SetFloat64 failed at "
+                                                r"t=0.2"):
+        run_system(parse_system(doc), None, progress=False)
+    assert logged == ["ball: fmi3SetFloat64: not a finite value"]

@@ -40,8 +40,9 @@
  * time; fmi3UpdateDiscreteStates in event mode only; fmi3EnterEventMode from continuous-time
  * mode, fmi3EnterContinuousTimeMode from event mode (not after terminateSimulation was
  * returned: the host must call fmi3Terminate); fmi3Terminate from event or continuous-time
- * mode; fmi3GetNumberOfContinuousStates / EventIndicators in instantiated and event mode (where
- * FMI 3.0 lists them). Refused too: non-finite values, values outside a parameter's min/max,
+ * mode, and not once the FMU returned fmi3Error (FMI 3.0: "fmi3FreeInstance or fmi3Reset must
+ * be called" then; fmi3Reset clears it); fmi3GetNumberOfContinuousStates / EventIndicators in
+ * instantiated and event mode (where FMI 3.0 lists them). Refused too: non-finite values, values outside a parameter's min/max,
  * array lengths that do not match, unknown value references and outputs or locals to set.
  * fmi3Reset returns to the instantiated mode with the start values.
  *
@@ -87,13 +88,16 @@ typedef struct {
     /* time bounds of fmi3SetTime */
     double event_time_s, cis_last_s, cis_second_last_s, stop_time_s;
     bool stop_time_defined, terminate_requested;
+    bool errored; /* a call returned fmi3Error: only fmi3FreeInstance or fmi3Reset may follow */
     int mode;
     char *name;
     fmi3InstanceEnvironment env;
     fmi3LogMessageCallback log;
 } Ball;
 
-static void log_error(const Ball *b, const char *msg) {
+/* every fmi3Error of an instance is returned after this (which marks the instance errored) */
+static void log_error(Ball *b, const char *msg) {
+    b->errored = true;
     if (b->log) {
         char text[300];
         snprintf(text, sizeof text, "%s: %s", b->name ? b->name : "", msg);
@@ -102,7 +106,7 @@ static void log_error(const Ball *b, const char *msg) {
 }
 
 /* fmi3Error (logged) unless the instance is in one of the modes of the mask (IN(mode) | ...) */
-static fmi3Status allowed(const Ball *b, const char *function, int mask) {
+static fmi3Status allowed(Ball *b, const char *function, int mask) {
     if (mask & IN(b->mode)) return fmi3OK;
     char msg[200];
     snprintf(msg, sizeof msg, "%s is not allowed in %s mode", function, MODE_NAMES[b->mode]);
@@ -110,7 +114,7 @@ static fmi3Status allowed(const Ball *b, const char *function, int mask) {
     return fmi3Error;
 }
 
-static fmi3Status refuse(const Ball *b, const char *function, const char *why) {
+static fmi3Status refuse(Ball *b, const char *function, const char *why) {
     char msg[240];
     snprintf(msg, sizeof msg, "%s: %s", function, why);
     log_error(b, msg);
@@ -130,7 +134,7 @@ static void defaults(Ball *b) {
     b->hold_samples = false;
     b->time_s = b->event_time_s = b->cis_last_s = b->cis_second_last_s = 0.0;
     b->stop_time_s = 0.0;
-    b->stop_time_defined = b->terminate_requested = false;
+    b->stop_time_defined = b->terminate_requested = b->errored = false;
     b->h = b->h_sampled = b->h0;
     b->v = b->v0;
     b->bounces = b->n_samples = b->completed_steps = 0;
@@ -148,7 +152,7 @@ static double next_sample_s(const Ball *b) {
     return (double)(b->n_samples + 1) * b->period;
 }
 
-static fmi3Status check_length(const Ball *b, const char *function, size_t n, size_t expected) {
+static fmi3Status check_length(Ball *b, const char *function, size_t n, size_t expected) {
     if (n == expected) return fmi3OK;
     char why[80];
     snprintf(why, sizeof why, "size %zu, expected %zu", n, expected);
@@ -259,6 +263,9 @@ fmi3Status fmi3Terminate(fmi3Instance instance) {
     Ball *b = instance;
     if (b == NULL) return fmi3Error;
     if (allowed(b, "fmi3Terminate", IN(M_EVENT) | IN(M_CT))) return fmi3Error;
+    if (b->errored)
+        return refuse(b, "fmi3Terminate", "not allowed after fmi3Error (FMI 3.0: "
+                      "fmi3FreeInstance or fmi3Reset)");
     b->mode = M_TERMINATED;
     return fmi3OK;
 }
