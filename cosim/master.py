@@ -543,6 +543,9 @@ def check_capabilities(system: SystemConfig, infos: Mapping[str, FmuInfo]) -> No
       its last step is shorter (it ends at the stop time), which such an FMU cannot take.
     * ``canBeInstantiatedOnlyOncePerProcess="true"``: two components of one run (one
       process) from the same FMU (the same GUID).
+    * An FMI 3.0 model-exchange component with input clocks: the importer activates them
+      (``fmi3SetClock`` in event mode at their ticks), which this master does not, so what
+      they clock would never run.
 
     Raises
     ------
@@ -561,6 +564,14 @@ def check_capabilities(system: SystemConfig, infos: Mapping[str, FmuInfo]) -> No
                     f"components.{comp.name}: its FMU declares canBeInstantiatedOnlyOncePer"
                     f"Process=\"true\" and component {other!r} already instantiates it (GUID "
                     f"{info.guid}); a run is one process, so use it once per system")
+        if exchange and info.fmi_version == "3.0":
+            clocks = [v.name for v in info.variables.values()
+                      if v.type == "Clock" and v.causality == "input"]
+            if clocks:
+                raise CosimValueError(
+                    f"components.{comp.name}: its FMU (FMI 3.0 model exchange) has input "
+                    f"clocks {clocks}, which the importer must activate in event mode; this "
+                    f"master handles no clocks, so the partitions they clock would never run")
         if exchange:  # the master integrates it to any point, a shortened last step too
             continue
         m = comp.step_multiple

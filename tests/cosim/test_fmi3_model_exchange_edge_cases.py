@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosim.errors import CosimRuntimeError
+from cosim.errors import CosimRuntimeError, CosimValueError
 from cosim.master import run_system
 from cosim.system import parse_system
 
@@ -64,3 +64,21 @@ def test_an_instance_that_returned_fmi3_error_is_freed_without_fmi3_terminate(
                                                 r"t=0.2"):
         run_system(parse_system(doc), None, progress=False)
     assert logged == ["ball: fmi3SetFloat64: not a finite value"]
+
+
+def test_an_input_clock_of_a_model_exchange_fmu_is_refused_before_the_run(c_fmi3_ball_fmu,
+                                                                          tmp_path):
+    # FMI 3.0 model exchange leaves an input clock to the importer (fmi3SetClock in event
+    # mode, at its ticks), which this master never activates: the partitions it clocks would
+    # silently never run. The run had gone ahead, the clock unused.
+    from test_fmi3_edge_cases import _patched
+
+    fmu = _patched(c_fmi3_ball_fmu, tmp_path / "clocked.fmu", (
+        "  </ModelVariables>",
+        '    <Clock name="tick" valueReference="30" causality="input" '
+        'intervalVariability="constant" intervalDecimal="0.1"/>\n  </ModelVariables>'))
+    doc = {"simulation": {"step_size_s": 0.001, "stop_time_s": 0.1},
+           "components": {"ball": {"fmu": str(fmu)}}}
+    with pytest.raises(CosimValueError, match=r"components.ball: its FMU \(FMI 3.0 model "
+                                              r"exchange\) has input clocks \['tick'\]"):
+        run_system(parse_system(doc), None, progress=False)
