@@ -27,6 +27,7 @@ system uses them. The FMU is instantiated without event mode and without early r
 from __future__ import annotations
 
 import ctypes
+import re
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -57,6 +58,15 @@ FUNCTION_NAMES = {
     "fmi2CompletedIntegratorStep": "fmi3CompletedIntegratorStep",
 }
 """The FMI 3.0 function behind each FMI 2.0 call of the master (errors name the one called)."""
+STATUS_NAMES = {f"fmi2{s}": f"fmi3{s}" for s in ("OK", "Warning", "Discard", "Error", "Fatal")}
+_FMI2_NAME = re.compile(r"\bfmi2[A-Z]\w*")
+
+
+def _fmi3_name(name: str, model_exchange: bool) -> str:
+    """The FMI 3.0 function or status for an FMI 2.0 one (others unchanged)."""
+    if model_exchange and name == "fmi2Instantiate":
+        return "fmi3InstantiateModelExchange"
+    return FUNCTION_NAMES.get(name) or STATUS_NAMES.get(name, name)
 
 
 def fmi3_function_name(text: str, model_exchange: bool = False) -> str:
@@ -64,9 +74,14 @@ def fmi3_function_name(text: str, model_exchange: bool = False) -> str:
     its start replaced by the FMI 3.0 function :class:`Fmi3Slave` (or, ``model_exchange``,
     :class:`cosim.fmi3_model.Fmi3Model`) calls for it."""
     head, sep, rest = text.partition(" ")
-    if model_exchange and head == "fmi2Instantiate":
-        return "fmi3InstantiateModelExchange" + sep + rest
-    return FUNCTION_NAMES.get(head, head) + sep + rest
+    return _fmi3_name(head, model_exchange) + sep + rest
+
+
+def fmi3_names(text: str, model_exchange: bool = False) -> str:
+    """``text`` with every FMI 2.0 function and status name in it replaced by the FMI 3.0
+    one (as :func:`fmi3_function_name`): the details of an error, which the version-blind
+    stepping code writes in FMI 2.0's names."""
+    return _FMI2_NAME.sub(lambda m: _fmi3_name(m.group(0), model_exchange), text)
 
 
 class Fmi3Instance:

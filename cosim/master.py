@@ -79,7 +79,7 @@ from cosim.errors import CosimRuntimeError, CosimValueError
 from cosim.file_versions import FileVersion, file_version
 from cosim.fmi3_model import Fmi3Model
 from cosim.fmi3_slave import SUPPORTED_TYPES as SUPPORTED_FMI3_TYPES
-from cosim.fmi3_slave import Fmi3Slave, fmi3_function_name
+from cosim.fmi3_slave import Fmi3Slave, fmi3_function_name, fmi3_names
 from cosim.groups import (
     check_groups,
     contracted_order,
@@ -870,7 +870,9 @@ class _Instance:
         elif status == FMI2_ERROR:
             self.errored = True
         if self.info.fmi_version == "3.0":
-            function = fmi3_function_name(function, self.interface == "model-exchange")
+            exchange = self.interface == "model-exchange"
+            function = fmi3_function_name(function, exchange)
+            detail = fmi3_names(detail, exchange)
         when = f" at t={t_s!r} s" if t_s is not None else ""
         logs = self.logs.last(self.name)
         log_txt = ("; last FMU log messages: " + " | ".join(logs)) if logs else ""

@@ -82,3 +82,18 @@ def test_an_input_clock_of_a_model_exchange_fmu_is_refused_before_the_run(c_fmi3
     with pytest.raises(CosimValueError, match=r"components.ball: its FMU \(FMI 3.0 model "
                                               r"exchange\) has input clocks \['tick'\]"):
         run_system(parse_system(doc), None, progress=False)
+
+
+def test_the_integrator_giving_up_on_discards_names_the_fmi3_function_and_status(
+        c_fmi3_ball_fmu):
+    # the detail of CVode's failure named FMI 2.0's fmi2GetDerivatives and fmi2Discard
+    doc = {"simulation": {"step_size_s": 0.001, "stop_time_s": 1.0},
+           "components": {"ball": {"fmu": str(c_fmi3_ball_fmu),
+                                   "start": {"discard_at_s": 0.3}}}}
+    with pytest.raises(CosimRuntimeError) as err:
+        run_system(parse_system(doc), None, progress=False)
+    msg = str(err.value)
+    assert msg.startswith("component 'ball': CVode (SUNDIALS, BDF, dense) failed at t=0.3 s "
+                          "integrating from t=0.3 s"), msg
+    assert "after fmi3GetContinuousStateDerivatives returned fmi3Discard, last at t=0.3" in msg
+    assert "fmi2" not in msg

@@ -26,6 +26,8 @@
  *   sample_period_s     period of the samples of h (0 = no samples, >= 0)
  *   stop_after_bounces  Int32: the event of that bounce returns terminateSimulation (0 = never)
  *   kick_mps            velocity added per kick (1)
+ *   discard_at_s        from this time on fmi3GetContinuousStateDerivatives returns fmi3Discard
+ *                       (FMI 3.0: it cannot evaluate there, a recoverable refusal; 0 = never)
  *
  * The FMU enforces the FMI 3.0 model-exchange state machine (instantiated, initialization mode,
  * event mode, continuous-time mode, terminated): a call in a mode that does not allow it is
@@ -63,7 +65,7 @@ enum { VR_TIME = 0, VR_H = 1, VR_DER_H = 2, VR_V = 3, VR_DER_V = 4, VR_G = 5, VR
        VR_H0 = 7, VR_V0 = 8, VR_PERIOD = 9, VR_STOP_AFTER = 10, VR_KICK = 11, VR_ACCEL = 12,
        VR_FLOOR = 13, VR_KICKS = 14, VR_BOUNCES = 15, VR_H_SAMPLED = 16, VR_N_SAMPLES = 17,
        VR_COMPLETED_STEPS = 18, VR_FLOOR_DISTANCE = 19, VR_ODD_BOUNCES = 20,
-       VR_HOLD_SAMPLES = 21 };
+       VR_HOLD_SAMPLES = 21, VR_DISCARD_AT = 22 };
 enum { M_INSTANTIATED, M_INIT, M_EVENT, M_CT, M_TERMINATED };
 static const char *MODE_NAMES[] = {"instantiated", "initialization", "event", "continuous-time",
                                    "terminated"};
@@ -76,7 +78,7 @@ static const char *MODE_NAMES[] = {"instantiated", "initialization", "event", "c
 
 typedef struct {
     /* parameters */
-    double g, e, h0, v0, period, kick;
+    double g, e, h0, v0, period, kick, discard_at;
     int stop_after;
     /* inputs */
     double accel, floor;
@@ -128,6 +130,7 @@ static void defaults(Ball *b) {
     b->v0 = 0.0;
     b->period = 0.0;
     b->kick = 1.0;
+    b->discard_at = 0.0;
     b->stop_after = 0;
     b->accel = b->floor = 0.0;
     b->kicks = b->kicks_applied = 0;
@@ -298,6 +301,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
         case VR_V0: values[k] = b->v0; break;
         case VR_PERIOD: values[k] = b->period; break;
         case VR_KICK: values[k] = b->kick; break;
+        case VR_DISCARD_AT: values[k] = b->discard_at; break;
         case VR_ACCEL: values[k] = b->accel; break;
         case VR_FLOOR: values[k] = b->floor; break;
         case VR_H_SAMPLED: values[k] = b->h_sampled; break;
@@ -326,11 +330,13 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
             if (allowed(b, "fmi3SetFloat64(continuous state)", IN(M_CT))) return fmi3Error;
             break;
         case VR_G: case VR_E: case VR_H0: case VR_V0: case VR_PERIOD: case VR_KICK:
+        case VR_DISCARD_AT:
             if (allowed(b, "fmi3SetFloat64(fixed parameter)", PARAMETER_MODES)) return fmi3Error;
             if (vr[k] == VR_E && !(x >= 0.0 && x <= 1.0))
                 return refuse(b, "fmi3SetFloat64", "e must be in [0, 1]");
-            if (vr[k] == VR_PERIOD && x < 0.0)
-                return refuse(b, "fmi3SetFloat64", "sample_period_s must be >= 0");
+            if ((vr[k] == VR_PERIOD || vr[k] == VR_DISCARD_AT) && x < 0.0)
+                return refuse(b, "fmi3SetFloat64", "sample_period_s and discard_at_s must be "
+                              ">= 0");
             break;
         default:
             return refuse(b, "fmi3SetFloat64", "not a Float64 input, parameter or state");
@@ -349,6 +355,7 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
         case VR_V0: b->v0 = x; break;
         case VR_PERIOD: b->period = x; break;
         case VR_KICK: b->kick = x; break;
+        case VR_DISCARD_AT: b->discard_at = x; break;
         default: break;
         }
     }
@@ -567,6 +574,7 @@ fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 
     if (check_length(b, "fmi3GetContinuousStateDerivatives", nContinuousStates, N_STATES))
         return fmi3Error;
     if (b->mode == M_INIT) initial_state(b);
+    if (b->discard_at > 0.0 && b->time_s >= b->discard_at) return fmi3Discard;
     derivatives[0] = b->v;
     derivatives[1] = -b->g + b->accel;
     return fmi3OK;

@@ -24,6 +24,7 @@
     <Float64 name="sample_period_s" valueReference="9" causality="parameter" variability="fixed" start="0" min="0" unit="s" description="h_sampled_m takes h at each multiple of it (0 = never)"/>
     <Int32 name="stop_after_bounces" valueReference="10" causality="parameter" variability="fixed" start="0" min="0" description="end the simulation at this bounce (0 = never)"/>
     <Float64 name="kick_mps" valueReference="11" causality="parameter" variability="fixed" start="1" unit="m/s" description="velocity added per kick"/>
+    <Float64 name="discard_at_s" valueReference="22" causality="parameter" variability="fixed" start="0" min="0" unit="s" description="fmi3GetContinuousStateDerivatives returns fmi3Discard from this time on (0 = never)"/>
     <Float64 name="accel_in_mps2" valueReference="12" causality="input" variability="continuous" start="0" unit="m/s2" description="acceleration added to gravity"/>
     <Float64 name="floor_m" valueReference="13" causality="input" variability="continuous" start="0" unit="m" description="height of the floor"/>
     <Int32 name="kicks" valueReference="14" causality="input" variability="discrete" start="0" description="raising it by n adds n * kick_mps to v (in event or initialization mode only)"/>
