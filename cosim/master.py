@@ -709,10 +709,12 @@ def interpolated_connections(system: SystemConfig, infos: Mapping[str, FmuInfo])
         what = f"components.{comp.name}.input_interpolation"
         exchange = component_interface(comp, info) == "model-exchange"
         if info.fmi_version != "2.0" and not exchange:
+            other = (" (its FMU also has model exchange, which the master integrates with the "
+                     "lines: give interface = \"model-exchange\")"
+                     if info.model_exchange is not None else "")
             raise CosimValueError(f"{what}: input derivatives are given to FMI 2.0 co-simulation "
                                   f"FMUs (fmi2SetRealInputDerivatives); this component is an "
-                                  f"FMI {info.fmi_version} co-simulation FMU (as model exchange, "
-                                  f"which the master integrates, it could have lines)")
+                                  f"FMI {info.fmi_version} co-simulation FMU{other}")
         if not exchange and not info.can_interpolate_inputs:
             # an FMU with both interfaces can have its lines as a model-exchange component
             other = (", or interface = \"model-exchange\" (its FMU has that interface, "

@@ -97,3 +97,22 @@ def test_the_integrator_giving_up_on_discards_names_the_fmi3_function_and_status
                           "integrating from t=0.3 s"), msg
     assert "after fmi3GetContinuousStateDerivatives returned fmi3Discard, last at t=0.3" in msg
     assert "fmi2" not in msg
+
+
+def test_lines_refused_for_fmi3_co_simulation_suggest_model_exchange_only_if_it_has_it(
+        c_fmi3_fmu, c_fmi3_ball_fmu, c_integrator_fmu, tmp_path):
+    # the refusal had suggested model exchange to an FMU without that interface
+    from test_fmi3_edge_cases import _patched
+
+    dual = _patched(c_fmi3_ball_fmu, tmp_path / "dual.fmu", (
+        "<ModelExchange ", '<CoSimulation modelIdentifier="cosimtest_fmi3_ball"/>\n  '
+                           '<ModelExchange '))
+    for fmu, target, hint in ((c_fmi3_fmu, "u", False), (dual, "floor_m", True)):
+        doc = {"simulation": {"step_size_s": 0.001, "stop_time_s": 0.01},
+               "components": {"src": {"fmu": str(c_integrator_fmu)},
+                              "c": {"fmu": str(fmu), "input_interpolation": "linear"}},
+               "connections": [{"from": "src.source", "to": f"c.{target}"}]}
+        with pytest.raises(CosimValueError, match="this component is an FMI 3.0 co-simulation "
+                                                  "FMU") as err:
+            run_system(parse_system(doc), None, progress=False)
+        assert ('interface = "model-exchange"' in str(err.value)) == hint, str(err.value)
