@@ -79,7 +79,7 @@ from cosim.errors import CosimRuntimeError, CosimValueError
 from cosim.file_versions import FileVersion, file_version
 from cosim.fmi3_model import Fmi3Model
 from cosim.fmi3_slave import SUPPORTED_TYPES as SUPPORTED_FMI3_TYPES
-from cosim.fmi3_slave import Fmi3Slave, fmi3_function_name
+from cosim.fmi3_slave import Fmi3Slave, fmi3_function_name, fmi3_names
 from cosim.groups import (
     check_groups,
     contracted_order,
@@ -543,6 +543,9 @@ def check_capabilities(system: SystemConfig, infos: Mapping[str, FmuInfo]) -> No
       its last step is shorter (it ends at the stop time), which such an FMU cannot take.
     * ``canBeInstantiatedOnlyOncePerProcess="true"``: two components of one run (one
       process) from the same FMU (the same GUID).
+    * An FMI 3.0 model-exchange component with input clocks: the importer activates them
+      (``fmi3SetClock`` in event mode at their ticks), which this master does not, so what
+      they clock would never run.
 
     Raises
     ------
@@ -561,6 +564,14 @@ def check_capabilities(system: SystemConfig, infos: Mapping[str, FmuInfo]) -> No
                     f"components.{comp.name}: its FMU declares canBeInstantiatedOnlyOncePer"
                     f"Process=\"true\" and component {other!r} already instantiates it (GUID "
                     f"{info.guid}); a run is one process, so use it once per system")
+        if exchange and info.fmi_version == "3.0":
+            clocks = [v.name for v in info.variables.values()
+                      if v.type == "Clock" and v.causality == "input"]
+            if clocks:
+                raise CosimValueError(
+                    f"components.{comp.name}: its FMU (FMI 3.0 model exchange) has input "
+                    f"clocks {clocks}, which the importer must activate in event mode; this "
+                    f"master handles no clocks, so the partitions they clock would never run")
         if exchange:  # the master integrates it to any point, a shortened last step too
             continue
         m = comp.step_multiple
@@ -698,10 +709,12 @@ def interpolated_connections(system: SystemConfig, infos: Mapping[str, FmuInfo])
         what = f"components.{comp.name}.input_interpolation"
         exchange = component_interface(comp, info) == "model-exchange"
         if info.fmi_version != "2.0" and not exchange:
+            other = (" (its FMU also has model exchange, which the master integrates with the "
+                     "lines: give interface = \"model-exchange\")"
+                     if info.model_exchange is not None else "")
             raise CosimValueError(f"{what}: input derivatives are given to FMI 2.0 co-simulation "
                                   f"FMUs (fmi2SetRealInputDerivatives); this component is an "
-                                  f"FMI {info.fmi_version} co-simulation FMU (as model exchange, "
-                                  f"which the master integrates, it could have lines)")
+                                  f"FMI {info.fmi_version} co-simulation FMU{other}")
         if not exchange and not info.can_interpolate_inputs:
             # an FMU with both interfaces can have its lines as a model-exchange component
             other = (", or interface = \"model-exchange\" (its FMU has that interface, "
@@ -830,6 +843,7 @@ class _Instance:
         self.instantiated = False
         self.initialized = False
         self.fatal = False  # a call returned fmi2Fatal: no further call is allowed
+        self.errored = False  # a call returned fmi2Error / fmi3Error
         self.unzip_dir = unzip_dir
         # filled by _prepare_io: per type (vr array, value array, n, raw function)
         self.get_io: list[tuple[Any, Any, int, Any, str]] = []
@@ -851,11 +865,16 @@ class _Instance:
     # FMI calls -----------------------------------------------------------------
     def fail(self, function: str, t_s: float | None, detail: str = "",
              status: int | None = None) -> CosimRuntimeError:
-        """The error for a failed call; ``status`` fmi2Fatal marks the instance unusable."""
+        """The error for a failed call; ``status`` fmi2Fatal marks the instance unusable,
+        fmi2Error as :attr:`errored`."""
         if status == FMI2_FATAL:
             self.fatal = True
+        elif status == FMI2_ERROR:
+            self.errored = True
         if self.info.fmi_version == "3.0":
-            function = fmi3_function_name(function, self.interface == "model-exchange")
+            exchange = self.interface == "model-exchange"
+            function = fmi3_function_name(function, exchange)
+            detail = fmi3_names(detail, exchange)
         when = f" at t={t_s!r} s" if t_s is not None else ""
         logs = self.logs.last(self.name)
         log_txt = ("; last FMU log messages: " + " | ".join(logs)) if logs else ""
@@ -932,7 +951,9 @@ class _Instance:
             return problems
         # each problem as a failed call reads (FMI 3.0's function name, the FMU's log)
         if self.instantiated:
-            if self.initialized:
+            # FMI 3.0: after fmi3Error "fmi3FreeInstance or fmi3Reset must be called", not
+            # fmi3Terminate (an FMI 2.0 FMU is terminated, as this master always did)
+            if self.initialized and not (self.errored and self.info.fmi_version == "3.0"):
                 try:
                     self.fmu.terminate()
                 except Exception as exc:

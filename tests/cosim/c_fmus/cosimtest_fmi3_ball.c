@@ -8,7 +8,10 @@
  * h = floor, v = -e v, bounces + 1 (valuesOfContinuousStatesChanged); a floor raised above a
  * falling ball bounces it at that event too.
  * Time events: with sample_period_s > 0, h_sampled_m takes the value of h at each
- * k * sample_period_s (k >= 1, nextEventTime) and n_samples counts them.
+ * k * sample_period_s (k >= 1, nextEventTime) and n_samples counts them; while the Boolean
+ * input hold_samples is true (a discrete input: not in continuous-time mode) a sample is
+ * counted but h_sampled_m keeps its value.
+ * Boolean output odd_bounces: whether bounces is odd (a discrete output).
  * Discrete input: raising the Int32 input kicks by n adds n * kick_mps to v in the
  * fmi3UpdateDiscreteStates of the event in which the host sets it (a discrete input can only be
  * set in initialization or event mode; kicks set before fmi3ExitInitializationMode are the
@@ -23,21 +26,25 @@
  *   sample_period_s     period of the samples of h (0 = no samples, >= 0)
  *   stop_after_bounces  Int32: the event of that bounce returns terminateSimulation (0 = never)
  *   kick_mps            velocity added per kick (1)
+ *   discard_at_s        from this time on fmi3GetContinuousStateDerivatives returns fmi3Discard
+ *                       (FMI 3.0: it cannot evaluate there, a recoverable refusal; 0 = never)
  *
  * The FMU enforces the FMI 3.0 model-exchange state machine (instantiated, initialization mode,
  * event mode, continuous-time mode, terminated): a call in a mode that does not allow it is
  * logged (logMessage, status fmi3Error, whatever loggingOn says) and returns fmi3Error without
  * changing anything, so a host that gets the sequence wrong fails its run instead of computing
  * something plausible. In particular: fixed parameters only before fmi3ExitInitializationMode;
- * the discrete input kicks not in continuous-time mode; the continuous states (fmi3SetFloat64
- * or fmi3SetContinuousStates) and fmi3CompletedIntegratorStep in continuous-time mode only;
+ * the discrete inputs (kicks, hold_samples) not in continuous-time mode; the continuous states
+ * (fmi3SetFloat64 or fmi3SetContinuousStates) and fmi3CompletedIntegratorStep in
+ * continuous-time mode only;
  * fmi3SetTime in event and continuous-time mode, never before the time of the last
  * fmi3EnterEventMode nor the second last fmi3CompletedIntegratorStep, nor past a defined stop
  * time; fmi3UpdateDiscreteStates in event mode only; fmi3EnterEventMode from continuous-time
  * mode, fmi3EnterContinuousTimeMode from event mode (not after terminateSimulation was
  * returned: the host must call fmi3Terminate); fmi3Terminate from event or continuous-time
- * mode; fmi3GetNumberOfContinuousStates / EventIndicators in instantiated and event mode (where
- * FMI 3.0 lists them). Refused too: non-finite values, values outside a parameter's min/max,
+ * mode, and not once the FMU returned fmi3Error (FMI 3.0: "fmi3FreeInstance or fmi3Reset must
+ * be called" then; fmi3Reset clears it); fmi3GetNumberOfContinuousStates / EventIndicators in
+ * instantiated and event mode (where FMI 3.0 lists them). Refused too: non-finite values, values outside a parameter's min/max,
  * array lengths that do not match, unknown value references and outputs or locals to set.
  * fmi3Reset returns to the instantiated mode with the start values.
  *
@@ -57,7 +64,8 @@
 enum { VR_TIME = 0, VR_H = 1, VR_DER_H = 2, VR_V = 3, VR_DER_V = 4, VR_G = 5, VR_E = 6,
        VR_H0 = 7, VR_V0 = 8, VR_PERIOD = 9, VR_STOP_AFTER = 10, VR_KICK = 11, VR_ACCEL = 12,
        VR_FLOOR = 13, VR_KICKS = 14, VR_BOUNCES = 15, VR_H_SAMPLED = 16, VR_N_SAMPLES = 17,
-       VR_COMPLETED_STEPS = 18, VR_FLOOR_DISTANCE = 19 };
+       VR_COMPLETED_STEPS = 18, VR_FLOOR_DISTANCE = 19, VR_ODD_BOUNCES = 20,
+       VR_HOLD_SAMPLES = 21, VR_DISCARD_AT = 22 };
 enum { M_INSTANTIATED, M_INIT, M_EVENT, M_CT, M_TERMINATED };
 static const char *MODE_NAMES[] = {"instantiated", "initialization", "event", "continuous-time",
                                    "terminated"};
@@ -70,24 +78,28 @@ static const char *MODE_NAMES[] = {"instantiated", "initialization", "event", "c
 
 typedef struct {
     /* parameters */
-    double g, e, h0, v0, period, kick;
+    double g, e, h0, v0, period, kick, discard_at;
     int stop_after;
     /* inputs */
     double accel, floor;
     int kicks;
+    bool hold_samples;
     /* states and discrete variables */
     double time_s, h, v, h_sampled;
     int bounces, n_samples, completed_steps, kicks_applied;
     /* time bounds of fmi3SetTime */
     double event_time_s, cis_last_s, cis_second_last_s, stop_time_s;
     bool stop_time_defined, terminate_requested;
+    bool errored; /* a call returned fmi3Error: only fmi3FreeInstance or fmi3Reset may follow */
     int mode;
     char *name;
     fmi3InstanceEnvironment env;
     fmi3LogMessageCallback log;
 } Ball;
 
-static void log_error(const Ball *b, const char *msg) {
+/* every fmi3Error of an instance is returned after this (which marks the instance errored) */
+static void log_error(Ball *b, const char *msg) {
+    b->errored = true;
     if (b->log) {
         char text[300];
         snprintf(text, sizeof text, "%s: %s", b->name ? b->name : "", msg);
@@ -96,7 +108,7 @@ static void log_error(const Ball *b, const char *msg) {
 }
 
 /* fmi3Error (logged) unless the instance is in one of the modes of the mask (IN(mode) | ...) */
-static fmi3Status allowed(const Ball *b, const char *function, int mask) {
+static fmi3Status allowed(Ball *b, const char *function, int mask) {
     if (mask & IN(b->mode)) return fmi3OK;
     char msg[200];
     snprintf(msg, sizeof msg, "%s is not allowed in %s mode", function, MODE_NAMES[b->mode]);
@@ -104,7 +116,7 @@ static fmi3Status allowed(const Ball *b, const char *function, int mask) {
     return fmi3Error;
 }
 
-static fmi3Status refuse(const Ball *b, const char *function, const char *why) {
+static fmi3Status refuse(Ball *b, const char *function, const char *why) {
     char msg[240];
     snprintf(msg, sizeof msg, "%s: %s", function, why);
     log_error(b, msg);
@@ -118,12 +130,14 @@ static void defaults(Ball *b) {
     b->v0 = 0.0;
     b->period = 0.0;
     b->kick = 1.0;
+    b->discard_at = 0.0;
     b->stop_after = 0;
     b->accel = b->floor = 0.0;
     b->kicks = b->kicks_applied = 0;
+    b->hold_samples = false;
     b->time_s = b->event_time_s = b->cis_last_s = b->cis_second_last_s = 0.0;
     b->stop_time_s = 0.0;
-    b->stop_time_defined = b->terminate_requested = false;
+    b->stop_time_defined = b->terminate_requested = b->errored = false;
     b->h = b->h_sampled = b->h0;
     b->v = b->v0;
     b->bounces = b->n_samples = b->completed_steps = 0;
@@ -141,7 +155,7 @@ static double next_sample_s(const Ball *b) {
     return (double)(b->n_samples + 1) * b->period;
 }
 
-static fmi3Status check_length(const Ball *b, const char *function, size_t n, size_t expected) {
+static fmi3Status check_length(Ball *b, const char *function, size_t n, size_t expected) {
     if (n == expected) return fmi3OK;
     char why[80];
     snprintf(why, sizeof why, "size %zu, expected %zu", n, expected);
@@ -252,6 +266,9 @@ fmi3Status fmi3Terminate(fmi3Instance instance) {
     Ball *b = instance;
     if (b == NULL) return fmi3Error;
     if (allowed(b, "fmi3Terminate", IN(M_EVENT) | IN(M_CT))) return fmi3Error;
+    if (b->errored)
+        return refuse(b, "fmi3Terminate", "not allowed after fmi3Error (FMI 3.0: "
+                      "fmi3FreeInstance or fmi3Reset)");
     b->mode = M_TERMINATED;
     return fmi3OK;
 }
@@ -284,6 +301,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
         case VR_V0: values[k] = b->v0; break;
         case VR_PERIOD: values[k] = b->period; break;
         case VR_KICK: values[k] = b->kick; break;
+        case VR_DISCARD_AT: values[k] = b->discard_at; break;
         case VR_ACCEL: values[k] = b->accel; break;
         case VR_FLOOR: values[k] = b->floor; break;
         case VR_H_SAMPLED: values[k] = b->h_sampled; break;
@@ -312,11 +330,13 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
             if (allowed(b, "fmi3SetFloat64(continuous state)", IN(M_CT))) return fmi3Error;
             break;
         case VR_G: case VR_E: case VR_H0: case VR_V0: case VR_PERIOD: case VR_KICK:
+        case VR_DISCARD_AT:
             if (allowed(b, "fmi3SetFloat64(fixed parameter)", PARAMETER_MODES)) return fmi3Error;
             if (vr[k] == VR_E && !(x >= 0.0 && x <= 1.0))
                 return refuse(b, "fmi3SetFloat64", "e must be in [0, 1]");
-            if (vr[k] == VR_PERIOD && x < 0.0)
-                return refuse(b, "fmi3SetFloat64", "sample_period_s must be >= 0");
+            if ((vr[k] == VR_PERIOD || vr[k] == VR_DISCARD_AT) && x < 0.0)
+                return refuse(b, "fmi3SetFloat64", "sample_period_s and discard_at_s must be "
+                              ">= 0");
             break;
         default:
             return refuse(b, "fmi3SetFloat64", "not a Float64 input, parameter or state");
@@ -335,6 +355,7 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
         case VR_V0: b->v0 = x; break;
         case VR_PERIOD: b->period = x; break;
         case VR_KICK: b->kick = x; break;
+        case VR_DISCARD_AT: b->discard_at = x; break;
         default: break;
         }
     }
@@ -383,6 +404,37 @@ fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], si
         if (vr[k] == VR_KICKS) b->kicks = values[k];
         else b->stop_after = values[k];
     }
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                          fmi3Boolean values[], size_t nValues) {
+    Ball *b = instance;
+    if (b == NULL) return fmi3Error;
+    if (check_length(b, "fmi3GetBoolean", nValues, nvr)) return fmi3Error;
+    for (size_t k = 0; k < nvr; k++) {
+        switch (vr[k]) {
+        case VR_ODD_BOUNCES: values[k] = b->bounces % 2 == 1; break;
+        case VR_HOLD_SAMPLES: values[k] = b->hold_samples; break;
+        default: return refuse(b, "fmi3GetBoolean", "not a Boolean variable");
+        }
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                          const fmi3Boolean values[], size_t nValues) {
+    Ball *b = instance;
+    if (b == NULL) return fmi3Error;
+    if (check_length(b, "fmi3SetBoolean", nValues, nvr)) return fmi3Error;
+    for (size_t k = 0; k < nvr; k++) {
+        if (vr[k] != VR_HOLD_SAMPLES)
+            return refuse(b, "fmi3SetBoolean", "not a Boolean input");
+        /* a discrete input: initialization or event mode (not continuous-time) */
+        if (allowed(b, "fmi3SetBoolean(hold_samples)", PARAMETER_MODES | IN(M_EVENT)))
+            return fmi3Error;
+    }
+    for (size_t k = 0; k < nvr; k++) b->hold_samples = values[k];
     return fmi3OK;
 }
 
@@ -442,7 +494,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
     }
     double period = b->period;
     if (period > 0.0 && b->time_s >= next_sample_s(b) - 1e-12 * (1.0 + fabs(b->time_s))) {
-        b->h_sampled = b->h;
+        if (!b->hold_samples) b->h_sampled = b->h;
         b->n_samples += 1;
     }
     *nextEventTimeDefined = period > 0.0;
@@ -522,6 +574,7 @@ fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 
     if (check_length(b, "fmi3GetContinuousStateDerivatives", nContinuousStates, N_STATES))
         return fmi3Error;
     if (b->mode == M_INIT) initial_state(b);
+    if (b->discard_at > 0.0 && b->time_s >= b->discard_at) return fmi3Discard;
     derivatives[0] = b->v;
     derivatives[1] = -b->g + b->accel;
     return fmi3OK;
@@ -600,7 +653,6 @@ NO_GET(fmi3UInt16, fmi3GetUInt16)
 NO_GET(fmi3UInt32, fmi3GetUInt32)
 NO_GET(fmi3Int64, fmi3GetInt64)
 NO_GET(fmi3UInt64, fmi3GetUInt64)
-NO_GET(fmi3Boolean, fmi3GetBoolean)
 NO_GET(fmi3String, fmi3GetString)
 NO_SET(fmi3Float32, fmi3SetFloat32)
 NO_SET(fmi3Int8, fmi3SetInt8)
@@ -610,7 +662,6 @@ NO_SET(fmi3UInt16, fmi3SetUInt16)
 NO_SET(fmi3UInt32, fmi3SetUInt32)
 NO_SET(fmi3Int64, fmi3SetInt64)
 NO_SET(fmi3UInt64, fmi3SetUInt64)
-NO_SET(fmi3Boolean, fmi3SetBoolean)
 NO_SET(fmi3String, fmi3SetString)
 
 #pragma GCC diagnostic push

@@ -24,6 +24,7 @@
     <Float64 name="sample_period_s" valueReference="9" causality="parameter" variability="fixed" start="0" min="0" unit="s" description="h_sampled_m takes h at each multiple of it (0 = never)"/>
     <Int32 name="stop_after_bounces" valueReference="10" causality="parameter" variability="fixed" start="0" min="0" description="end the simulation at this bounce (0 = never)"/>
     <Float64 name="kick_mps" valueReference="11" causality="parameter" variability="fixed" start="1" unit="m/s" description="velocity added per kick"/>
+    <Float64 name="discard_at_s" valueReference="22" causality="parameter" variability="fixed" start="0" min="0" unit="s" description="fmi3GetContinuousStateDerivatives returns fmi3Discard from this time on (0 = never)"/>
     <Float64 name="accel_in_mps2" valueReference="12" causality="input" variability="continuous" start="0" unit="m/s2" description="acceleration added to gravity"/>
     <Float64 name="floor_m" valueReference="13" causality="input" variability="continuous" start="0" unit="m" description="height of the floor"/>
     <Int32 name="kicks" valueReference="14" causality="input" variability="discrete" start="0" description="raising it by n adds n * kick_mps to v (in event or initialization mode only)"/>
@@ -32,6 +33,8 @@
     <Int32 name="n_samples" valueReference="17" causality="output" variability="discrete" initial="exact" start="0"/>
     <Int32 name="completed_steps" valueReference="18" causality="output" variability="discrete" initial="exact" start="0" description="fmi3CompletedIntegratorStep calls"/>
     <Float64 name="floor_distance_m" valueReference="19" causality="local" variability="continuous" initial="calculated" unit="m" description="h_m - floor_m: the event indicator"/>
+    <Boolean name="odd_bounces" valueReference="20" causality="output" variability="discrete" initial="calculated" description="bounces is odd"/>
+    <Boolean name="hold_samples" valueReference="21" causality="input" variability="discrete" start="false" description="while true, a sample leaves h_sampled_m as it is (in event or initialization mode only)"/>
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="1" dependencies="1"/>
@@ -40,6 +43,7 @@
     <Output valueReference="16"/>
     <Output valueReference="17"/>
     <Output valueReference="18"/>
+    <Output valueReference="20" dependencies=""/>
     <ContinuousStateDerivative valueReference="2" dependencies="3"/>
     <ContinuousStateDerivative valueReference="4" dependencies="12"/>
     <InitialUnknown valueReference="1"/>
@@ -47,6 +51,7 @@
     <InitialUnknown valueReference="3"/>
     <InitialUnknown valueReference="4"/>
     <InitialUnknown valueReference="16"/>
+    <InitialUnknown valueReference="20"/>
     <EventIndicator valueReference="19" dependencies="1 13"/>
   </ModelStructure>
 </fmiModelDescription>
