@@ -454,9 +454,11 @@ def check_scenarios(scenarios: Sequence[Mapping[str, Any]], spec: CampaignSpec |
     """Check every scenario as the master checks a system before its run, on this machine.
 
     Each scenario's system (its start values, fault and stop time applied) goes through the
-    fault validation (:mod:`cosim.faults`) and :func:`cosim.master.check_system` against the
-    FMUs' model descriptions (each parsed once); a metric that would start at or after the
-    campaign's stop time is refused too (its column would be empty in every scenario).
+    fault validation (:mod:`cosim.faults`), :func:`cosim.master.check_system` and
+    :func:`cosim.master.check_transformed` (faults inside a group, on a line from a coarser
+    source) against the FMUs' model descriptions (each parsed once); a metric that would
+    start at or after the campaign's stop time is refused too (its column would be empty in
+    every scenario).
 
     Parameters
     ----------
@@ -475,7 +477,7 @@ def check_scenarios(scenarios: Sequence[Mapping[str, Any]], spec: CampaignSpec |
     FileNotFoundError
         An FMU is missing (unless ``missing_fmus_ok``).
     """
-    from cosim.master import _fault_plan, check_system, read_fmu_info
+    from cosim.master import _fault_plan, check_system, check_transformed, read_fmu_info
     from cosim.system import empty_metrics
 
     systems: dict[str, SystemConfig] = {}
@@ -497,8 +499,9 @@ def check_scenarios(scenarios: Sequence[Mapping[str, Any]], spec: CampaignSpec |
                 if missing_fmus_ok:
                     continue
                 raise
-            _, overrides = _fault_plan(system)
-            check_system(system, infos, overrides)
+            fault_transforms, overrides = _fault_plan(system)
+            plan = check_system(system, infos, overrides)
+            check_transformed(system, infos, plan, set(fault_transforms))
         except CosimValueError as exc:
             raise CosimValueError(f"{where}scenario {sc['id']} ({_describe(sc)}): {exc}"
                                   ) from None

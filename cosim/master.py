@@ -58,7 +58,7 @@ import threading
 import time
 import weakref
 from collections import deque
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import partial
 from pathlib import Path
@@ -690,6 +690,42 @@ def check_system(system: SystemConfig, infos: Mapping[str, FmuInfo],
                 start_values=start_values, notes=tuple(notes), unit_conversions=conversions)
 
 
+def check_transformed(system: SystemConfig, infos: Mapping[str, FmuInfo], plan: Plan,
+                      transformed: Collection[str]) -> None:
+    """Refuse faults (or other transforms) on connections where the run cannot apply them.
+
+    Parameters
+    ----------
+    system : SystemConfig
+    infos : mapping of component name to FmuInfo
+    plan : Plan
+        Of :func:`check_system` (its unit conversions).
+    transformed : collection of str
+        Connection keys (``"a.x"`` or ``"a.x->b.y"``) that carry transforms.
+
+    Raises
+    ------
+    CosimValueError
+        A transform on a connection inside a group (:func:`cosim.groups.group_links`), or on
+        an interpolated connection from a source with a coarser step than its target's.
+    """
+    for g in system.groups:
+        group_links(system, g, infos, plan.unit_conversions, sorted(transformed))
+    for c in interpolated_connections(system, infos):
+        # a line's transforms act once per source sample: from a coarser source a fault
+        # window between two samples, or a delay off its step, would act otherwise than held
+        src_m = system.component(c.source_component).step_multiple
+        dst_m = system.component(c.target_component).step_multiple
+        if src_m > dst_m and (c.source in transformed
+                              or f"{c.source}->{c.target}" in transformed):
+            raise CosimValueError(
+                f"components.{c.target_component}.input_interpolation: connection {c.source} "
+                f"-> {c.target} carries a fault, and its source steps every {src_m} base "
+                f"steps, its target every {dst_m}: a line's faults act on the source's "
+                f"samples only, so a fault between two of them would not act as it does on "
+                f"a held input; use \"hold\" for {c.target_component!r}, or one step for both")
+
+
 def interpolated_connections(system: SystemConfig, infos: Mapping[str, FmuInfo]) -> list:
     """The connections whose target is given a line: into a continuous Real input of a
     component with ``input_interpolation = "linear"``.
@@ -1138,22 +1174,8 @@ def run_system(system: SystemConfig | Path | str, out_dir: Path | str | None = N
     if stray:
         raise CosimValueError(f"transforms for signals that feed no connection: {stray}; "
                               f"connections: {sorted(conn_keys)}")
-    transformed = set(fault_transforms) | set(transforms or {})  # not unit conversions
-    for g in system.groups:  # faults inside a group: refused before any FMU is loaded
-        group_links(system, g, infos, plan.unit_conversions, sorted(transformed))
-    for c in interpolated_connections(system, infos):
-        # a line's transforms act once per source sample: from a coarser source a fault
-        # window between two samples, or a delay off its step, would act otherwise than held
-        src_m = system.component(c.source_component).step_multiple
-        dst_m = system.component(c.target_component).step_multiple
-        if src_m > dst_m and (c.source in transformed
-                              or f"{c.source}->{c.target}" in transformed):
-            raise CosimValueError(
-                f"components.{c.target_component}.input_interpolation: connection {c.source} "
-                f"-> {c.target} carries a fault, and its source steps every {src_m} base "
-                f"steps, its target every {dst_m}: a line's faults act on the source's "
-                f"samples only, so a fault between two of them would not act as it does on "
-                f"a held input; use \"hold\" for {c.target_component!r}, or one step for both")
+    # not unit conversions; refused before any FMU is loaded
+    check_transformed(system, infos, plan, set(fault_transforms) | set(transforms or {}))
 
     logs = _Logs()
     tmp = Path(tempfile.mkdtemp(prefix="pipcosim_"))
