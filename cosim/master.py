@@ -877,6 +877,8 @@ class _Instance:
         self.fmu = None
         self.me: ModelExchangeStepper | None = None  # a model-exchange component's integrator
         self.instantiated = False
+        # out of initialization mode: fmi2Terminate is allowed (FMI 2.0 and 3.0 allow no
+        # fmi2Terminate in initialization mode; an instance failing there is only freed)
         self.initialized = False
         self.fatal = False  # a call returned fmi2Fatal: no further call is allowed
         self.errored = False  # a call returned fmi2Error / fmi3Error
@@ -1287,7 +1289,6 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
     for name in plan.order:
         inst = instances[name]
         inst.call("fmi2EnterInitializationMode", 0.0, inst.fmu.enterInitializationMode)
-        inst.initialized = True
     for name in plan.order:
         _get_all(instances[name], 0.0)
         _publish_now(instances[name])
@@ -1300,6 +1301,7 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
     for name in plan.order:
         inst = instances[name]
         inst.call("fmi2ExitInitializationMode", 0.0, inst.fmu.exitInitializationMode)
+        inst.initialized = True
     steppers = {id(inst.me): inst.me for inst in (instances[n] for n in plan.order)
                 if inst.me is not None}
     for stepper in steppers.values():  # a group's after all its components left initialization

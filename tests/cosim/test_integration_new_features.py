@@ -51,13 +51,19 @@ reference = "a.x_m"
 """
 
 
-def _write(tmp_path, c_mass_fmu, c_integrator_fmu, faults, *, src_step="0.01",
-           interpolation="linear", parameters=""):
-    """The system file and a campaign spec with ``faults`` (TOML inline tables) on it."""
-    (tmp_path / "system.toml").write_text(
+def _system(tmp_path, c_mass_fmu, c_integrator_fmu, *, src_step="0.01",
+            interpolation="linear", extra=""):
+    """Write GROUP_SYSTEM (``extra``: more TOML after it) as tmp_path/system.toml."""
+    path = tmp_path / "system.toml"
+    path.write_text(
         GROUP_SYSTEM.replace("SRC_STEP", src_step).replace("INTERPOLATION", interpolation)
-        .format(integrator=c_integrator_fmu.as_posix(), mass=c_mass_fmu.as_posix()),
+        .format(integrator=c_integrator_fmu.as_posix(), mass=c_mass_fmu.as_posix()) + extra,
         encoding="utf-8")
+    return path
+
+
+def _spec(tmp_path, faults, parameters=""):
+    """A campaign spec on tmp_path/system.toml with ``faults`` (TOML inline tables)."""
     spec = tmp_path / "campaign.toml"
     spec.write_text('system = "system.toml"\n[grid]\n'
                     f'faults = [ {", ".join(faults)} ]\n'
@@ -78,8 +84,33 @@ def _write(tmp_path, c_mass_fmu, c_integrator_fmu, faults, *, src_step="0.01",
 def test_a_campaign_refuses_faults_the_run_refuses_before_any_scenario_runs(
         tmp_path, c_mass_fmu, c_integrator_fmu, fault, src_step, match):
     # each fault scenario had run and been recorded as an error, the campaign going on
-    spec = _write(tmp_path, c_mass_fmu, c_integrator_fmu, [fault], src_step=src_step)
+    _system(tmp_path, c_mass_fmu, c_integrator_fmu, src_step=src_step)
+    spec = _spec(tmp_path, [fault])
     out = tmp_path / "out"
     with pytest.raises(CosimValueError, match=r"scenario \w+ \(base, bias on .*" + match):
         run_campaign(spec, out, workers=1, processes=False, progress=False)
     assert not (out / "scenarios").exists()
+
+
+def test_a_failure_in_initialization_mode_frees_every_instance_without_fmi2_terminate(
+        tmp_path, c_mass_fmu, c_integrator_fmu, monkeypatch):
+    # a NaN force into the group at t = 0: the mass refuses it in initialization mode. FMI
+    # 2.0 allows no fmi2Terminate there (only fmi2FreeInstance); every instance, group
+    # members included, had been terminated, each refusing it (hidden behind the run's error)
+    from cosim import master
+
+    path = _system(tmp_path, c_mass_fmu, c_integrator_fmu,
+                   extra='[[faults]]\nsignal = "src.source"\nkind = "dropout"\n')
+    closed, close = {}, master._Instance.close
+
+    def recording_close(self):
+        had_fmu = self.fmu is not None
+        problems = close(self)
+        closed[self.name] = (had_fmu, self.fmu, problems)
+        return problems
+
+    monkeypatch.setattr(master._Instance, "close", recording_close)
+    with pytest.raises(master.CosimRuntimeError, match=r"component 'a': fmi2SetReal failed "
+                                                       r"at t=0\.0 s"):
+        master.run_system(path, None, progress=False)
+    assert closed == {name: (True, None, []) for name in ("src", "a", "b")}
