@@ -90,7 +90,7 @@ from cosim.shipping import (
     upload,
     worker_directory,
 )
-from cosim.system import FaultConfig, SystemConfig, load_system, read_toml
+from cosim.system import FaultConfig, SystemConfig, load_system, read_toml, system_document
 
 EST_SIGNAL = "controller.ankle_angle_deg_est"
 TRUTH_SIGNAL = "gait.ankle_angle_deg"
@@ -575,6 +575,19 @@ def _guard_worker_exit() -> None:
         _FINALIZATION_GUARD.append(True)
 
 
+def system_digest(document: Mapping[str, Any]) -> str:
+    """SHA-256 (hex) of a system document (a system file's TOML data, or an SSP's) without
+    its FMU paths: what a scenario ran besides its FMUs, whose own hashes the records keep.
+    The same for a system run from the client's file and shipped to a cluster worker (whose
+    document names the FMUs by their shipped names)."""
+    doc = json.loads(json.dumps(document, default=str))  # a deep copy of plain data
+    for comp in (doc.get("components") or {}).values():
+        if isinstance(comp, dict):
+            comp.pop("fmu", None)
+    text = json.dumps(doc, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
 def run_scenario(sc: Mapping[str, Any],
                  shipped: Mapping[str, Mapping[str, Any]] | None = None,
                  project: str | None = None) -> dict[str, Any]:
@@ -592,8 +605,10 @@ def run_scenario(sc: Mapping[str, Any],
         The client's :func:`cosim.shipping.project_fingerprint`: the scenario fails, saying
         so, on a worker that runs other project sources.
 
-    The record names every FMU the scenario ran (``fmus``: component -> path and SHA-256) and
-    the project sources that ran them (``project``, the fingerprint's first 16 hex digits).
+    The record names every FMU the scenario ran (``fmus``: component -> path and SHA-256),
+    the system document (``system``: path and the first 16 hex digits of
+    :func:`system_digest`) and the project sources that ran them (``project``, the
+    fingerprint's first 16 hex digits).
     """
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from cosim.master import run_system
@@ -608,10 +623,14 @@ def run_scenario(sc: Mapping[str, Any],
         record["project"] = project_fingerprint()[:16]
         check_project(project)
         if shipped is not None:
-            base = unpack_system(shipped[sc["system_path"]], worker_directory(),
-                                 sc["system_path"])
+            entry = shipped[sc["system_path"]]
+            document = entry["data"]
+            base = unpack_system(entry, worker_directory(), sc["system_path"])
         else:
+            document = system_document(sc["system_path"])[0]
             base = load_system(sc["system_path"])
+        record["system"] = {"path": str(sc["system_path"]),
+                            "sha256": system_digest(document)[:16]}
         system = _with_scenario(base, sc)
         record["fmus"] = {c.name: {"path": str(c.fmu_path), "sha256": file_sha256(c.fmu_path)}
                           for c in system.components}
@@ -863,13 +882,18 @@ def versions(records: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, int]]:
     Returns
     -------
     dict
-        ``{"<component>: <FMU file name>": {sha256[:16]: n}, "project": {fingerprint: n}}``
-        over the records that name them (a record of a version before they were recorded
-        names none). More than one entry under a key means a resumed campaign mixes results
-        of different FMUs (or sources).
+        ``{"<component>: <FMU file name>": {sha256[:16]: n}, "system: <file name>":
+        {digest: n}, "project": {fingerprint: n}}`` over the records that name them (a
+        record of a version before they were recorded names none). More than one entry
+        under a key means a resumed campaign mixes results of different FMUs, system files
+        (a start value or a group changed in between) or sources.
     """
     out: dict[str, dict[str, int]] = {}
     for rec in records:
+        system = rec.get("system")
+        if system:
+            by_digest = out.setdefault(f"system: {Path(system['path']).name}", {})
+            by_digest[system["sha256"]] = by_digest.get(system["sha256"], 0) + 1
         for comp, fmu in (rec.get("fmus") or {}).items():
             name = Path(fmu["path"]).name
             prefix = fmu["sha256"][:16] + "-"
@@ -981,7 +1005,8 @@ def _summary_md(spec, result, table, metric, plots) -> str:
     mixed = mixed_versions(result.records)
     if mixed:
         lines += [f"**Mixed versions**: the results come from more than one version of "
-                  f"{', '.join(mixed)} (a campaign resumed after a rebuild or an update; "
+                  f"{', '.join(mixed)} (a campaign resumed after a rebuild, an update or a "
+                  f"change of the system file; "
                   f"`campaign.json` lists them; re-run into a new directory to compare like "
                   f"with like).", ""]
     if metric:

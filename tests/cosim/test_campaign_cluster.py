@@ -102,6 +102,10 @@ def test_a_scheduler_s_worker_runs_the_shipped_fmus(client_files, cluster, tmp_p
             assert fmu["sha256"] == client_hash[name]
     for rec in local.records:  # a local cluster reads the client's files
         assert all(f["path"].startswith(str(client_files)) for f in rec["fmus"].values())
+    # the shipped system document (its FMUs renamed) is the client's system to its digest
+    assert ({rec["system"]["sha256"] for rec in remote.records}
+            == {rec["system"]["sha256"] for rec in local.records})
+    assert len({rec["system"]["sha256"] for rec in remote.records}) == 1
     # The record on disk names them too.
     on_disk = json.loads(next((tmp_path / "remote" / "scenarios").glob("*.json")).read_text())
     assert set(on_disk["fmus"]) == {"src", "dly"}

@@ -226,3 +226,35 @@ def test_a_resumed_campaign_that_mixes_fmu_versions_says_so(write_system, tmp_pa
     assert report["mixed_versions"] == ["src: CosimtestStepSource.fmu"]
     assert report["versions"]["src: CosimtestStepSource.fmu"]["f" * 16] == 1
     assert "**Mixed versions**" in (out / "summary.md").read_text()
+
+
+def test_a_resumed_campaign_after_a_change_of_the_system_file_says_so(write_system, tmp_path):
+    spec = _spec(write_system, tmp_path)
+    out = tmp_path / "out_system"
+    first = run_campaign(spec, out, workers=1, processes=False, progress=False)
+    digests = {rec["system"]["sha256"] for rec in first.records}
+    assert len(digests) == 1
+    report = json.loads((out / "campaign.json").read_text())
+    assert report["mixed_versions"] == []
+    assert report["versions"]["system: system.toml"] == {digests.pop(): 6}
+    # the system file changed (the source's ramp) and one scenario run again: its result
+    # comes from another system than the five kept
+    write_system(SYS.replace("ramp_per_s = 1.0", "ramp_per_s = 2.0"))
+    (out / "scenarios" / f"{first.records[0]['id']}.json").unlink()
+    again = run_campaign(spec, out, workers=1, processes=False, progress=False)
+    assert again.n_skipped == 5
+    report = json.loads((out / "campaign.json").read_text())
+    assert report["mixed_versions"] == ["system: system.toml"]
+    assert sorted(report["versions"]["system: system.toml"].values()) == [1, 5]
+    assert "change of the system file" in (out / "summary.md").read_text()
+
+
+def test_the_system_digest_ignores_fmu_paths_only():
+    from cosim.campaign import system_digest
+
+    doc = {"simulation": {"step_size_s": 0.01}, "components": {"a": {"fmu": "x/a.fmu"}}}
+    shipped = {"simulation": {"step_size_s": 0.01},
+               "components": {"a": {"fmu": "0123abcd-a.fmu"}}}
+    assert system_digest(doc) == system_digest(shipped)
+    doc["components"]["a"]["start"] = {"k": 1.0}
+    assert system_digest(doc) != system_digest(shipped)
