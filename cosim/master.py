@@ -1253,13 +1253,21 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
     loop_copies: dict[str, list[tuple[Any, int, Any, int, tuple[Transform, ...]]]] = {
         n: [] for n in instances}
     position = {n: i for i, n in enumerate(plan.order)}
+    shared: dict[str, tuple[Transform, ...]] = {}
+
+    def source_chain(signal: str) -> tuple[Transform, ...]:
+        """The transforms of a source signal, as one chain that all its connections share."""
+        if signal not in shared:
+            chain = tuple(transforms.get(signal, ()))
+            shared[signal] = (_SharedChain(chain),) if chain else ()
+        return shared[signal]
+
     for c in system.connections:
         src = instances[c.source_component]
         dst = instances[c.target_component]
         vtype, si = src.get_index[c.source_variable]
         dvals, di = dst.set_arrays[c.target_variable]
-        tr = tuple(transforms.get(c.source, ())) + tuple(
-            transforms.get(f"{c.source}->{c.target}", ()))
+        tr = source_chain(c.source) + tuple(transforms.get(f"{c.source}->{c.target}", ()))
         # Gauss-Seidel: the newest outputs (a coarse source's of the end of its step);
         # Jacobi: those of the source's last communication point, as libcosim passes them
         src_vals = (src.pub_arrays if sim.algorithm == "jacobi" else src.get_arrays)[vtype]
@@ -1439,6 +1447,31 @@ def _run(system: SystemConfig, plan: Plan, instances: dict[str, _Instance], logs
                               step_ns, ["step_lateness_s"], (lateness_ns / 1e9)[:, None])
         write_json_atomic(out / "metrics.json", metrics)
     return result
+
+
+class _SharedChain:
+    """A source signal's transforms (its faults), called by each connection from it: one
+    faulty signal, which every consumer sees the same. A call with the step and the value
+    of the previous one returns its result again, so a second consumer at a step draws no
+    second noise sample and pushes no second sample into a delay (before, each consumer
+    had its own draws, and adding one changed what the others saw)."""
+
+    __slots__ = ("_chain", "_k", "_in", "_out")
+
+    def __init__(self, chain: Sequence[Transform]) -> None:
+        self._chain = tuple(chain)
+        self._k: int | None = None
+        self._in = self._out = 0.0
+
+    def __call__(self, k: int, t_s: float, value: float) -> float:
+        last = self._in
+        if k == self._k and (value == last or (value != value and last != last)):
+            return self._out
+        out = value
+        for f in self._chain:
+            out = f(k, t_s, out)
+        self._k, self._in, self._out = k, value, out
+        return out
 
 
 def _linear(factor: float, offset: float) -> Transform:

@@ -57,3 +57,32 @@ def test_can_fault_on_a_component_without_can_parameters(write_system):
                               'latency_s = 0.01\n')
     with pytest.raises(CosimValueError, match=r"no parameter 'can_latency_s'.*'delay_steps'"):
         run_system(path, progress=False)
+
+
+@pytest.mark.parametrize("kind,settings", [("noise", {"sd": 0.5, "seed": 3}),
+                                           ("spikes", {"rate_hz": 20.0, "amplitude": 2.0,
+                                                       "seed": 3}),
+                                           ("delay", {"delay_s": 0.03})])
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_a_faulted_source_is_one_signal_for_all_its_consumers(c_integrator_fmu, kind, settings,
+                                                              algorithm):
+    # a source's fault is one faulty signal: two consumers see the same values, and adding
+    # the second does not change what the first sees (each had drawn its own noise)
+    from cosim.system import parse_system
+
+    def run(consumers):
+        comps = {"a": {"fmu": str(c_integrator_fmu),
+                       "start": {"offset": 1.0, "slope_per_s": 5.0}}}
+        comps.update({n: {"fmu": str(c_integrator_fmu)} for n in consumers})
+        return run_system(parse_system({
+            "simulation": {"step_size_s": 0.01, "stop_time_s": 0.5, "algorithm": algorithm},
+            "components": comps,
+            "connections": [{"from": "a.source", "to": f"{n}.u"} for n in consumers],
+            "faults": [{"signal": "a.source", "kind": kind, **settings}],
+            "record": {"signals": [f"{n}.u_end" for n in consumers]}}), None, progress=False)
+
+    both, alone = run(["b", "c"]), run(["b"])
+    np.testing.assert_array_equal(both["b.u_end"], both["c.u_end"])
+    np.testing.assert_array_equal(both["b.u_end"], alone["b.u_end"])
+    if kind != "delay":
+        assert not np.array_equal(both["b.u_end"], 1.0 + 5.0 * both.time_s)  # it acted
