@@ -89,7 +89,12 @@ from cosim.groups import (
 )
 from cosim.input_lines import InputLines, LineSets, newest_sample_step
 from cosim.metrics import configured_metrics, timing_stats_us
-from cosim.model_exchange import DEFAULT_RELATIVE_TOLERANCE, ModelExchangeInfo, ModelExchangeStepper
+from cosim.model_exchange import (
+    DEFAULT_RELATIVE_TOLERANCE,
+    ModelExchangeInfo,
+    ModelExchangeStepper,
+    same_value,
+)
 from cosim.outpaths import check_output_dir
 from cosim.results import write_json_atomic, write_results_csv
 from cosim.stale import warn_if_stale
@@ -1464,8 +1469,7 @@ class _SharedChain:
         self._in = self._out = 0.0
 
     def __call__(self, k: int, t_s: float, value: float) -> float:
-        last = self._in
-        if k == self._k and (value == last or (value != value and last != last)):
+        if k == self._k and same_value(value, self._in):
             return self._out
         out = value
         for f in self._chain:
@@ -1521,13 +1525,20 @@ def _publish_now(inst: _Instance) -> None:
             ctypes.memmove(inst.pub_arrays[vtype], raw, ctypes.sizeof(raw))
 
 
-def _slot(inst: _Instance, copies, lines: InputLines | None = None) -> tuple:
-    """Everything the inner loop needs of one instance, as one flat tuple (``lines``: its
-    interpolated connections, or None)."""
+def _split_copies(copies) -> tuple[tuple, tuple]:
+    """A slot's connection copies: the plain ones, and those with transforms (with the
+    cast of their target's type)."""
     plain = tuple((src, si, dst, di) for src, si, dst, di, tr in copies if not tr)
     casts = {ctypes.c_double: float, ctypes.c_int: int}
     with_tr = tuple((src, si, dst, di, tr, casts[dst._type_]) for src, si, dst, di, tr
                     in copies if tr)
+    return plain, with_tr
+
+
+def _slot(inst: _Instance, copies, lines: InputLines | None = None) -> tuple:
+    """Everything the inner loop needs of one instance, as one flat tuple (``lines``: its
+    interpolated connections, or None)."""
+    plain, with_tr = _split_copies(copies)
     sets = tuple((fn, vrs, n, vals, fname) for vrs, vals, n, fn, fname in inst.set_io)
     gets = tuple((fn, vrs, n, vals, fname) for vrs, vals, n, fn, fname in inst.get_io)
     do_step = inst.me.do_step if inst.me is not None else inst.fmu._functions["fmi2DoStep"]
@@ -1558,10 +1569,7 @@ def _group_slot(members: Sequence[_Instance], copies, lines: LineSets | None = N
                  for vrs, vals, n, fn, fname in inst.set_io]
         gets += [(bound(fn, inst, fname), vrs, n, vals, fname)
                  for vrs, vals, n, fn, fname in inst.get_io]
-    plain = tuple((src, si, dst, di) for src, si, dst, di, tr in copies if not tr)
-    casts = {ctypes.c_double: float, ctypes.c_int: int}
-    with_tr = tuple((src, si, dst, di, tr, casts[dst._type_]) for src, si, dst, di, tr
-                    in copies if tr)
+    plain, with_tr = _split_copies(copies)
     first = members[0]
     return (first.multiple, plain, with_tr, tuple(sets), tuple(gets), stepper.do_step, None,
             lines, first.dostep_ns.append, [0, 0], first)

@@ -92,6 +92,11 @@ class _CallFailed(Exception):
         self.member = member  # which FMU of the stepper (0: the only one, or a group's first)
 
 
+def same_value(a: Any, b: Any) -> bool:
+    """``a == b``, with NaN the same as NaN (a value passed on again unchanged)."""
+    return a == b or (a != a and b is not None and b != b)
+
+
 def _time_tolerance_s(t_s: float) -> float:
     """Two times closer than this are one (communication points are computed as
     ``k * step_ns / 1e9``, event times by the FMU: they may differ in the last bits)."""
@@ -481,14 +486,10 @@ class ModelExchangeStepper:
         v = value.value
         return link.factor * v + link.offset if link.vtype == "Real" else v
 
-    def _link_unchanged(self, i: int, v: float | int) -> bool:
-        last = self._link_last[i]
-        return v == last or (v != v and last is not None and last != last)  # NaN is NaN
-
     def _discrete_links_changed(self, t_s: float) -> bool:
         """Whether a link that is passed in event mode only (into a discrete input, or of a
         discrete output) has a new value at this communication point."""
-        return any(not self._link_unchanged(i, self._link_source_value(i, t_s))
+        return any(not same_value(self._link_source_value(i, t_s), self._link_last[i])
                    for i, link in enumerate(self.links) if not link.continuous)
 
     def pass_links(self, t_s: float, continuous_only: bool, source: int | None = None) -> bool:
@@ -510,8 +511,8 @@ class ModelExchangeStepper:
             if source is not None and link.source != source:
                 continue
             v = self._link_source_value(i, t_s)
-            if v == last[i] or (v != v and last[i] is not None and last[i] != last[i]):
-                continue  # unchanged (NaN counts as NaN)
+            if same_value(v, last[i]):
+                continue
             value.value = v
             status = set_(c, vr, 1, ctypes.byref(value))
             if status > 1:
@@ -592,8 +593,7 @@ class ModelExchangeStepper:
                               f"iterations; residual {r.tolist()})", None, member)
         self._loop_jacobian = jac
         self._loop_solution = (tau, r)
-        return any(not (a == b or (a != a and b != b))
-                   for a, b in zip(self._link_last, before, strict=True))
+        return any(not same_value(a, b) for a, b in zip(self._link_last, before, strict=True))
 
     def _enter_event_mode(self, t_s: float) -> None:
         self._all("fmi2EnterEventMode", t_s)
