@@ -31,6 +31,9 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#define FMI2_NO_BOOLEANS
+#define FMI2_NO_STRINGS
+#include "fmi2_test_fmu.h"
 
 #define GUID "{3f9b2c61-8d4e-4a7b-b1c2-6e5d4f3a2b10}"
 
@@ -60,14 +63,9 @@ static void log_error(Ball *b, const char *msg) {
 
 /* fmi2Error unless the instance is in one of the modes of the mask (1 << mode) */
 static fmi2Status allowed(Ball *b, const char *function, int mask) {
-    if (mask & (1 << b->mode)) return fmi2OK;
-    char msg[200];
-    snprintf(msg, sizeof msg, "%s is not allowed in %s mode", function, MODE_NAMES[b->mode]);
-    log_error(b, msg);
-    return fmi2Error;
+    return mode_allowed(&b->cb, b->name, MODE_NAMES, b->mode, function, mask);
 }
 
-#define IN(m) (1 << (m))
 #define PARAMETER_MODES (IN(M_INSTANTIATED) | IN(M_INIT))
 
 static char *copy_string(const char *s) {
@@ -88,13 +86,6 @@ static void derivatives(Ball *b) {
 
 /* ---------------------------------------------------------------- common functions */
 
-const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
-const char *fmi2GetVersion(void) { return fmi2Version; }
-
-fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]) {
-    (void)c; (void)on; (void)n; (void)cat;
-    return fmi2OK;
-}
 
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
                               fmi2String resources, const fmi2CallbackFunctions *cb,
@@ -193,18 +184,6 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
     return fmi2OK;
 }
 
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                          fmi2Boolean v[]) {
-    (void)c; (void)vr; (void)v;
-    return n == 0 ? fmi2OK : fmi2Error;
-}
-
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                         fmi2String v[]) {
-    (void)c; (void)vr; (void)v;
-    return n == 0 ? fmi2OK : fmi2Error;
-}
-
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                        const fmi2Real v[]) {
     Ball *b = c;
@@ -247,18 +226,6 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
         b->i[vr[k]] = v[k];
     }
     return fmi2OK;
-}
-
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                          const fmi2Boolean v[]) {
-    (void)c; (void)vr; (void)v;
-    return n == 0 ? fmi2OK : fmi2Error;
-}
-
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                         const fmi2String v[]) {
-    (void)c; (void)vr; (void)v;
-    return n == 0 ? fmi2OK : fmi2Error;
 }
 
 /* ---------------------------------------------------------------- model exchange */

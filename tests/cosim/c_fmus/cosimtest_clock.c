@@ -33,6 +33,7 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "fmi2_test_fmu.h"
 
 #define GUID "{b6a1f0d2-5c3e-4e8f-9a7b-2d4c6e8f0a13}"
 
@@ -73,11 +74,7 @@ static void log_msg(Clock *c, fmi2Status status, const char *msg) {
 }
 
 static fmi2Status allowed(Clock *c, const char *function, int mask) {
-    if (mask & (1 << c->mode)) return fmi2OK;
-    char msg[200];
-    snprintf(msg, sizeof msg, "%s is not allowed in %s mode", function, MODE_NAMES[c->mode]);
-    log_msg(c, fmi2Error, msg);
-    return fmi2Error;
+    return mode_allowed(&c->cb, c->name, MODE_NAMES, c->mode, function, mask);
 }
 
 /* fmi2Error when fail_function names this function and the time has reached fail_at_s */
@@ -97,7 +94,6 @@ static void trace(Clock *c, const char *line) {
     fclose(f);
 }
 
-#define IN(m) (1 << (m))
 #define PARAMETER_MODES (IN(M_INSTANTIATED) | IN(M_INIT))
 #define RUNNING (IN(M_EVENT) | IN(M_CT) | IN(M_STEP))
 
@@ -131,13 +127,6 @@ static void tick(Clock *c) {
 
 /* ---------------------------------------------------------------- common functions */
 
-const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
-const char *fmi2GetVersion(void) { return fmi2Version; }
-
-fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]) {
-    (void)c; (void)on; (void)n; (void)cat;
-    return fmi2OK;
-}
 
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
                               fmi2String resources, const fmi2CallbackFunctions *cb,

@@ -24,6 +24,7 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "fmi2_test_fmu.h"
 
 #define GUID "{5b0e2d4c-7a61-4f1b-9c3e-2d8a6b4f0c11}"
 
@@ -57,13 +58,6 @@ static void update_source(Integ *o) {
 
 /* ---------------------------------------------------------------- common functions */
 
-const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
-const char *fmi2GetVersion(void) { return fmi2Version; }
-
-fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]) {
-    (void)c; (void)on; (void)n; (void)cat;
-    return fmi2OK;
-}
 
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
                               fmi2String resources, const fmi2CallbackFunctions *cb,

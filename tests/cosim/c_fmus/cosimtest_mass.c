@@ -25,6 +25,10 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#define FMI2_NO_BOOLEANS
+#define FMI2_NO_STRINGS
+#define FMI2_NO_INTEGER_INPUTS
+#include "fmi2_test_fmu.h"
 
 #define GUID "{9a4c1e70-3b2d-4f86-a1e5-7c0d2b9f4e21}"
 
@@ -50,14 +54,9 @@ static void log_error(Mass *s, const char *msg) {
 }
 
 static fmi2Status allowed(Mass *s, const char *function, int mask) {
-    if (mask & (1 << s->mode)) return fmi2OK;
-    char msg[200];
-    snprintf(msg, sizeof msg, "%s is not allowed in %s mode", function, MODE_NAMES[s->mode]);
-    log_error(s, msg);
-    return fmi2Error;
+    return mode_allowed(&s->cb, s->name, MODE_NAMES, s->mode, function, mask);
 }
 
-#define IN(m) (1 << (m))
 #define PARAMETER_MODES (IN(M_INSTANTIATED) | IN(M_INIT))
 
 static double next_kick_s(const Mass *s) {
@@ -75,13 +74,6 @@ static void evaluate(Mass *s) {
 
 /* ---------------------------------------------------------------- common functions */
 
-const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
-const char *fmi2GetVersion(void) { return fmi2Version; }
-
-fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]) {
-    (void)c; (void)on; (void)n; (void)cat;
-    return fmi2OK;
-}
 
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
                               fmi2String resources, const fmi2CallbackFunctions *cb,
@@ -186,18 +178,6 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
     return fmi2OK;
 }
 
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                          fmi2Boolean v[]) {
-    (void)c; (void)vr; (void)v;
-    return n == 0 ? fmi2OK : fmi2Error;
-}
-
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                         fmi2String v[]) {
-    (void)c; (void)vr; (void)v;
-    return n == 0 ? fmi2OK : fmi2Error;
-}
-
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                        const fmi2Real v[]) {
     Mass *s = c;
@@ -226,24 +206,6 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
         s->r[vr[k]] = v[k];
     }
     return fmi2OK;
-}
-
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                          const fmi2Integer v[]) {
-    (void)c; (void)vr; (void)v;
-    return n == 0 ? fmi2OK : fmi2Error;
-}
-
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                          const fmi2Boolean v[]) {
-    (void)c; (void)vr; (void)v;
-    return n == 0 ? fmi2OK : fmi2Error;
-}
-
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                         const fmi2String v[]) {
-    (void)c; (void)vr; (void)v;
-    return n == 0 ? fmi2OK : fmi2Error;
 }
 
 /* ---------------------------------------------------------------- model exchange */

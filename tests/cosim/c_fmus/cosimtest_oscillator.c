@@ -24,6 +24,7 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "fmi2_test_fmu.h"
 
 #define GUID "{7d3c6f0e-2b1a-4c55-9e1d-5a0c0f1e0b01}"
 #define H_INTERNAL_S 1e-4
@@ -98,13 +99,6 @@ static void outputs(Osc *o) { o->b[VR_MOVING_RIGHT] = o->r[VR_V] > 0.0; }
 
 /* ---------------------------------------------------------------- common functions */
 
-const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
-const char *fmi2GetVersion(void) { return fmi2Version; }
-
-fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]) {
-    (void)c; (void)on; (void)n; (void)cat;
-    return fmi2OK;
-}
 
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
                               fmi2String resources, const fmi2CallbackFunctions *cb,
